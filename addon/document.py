@@ -1,0 +1,442 @@
+"""The ``calibration.json`` document: parse, validate and write, losslessly.
+
+Numbers are kept as the Python values ``json`` parsed (``int`` or ``float``), never converted,
+so that a document that is read and written again reproduces every value bit-for-bit. Unknown
+fields, at the top level and per camera, are kept with their position in the object.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .errors import CalibrationError, join_path
+
+#: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
+MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
+    "pinhole": (0, 3),
+    "brown-conrady": (4, 5, 8, 12, 14),
+    "kannala-brandt4": (4,),
+    "kannala-brandt18": (18,),
+    "omnidir": (6,),
+}
+
+#: the camera fields of the manual, in the order a new file writes them
+CAMERA_FIELDS = (
+    "imageWidth",
+    "imageHeight",
+    "focalLengthX",
+    "focalLengthY",
+    "principalPointX",
+    "principalPointY",
+    "model",
+    "distortionCoefficients",
+    "imuToCamera",
+)
+TOP_LEVEL_FIELDS = ("cameras", "imuToOutput")
+
+#: how far a rotation may be from orthonormal before it is rejected
+ROTATION_TOLERANCE = 1e-3
+
+Matrix4 = tuple[tuple[Any, Any, Any, Any], ...]
+IDENTITY4: Matrix4 = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i in range(4))
+
+
+# --------------------------------------------------------------------------------------------
+# the model
+
+
+@dataclass(frozen=True)
+class Camera:
+    """One entry of ``cameras[]``, values exactly as read (``int`` or ``float``)."""
+
+    image_width: int
+    image_height: int
+    focal_length_x: float
+    focal_length_y: float
+    principal_point_x: float
+    principal_point_y: float
+    model: str
+    distortion_coefficients: tuple[float, ...]
+    imu_to_camera: Matrix4
+    #: unknown fields, kept for the round trip
+    extra: dict[str, Any] = field(default_factory=dict)
+    #: the field order of the source object (known and unknown names)
+    key_order: tuple[str, ...] = ()
+    #: ``False`` when the source had no ``distortionCoefficients`` field (a bare pinhole)
+    has_coefficient_field: bool = True
+
+    @property
+    def imu_to_camera_matrix(self) -> np.ndarray:
+        return np.array(self.imu_to_camera, dtype=np.float64)
+
+    def to_json(self) -> dict[str, Any]:
+        values = {
+            "imageWidth": self.image_width,
+            "imageHeight": self.image_height,
+            "focalLengthX": self.focal_length_x,
+            "focalLengthY": self.focal_length_y,
+            "principalPointX": self.principal_point_x,
+            "principalPointY": self.principal_point_y,
+            "model": self.model,
+            "imuToCamera": [list(row) for row in self.imu_to_camera],
+        }
+        if self.has_coefficient_field or self.distortion_coefficients:
+            values["distortionCoefficients"] = list(self.distortion_coefficients)
+        return _ordered(values, self.extra, self.key_order, CAMERA_FIELDS)
+
+    def with_changes(self, **changes) -> "Camera":
+        """A copy with fields replaced; the result is validated like a parsed camera."""
+        if "imu_to_camera" in changes:
+            changes["imu_to_camera"] = matrix_to_tuple(changes["imu_to_camera"])
+        if "distortion_coefficients" in changes:
+            changes["distortion_coefficients"] = tuple(changes["distortion_coefficients"])
+            changes.setdefault("has_coefficient_field", True)
+        camera = replace(self, **changes)
+        return parse_camera(camera.to_json(), "camera")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A whole ``calibration.json``."""
+
+    cameras: tuple[Camera, ...]
+    imu_to_output: Matrix4 | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+    key_order: tuple[str, ...] = ()
+
+    @property
+    def imu_to_output_matrix(self) -> np.ndarray | None:
+        if self.imu_to_output is None:
+            return None
+        return np.array(self.imu_to_output, dtype=np.float64)
+
+    def to_json(self) -> dict[str, Any]:
+        values: dict[str, Any] = {"cameras": [c.to_json() for c in self.cameras]}
+        if self.imu_to_output is not None:
+            values["imuToOutput"] = [list(row) for row in self.imu_to_output]
+        return _ordered(values, self.extra, self.key_order, TOP_LEVEL_FIELDS)
+
+    def with_changes(self, **changes) -> "Calibration":
+        if changes.get("imu_to_output") is not None:
+            changes["imu_to_output"] = matrix_to_tuple(changes["imu_to_output"])
+        if "cameras" in changes:
+            changes["cameras"] = tuple(changes["cameras"])
+        calibration = replace(self, **changes)
+        return parse_calibration(calibration.to_json())
+
+
+def _ordered(values: dict, extra: dict, key_order: Sequence[str], canonical: Sequence[str]) -> dict:
+    """Known ``values`` and ``extra`` fields in the source order; new fields after, canonically."""
+    merged = {**extra, **values}
+    out: dict[str, Any] = {}
+    for key in key_order:
+        if key in merged:
+            out[key] = merged[key]
+    for key in list(canonical) + list(extra):
+        if key in merged and key not in out:
+            out[key] = merged[key]
+    return out
+
+
+def matrix_to_tuple(matrix) -> Matrix4:
+    """A 4x4 array or nested list as a tuple of tuples of Python numbers (float64 kept exact)."""
+    rows = np.asarray(matrix).tolist() if isinstance(matrix, np.ndarray) else matrix
+    return tuple(tuple(_python_number(v) for v in row) for row in rows)
+
+
+def _python_number(value):
+    if isinstance(value, (bool, np.bool_)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# reading
+
+
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _parse_int(text: str):
+    # "-0" is a negative zero as a double; keep its sign
+    return -0.0 if text.strip() == "-0" else int(text)
+
+
+def _pairs_without_duplicates(pairs):
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
+
+
+class _DuplicateKey(ValueError):
+    def __init__(self, key: str):
+        super().__init__(key)
+        self.key = key
+
+
+def loads(text: str | bytes, file: str | None = None) -> Calibration:
+    """Parse and validate the text of a ``calibration.json``."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8-sig")
+        except UnicodeDecodeError as err:
+            raise CalibrationError(f"not UTF-8 text ({err.reason} at byte {err.start})", file=file) from None
+    elif text.startswith("\ufeff"):
+        text = text[1:]
+    try:
+        data = json.loads(
+            text,
+            parse_constant=_reject_constant,
+            parse_int=_parse_int,
+            object_pairs_hook=_pairs_without_duplicates,
+        )
+    except _DuplicateKey as err:
+        raise CalibrationError(f"field {err.key!r} appears twice in one object", file=file) from None
+    except json.JSONDecodeError as err:
+        raise CalibrationError(
+            f"invalid JSON at line {err.lineno} column {err.colno}: {err.msg}", file=file
+        ) from None
+    except ValueError as err:
+        raise CalibrationError(f"invalid JSON: {err}", file=file) from None
+    try:
+        return parse_calibration(data)
+    except CalibrationError as err:
+        raise err.with_file(file) if file else err from None
+
+
+def load(path: str | os.PathLike) -> Calibration:
+    """Read and validate a ``calibration.json``; errors name the file (its base name)."""
+    name = os.path.basename(os.fspath(path))
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except OSError as err:
+        raise CalibrationError(f"cannot read: {err.strerror}", file=name) from None
+    return loads(data, file=name)
+
+
+def parse_calibration(data: Any) -> Calibration:
+    """Validate a parsed JSON value as a calibration document."""
+    if not isinstance(data, dict):
+        raise CalibrationError(f"the document must be a JSON object, not {_kind(data)}")
+    if "cameras" not in data:
+        raise CalibrationError("missing field", path="cameras")
+    cameras_value = data["cameras"]
+    if not isinstance(cameras_value, list):
+        raise CalibrationError(f"must be a list of cameras, not {_kind(cameras_value)}", path="cameras")
+    if not cameras_value:
+        raise CalibrationError("must list at least one camera", path="cameras")
+    cameras = tuple(parse_camera(c, join_path("cameras", i)) for i, c in enumerate(cameras_value))
+    imu_to_output = None
+    if "imuToOutput" in data:
+        imu_to_output = parse_rigid_matrix(data["imuToOutput"], "imuToOutput")
+    extra = {k: v for k, v in data.items() if k not in TOP_LEVEL_FIELDS}
+    return Calibration(cameras, imu_to_output, extra, tuple(data))
+
+
+def parse_camera(data: Any, path: str) -> Camera:
+    if not isinstance(data, dict):
+        raise CalibrationError(f"must be a JSON object, not {_kind(data)}", path=path)
+
+    def need(key):
+        if key not in data:
+            raise CalibrationError("missing field", path=join_path(path, key))
+        return data[key]
+
+    width = _positive_int(need("imageWidth"), join_path(path, "imageWidth"))
+    height = _positive_int(need("imageHeight"), join_path(path, "imageHeight"))
+    fx = _number(need("focalLengthX"), join_path(path, "focalLengthX"), positive=True)
+    fy = _number(need("focalLengthY"), join_path(path, "focalLengthY"), positive=True)
+    cx = _number(need("principalPointX"), join_path(path, "principalPointX"))
+    cy = _number(need("principalPointY"), join_path(path, "principalPointY"))
+    model = need("model")
+    model_path = join_path(path, "model")
+    if not isinstance(model, str):
+        raise CalibrationError(f"must be a string, not {_kind(model)}", path=model_path)
+    if model not in MODEL_COEFFICIENT_COUNTS:
+        known = ", ".join(MODEL_COEFFICIENT_COUNTS)
+        raise CalibrationError(f"unknown model {model!r} (known: {known})", path=model_path)
+    coefficients_path = join_path(path, "distortionCoefficients")
+    has_field = "distortionCoefficients" in data
+    if has_field:
+        coefficients = _number_list(data["distortionCoefficients"], coefficients_path)
+    elif model == "pinhole":
+        coefficients = ()
+    else:
+        raise CalibrationError(f"missing field (model {model!r} needs it)", path=coefficients_path)
+    counts = MODEL_COEFFICIENT_COUNTS[model]
+    if len(coefficients) not in counts:
+        allowed = " or ".join(str(n) for n in counts)
+        raise CalibrationError(
+            f"model {model!r} takes {allowed} coefficients, not {len(coefficients)}",
+            path=coefficients_path,
+        )
+    imu_to_camera = parse_rigid_matrix(need("imuToCamera"), join_path(path, "imuToCamera"))
+    extra = {k: v for k, v in data.items() if k not in CAMERA_FIELDS}
+    return Camera(
+        width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera, extra, tuple(data), has_field
+    )
+
+
+def parse_rigid_matrix(value: Any, path: str, tolerance: float = ROTATION_TOLERANCE) -> Matrix4:
+    """A 4x4 rigid transform ``[[R, t], [0, 0, 0, 1]]``, values kept as read."""
+    if not isinstance(value, list):
+        raise CalibrationError(f"must be a 4x4 matrix (a list of 4 rows), not {_kind(value)}", path=path)
+    if len(value) != 4:
+        raise CalibrationError(f"must be a 4x4 matrix, has {len(value)} rows", path=path)
+    rows = []
+    for i, row in enumerate(value):
+        if not isinstance(row, list) or len(row) != 4:
+            what = f"{len(row)} values" if isinstance(row, list) else _kind(row)
+            raise CalibrationError(f"row {i + 1} must be a list of 4 numbers, not {what}", path=path)
+        rows.append(tuple(_number(v, f"{path}[{i}][{j}]") for j, v in enumerate(row)))
+    if tuple(rows[3]) != (0, 0, 0, 1):
+        raise CalibrationError("row 4 must be [0, 0, 0, 1]", path=path)
+    rotation = np.array([r[:3] for r in rows[:3]], dtype=np.float64)
+    error = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+    if error > tolerance:
+        raise CalibrationError(
+            f"the rotation part is not orthonormal (off by {error:.3g}, tolerance {tolerance:g})", path=path
+        )
+    det = float(np.linalg.det(rotation))
+    if det < 0:
+        raise CalibrationError(f"the rotation part is a reflection (determinant {det:.6g})", path=path)
+    return tuple(rows)
+
+
+def _kind(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r}" if len(value) < 40 else "a string"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+def _number(value: Any, path: str, positive: bool = False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CalibrationError(f"must be a number, not {_kind(value)}", path=path)
+    if not math.isfinite(value):
+        raise CalibrationError(f"must be finite, not {value!r}", path=path)
+    if positive and not value > 0:
+        raise CalibrationError(f"must be positive, not {value!r}", path=path)
+    return value
+
+
+def _positive_int(value: Any, path: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise CalibrationError(f"must be a whole number of pixels, not {_kind(value)}", path=path)
+    if value <= 0:
+        raise CalibrationError(f"must be positive, not {value!r}", path=path)
+    return value
+
+
+def _number_list(value: Any, path: str) -> tuple:
+    if not isinstance(value, list):
+        raise CalibrationError(f"must be a list of numbers, not {_kind(value)}", path=path)
+    return tuple(_number(v, f"{path}[{i}]") for i, v in enumerate(value))
+
+
+# --------------------------------------------------------------------------------------------
+# writing
+
+
+def dumps(calibration: Calibration | dict) -> str:
+    """Deterministic JSON text: two-space indent, number lists (matrix rows) on one line.
+
+    Floats are written with ``repr``, the shortest text that parses back to the same double.
+    """
+    data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
+    return _encode(data, 0) + "\n"
+
+
+def _encode(value: Any, depth: int) -> str:
+    pad = "  " * (depth + 1)
+    end = "  " * depth
+    if isinstance(value, dict):
+        if not value:
+            return "{}"
+        items = [f"{pad}{json.dumps(str(k), ensure_ascii=False)}: {_encode(v, depth + 1)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + "\n" + end + "}"
+    if isinstance(value, (list, tuple)):
+        if not value:
+            return "[]"
+        if all(_is_scalar(v) for v in value):
+            return "[" + ", ".join(_encode(v, depth + 1) for v in value) + "]"
+        return "[\n" + ",\n".join(pad + _encode(v, depth + 1) for v in value) + "\n" + end + "]"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise CalibrationError(f"cannot write the non-finite number {value!r}")
+        return repr(value)
+    if isinstance(value, (np.floating, np.integer)):
+        return _encode(_python_number(value), depth)
+    return json.dumps(value, ensure_ascii=False)
+
+
+def _is_scalar(value: Any) -> bool:
+    return not isinstance(value, (dict, list, tuple))
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Replace ``path`` with ``text`` only once the whole text is on disk."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    handle, temp = tempfile.mkstemp(prefix=".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as out:
+            out.write(text)
+            out.flush()
+            os.fsync(out.fileno())
+        if os.path.exists(path):
+            os.chmod(temp, os.stat(path).st_mode & 0o7777)
+        else:
+            os.chmod(temp, 0o644)
+        os.replace(temp, path)
+    except BaseException:
+        try:
+            os.unlink(temp)
+        except OSError:
+            pass
+        raise
+
+
+def dump(calibration: Calibration | dict, path: str | os.PathLike) -> None:
+    """Validate and write atomically; an existing file is only replaced by a complete new one."""
+    data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
+    parse_calibration(data)  # never write a document we would not read back
+    text = dumps(data)
+    write_text_atomic(path, text)
+
+
+def iter_numbers(value: Any, path: str = "") -> Iterable[tuple[str, Any]]:
+    """Every number in a JSON value with its path, for bit-for-bit comparisons."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from iter_numbers(v, join_path(path, k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from iter_numbers(v, f"{path}[{i}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield path, value

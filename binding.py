@@ -1,0 +1,360 @@
+"""The scene binding: calibration document <-> Blender objects.
+
+This module alone knows how a calibration lives in a scene:
+
+- the OpenCV-to-Blender camera axis flip ``diag(1, -1, -1)`` (OpenCV looks down +Z with Y
+  down, a Blender camera down -Z with Y up);
+- the scene unit scale (the file is in metres, a CAD scene may be in millimetres);
+- the float64 bookkeeping: Blender keeps transforms in float32, so each object carries the
+  exact JSON of what it was imported from plus a snapshot of the pose it was given. An object
+  whose pose still matches its snapshot exports its original numbers bit-for-bit; one that was
+  moved exports what its world matrix says now.
+
+The rig: an IMU empty (the root), one camera object per ``cameras[]`` entry and an ``output``
+empty when the file has ``imuToOutput``, all in one collection, parented to the IMU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import uuid
+from typing import Iterable
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from .addon import document, intrinsics
+from .addon.document import Calibration, Camera
+from .addon.errors import CalibrationError
+from .addon.transforms import invert_rigid, nearest_rotation, rigid, rigid_part
+
+#: the OpenCV camera frame expressed in a Blender camera's frame, and back (its own inverse)
+OPENCV_TO_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
+
+ROLE_IMU = "IMU"
+ROLE_CAMERA = "CAMERA"
+ROLE_OUTPUT = "OUTPUT"
+ROLE_AXES = "AXES"
+
+#: float32 round-off allowed between an untouched object's pose and its snapshot
+_FLOAT32_NOISE = 16.0 * 2.0**-24
+
+
+# --------------------------------------------------------------------------------------------
+# units and matrices
+
+
+def metres_per_unit(scene: bpy.types.Scene) -> float:
+    """How many metres one Blender unit is in ``scene`` (its unit scale)."""
+    scale = float(scene.unit_settings.scale_length)
+    return scale if scale > 0 and math.isfinite(scale) else 1.0
+
+
+def to_numpy(matrix: Matrix) -> np.ndarray:
+    return np.array([list(row) for row in matrix], dtype=np.float64)
+
+
+def to_blender(matrix: np.ndarray) -> Matrix:
+    return Matrix([list(map(float, row)) for row in np.asarray(matrix)])
+
+
+def _scaled_translation(matrix: np.ndarray, factor: float) -> np.ndarray:
+    out = np.array(matrix, dtype=np.float64)
+    out[:3, 3] *= factor
+    return out
+
+
+def sensor_in_imu_units(imu_to_sensor: np.ndarray, scene: bpy.types.Scene, flip: bool) -> np.ndarray:
+    """The pose of a sensor in the IMU frame, in Blender units, as a Blender object matrix."""
+    sensor_to_imu = invert_rigid(imu_to_sensor)
+    sensor_to_imu = _scaled_translation(sensor_to_imu, 1.0 / metres_per_unit(scene))
+    return sensor_to_imu @ OPENCV_TO_BLENDER_CAMERA if flip else sensor_to_imu
+
+
+def relative_pose(imu: bpy.types.Object, obj: bpy.types.Object) -> np.ndarray:
+    """``obj``'s world pose in the IMU's frame, rigid parts only, in Blender units."""
+    return invert_rigid(rigid_part(to_numpy(imu.matrix_world))) @ rigid_part(to_numpy(obj.matrix_world))
+
+
+def imu_to_sensor_from_scene(imu: bpy.types.Object, obj: bpy.types.Object, scene, flip: bool) -> np.ndarray:
+    """``imuToCamera`` (or ``imuToOutput``) from the world matrices as they are now, in metres."""
+    sensor_to_imu = relative_pose(imu, obj)
+    if flip:
+        sensor_to_imu = sensor_to_imu @ OPENCV_TO_BLENDER_CAMERA
+    sensor_to_imu = _scaled_translation(sensor_to_imu, metres_per_unit(scene))
+    imu_to_sensor = invert_rigid(rigid(nearest_rotation(sensor_to_imu[:3, :3]), sensor_to_imu[:3, 3]))
+    imu_to_sensor[3] = (0.0, 0.0, 0.0, 1.0)
+    return imu_to_sensor
+
+
+# --------------------------------------------------------------------------------------------
+# what an object carries
+
+
+def props(obj: bpy.types.Object):
+    return obj.calibration
+
+
+def role(obj: bpy.types.Object | None) -> str:
+    return obj.calibration.role if obj is not None and hasattr(obj, "calibration") else "NONE"
+
+
+def camera_entry(obj: bpy.types.Object) -> Camera:
+    """The exact calibration of a camera object (its intrinsics and imported extrinsics)."""
+    return document.parse_camera(json.loads(obj.calibration.data_json), obj.name)
+
+
+def set_camera_entry(obj: bpy.types.Object, camera: Camera, scene: bpy.types.Scene | None = None) -> None:
+    obj.calibration.data_json = json.dumps(camera.to_json())
+    apply_intrinsics(obj, camera, scene)
+
+
+def _snapshot(imu: bpy.types.Object, obj: bpy.types.Object) -> None:
+    obj.calibration.rest_pose_json = json.dumps(relative_pose(imu, obj).ravel().tolist())
+
+
+def is_untouched(imu: bpy.types.Object, obj: bpy.types.Object) -> bool:
+    """Whether ``obj`` still sits where the import put it, relative to its IMU."""
+    if not obj.calibration.rest_pose_json:
+        return False
+    rest = np.array(json.loads(obj.calibration.rest_pose_json), dtype=np.float64).reshape(4, 4)
+    now = relative_pose(imu, obj)
+    size = 1.0 + float(np.abs(to_numpy(imu.matrix_world)[:3, 3]).max()) + float(np.abs(to_numpy(obj.matrix_world)[:3, 3]).max())
+    rotation_ok = float(np.abs(now[:3, :3] - rest[:3, :3]).max()) <= _FLOAT32_NOISE * 4
+    translation_ok = float(np.abs(now[:3, 3] - rest[:3, 3]).max()) <= _FLOAT32_NOISE * size
+    return rotation_ok and translation_ok
+
+
+def current_imu_to_camera(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> tuple[np.ndarray, bool]:
+    """``imuToCamera`` of a camera object now, and whether it is the imported one unchanged."""
+    if is_untouched(imu, obj):
+        return camera_entry(obj).imu_to_camera_matrix, True
+    return imu_to_sensor_from_scene(imu, obj, scene, flip=True), False
+
+
+def current_imu_to_output(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> tuple[np.ndarray, bool]:
+    if is_untouched(imu, obj) and obj.calibration.data_json:
+        return np.array(json.loads(obj.calibration.data_json), dtype=np.float64), True
+    return imu_to_sensor_from_scene(imu, obj, scene, flip=False), False
+
+
+# --------------------------------------------------------------------------------------------
+# intrinsics on Blender cameras
+
+
+def apply_intrinsics(obj: bpy.types.Object, camera: Camera | None = None, scene=None) -> None:
+    """Set the Blender camera of ``obj`` to the calibration's pinhole part.
+
+    The render resolution and pixel aspect are per scene: they are set too when ``scene`` is
+    given (the scene whose camera this is).
+    """
+    camera = camera or camera_entry(obj)
+    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera))
+    data = obj.data
+    data.type = "PERSP"
+    data.lens_unit = "MILLIMETERS"
+    data.sensor_fit = settings.sensor_fit
+    data.sensor_width = settings.sensor_width
+    data.lens = settings.lens
+    data.shift_x = settings.shift_x
+    data.shift_y = settings.shift_y
+    if scene is not None:
+        apply_resolution(scene, settings)
+
+
+def apply_resolution(scene: bpy.types.Scene, settings: intrinsics.BlenderCameraSettings) -> None:
+    render = scene.render
+    render.resolution_x = settings.resolution_x
+    render.resolution_y = settings.resolution_y
+    render.resolution_percentage = 100
+    render.pixel_aspect_x = settings.pixel_aspect_x
+    render.pixel_aspect_y = settings.pixel_aspect_y
+
+
+def look_through(scene: bpy.types.Scene, obj: bpy.types.Object) -> None:
+    """Make ``obj`` the scene camera, with the resolution and pixel aspect it needs."""
+    scene.camera = obj
+    if role(obj) == ROLE_CAMERA:
+        apply_intrinsics(obj, scene=scene)
+
+
+# --------------------------------------------------------------------------------------------
+# building a rig
+
+
+def _display_size(calibration: Calibration) -> float:
+    """A size in metres that fits the rig: a fraction of its extent, within 1 cm and 20 cm."""
+    points = [invert_rigid(c.imu_to_camera_matrix)[:3, 3] for c in calibration.cameras]
+    points.append(np.zeros(3))
+    if calibration.imu_to_output is not None:
+        points.append(invert_rigid(calibration.imu_to_output_matrix)[:3, 3])
+    points = np.array(points)
+    extent = float(np.max(np.linalg.norm(points[:, None] - points[None], axis=-1)))
+    return min(max(0.4 * extent, 0.01), 0.2)
+
+
+def build_rig(
+    context: bpy.types.Context,
+    calibration: Calibration,
+    name: str,
+    source_path: str = "",
+    location=None,
+) -> bpy.types.Object:
+    """Create the rig of ``calibration`` in the scene; returns its IMU empty.
+
+    All or nothing: if anything fails half way, what was created is removed again.
+    """
+    scene = context.scene
+    created_objects: list[bpy.types.Object] = []
+    created_data = []
+    collection = bpy.data.collections.new(name)
+    try:
+        scene.collection.children.link(collection)
+        rig_id = uuid.uuid4().hex
+        unit = 1.0 / metres_per_unit(scene)
+        size = _display_size(calibration) * unit
+
+        def new_object(obj_name, data, obj_role):
+            obj = bpy.data.objects.new(obj_name, data)
+            created_objects.append(obj)
+            collection.objects.link(obj)
+            obj.calibration.role = obj_role
+            obj.calibration.rig_id = rig_id
+            obj.show_name = obj_role != ROLE_AXES
+            return obj
+
+        imu = new_object("imu", None, ROLE_IMU)
+        imu.empty_display_type = "ARROWS"
+        imu.empty_display_size = size * 0.75
+        header = calibration.to_json()
+        header["cameras"] = len(calibration.cameras)
+        header.pop("imuToOutput", None)
+        imu.calibration.data_json = json.dumps(header)
+        imu.calibration.source_path = source_path
+        imu.matrix_world = Matrix.Translation(location if location is not None else (0.0, 0.0, 0.0))
+
+        cameras = []
+        for index, camera in enumerate(calibration.cameras):
+            data = bpy.data.cameras.new(f"cam{index}")
+            created_data.append(data)
+            obj = new_object(f"cam{index}", data, ROLE_CAMERA)
+            obj.calibration.index = index
+            obj.calibration.data_json = json.dumps(camera.to_json())
+            data.display_size = size
+            data.clip_start = 0.01 * unit
+            data.clip_end = 1000.0 * unit
+            data.passepartout_alpha = 0.9
+            apply_intrinsics(obj, camera)
+            obj.parent = imu
+            obj.matrix_parent_inverse = Matrix.Identity(4)
+            obj.matrix_basis = to_blender(sensor_in_imu_units(camera.imu_to_camera_matrix, scene, flip=True))
+            axes = new_object(f"cam{index}_axes", None, ROLE_AXES)
+            axes.empty_display_type = "ARROWS"
+            axes.empty_display_size = size * 0.5
+            axes.parent = obj
+            axes.matrix_basis = to_blender(OPENCV_TO_BLENDER_CAMERA)  # OpenCV X right, Y down, Z forward
+            axes.hide_select = True
+            cameras.append(obj)
+
+        sensors = list(cameras)
+        if calibration.imu_to_output is not None:
+            output = new_object("output", None, ROLE_OUTPUT)
+            output.empty_display_type = "ARROWS"
+            output.empty_display_size = size
+            output.calibration.data_json = json.dumps([list(r) for r in calibration.imu_to_output])
+            output.parent = imu
+            output.matrix_parent_inverse = Matrix.Identity(4)
+            output.matrix_basis = to_blender(sensor_in_imu_units(calibration.imu_to_output_matrix, scene, flip=False))
+            sensors.append(output)
+
+        context.view_layer.update()
+        for obj in sensors:
+            _snapshot(imu, obj)
+        if cameras:
+            look_through(scene, cameras[0])
+        return imu
+    except BaseException:
+        for obj in created_objects:
+            bpy.data.objects.remove(obj)
+        for data in created_data:
+            bpy.data.cameras.remove(data)
+        bpy.data.collections.remove(collection)
+        raise
+
+
+# --------------------------------------------------------------------------------------------
+# finding and reading a rig
+
+
+def rig_members(scene: bpy.types.Scene, rig_id: str) -> list[bpy.types.Object]:
+    return [obj for obj in scene.objects if role(obj) != "NONE" and obj.calibration.rig_id == rig_id]
+
+
+def rigs(scene: bpy.types.Scene) -> list[bpy.types.Object]:
+    """The IMU empty of every rig in the scene."""
+    return [obj for obj in scene.objects if role(obj) == ROLE_IMU]
+
+
+def imu_of(obj: bpy.types.Object | None, scene: bpy.types.Scene) -> bpy.types.Object | None:
+    if obj is None or role(obj) == "NONE":
+        return None
+    if role(obj) == ROLE_IMU:
+        return obj
+    for candidate in rigs(scene):
+        if candidate.calibration.rig_id == obj.calibration.rig_id:
+            return candidate
+    return None
+
+
+def find_rig(scene: bpy.types.Scene, active: bpy.types.Object | None = None, name: str = "") -> bpy.types.Object:
+    """The rig to work on: the one named, else the active object's, else the only one."""
+    if name:
+        obj = scene.objects.get(name)
+        imu = imu_of(obj, scene)
+        if imu is None:
+            raise CalibrationError(f"no calibration rig named {name!r} in scene {scene.name!r}")
+        return imu
+    imu = imu_of(active, scene)
+    if imu is not None:
+        return imu
+    found = rigs(scene)
+    if not found:
+        raise CalibrationError(f"scene {scene.name!r} has no calibration rig (import a calibration.json first)")
+    if len(found) > 1:
+        names = ", ".join(sorted(o.name for o in found))
+        raise CalibrationError(f"scene {scene.name!r} has {len(found)} rigs ({names}): select an object of the one to export")
+    return found[0]
+
+
+def _sorted_cameras(objects: Iterable[bpy.types.Object]) -> list[bpy.types.Object]:
+    return sorted((o for o in objects if role(o) == ROLE_CAMERA), key=lambda o: (o.calibration.index, o.name))
+
+
+def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
+    """The calibration that the rig describes now (what export writes)."""
+    members = rig_members(scene, imu.calibration.rig_id)
+    header = json.loads(imu.calibration.data_json) if imu.calibration.data_json else {}
+    cameras_data = []
+    for obj in _sorted_cameras(members):
+        camera = camera_entry(obj)
+        matrix, untouched = current_imu_to_camera(imu, obj, scene)
+        if not untouched:
+            camera = camera.with_changes(imu_to_camera=matrix)
+        cameras_data.append(camera.to_json())
+    if not cameras_data:
+        raise CalibrationError(f"rig {imu.name!r} has no cameras left")
+    header["cameras"] = cameras_data
+    outputs = [o for o in members if role(o) == ROLE_OUTPUT]
+    if len(outputs) > 1:
+        raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames; keep one")
+    if outputs:
+        matrix, untouched = current_imu_to_output(imu, outputs[0], scene)
+        header["imuToOutput"] = json.loads(outputs[0].calibration.data_json) if untouched else matrix.tolist()
+    else:
+        header.pop("imuToOutput", None)
+    try:
+        return document.parse_calibration(header)
+    except CalibrationError as err:
+        raise CalibrationError(err.message, err.path, f"rig {imu.name!r}") from None

@@ -1,0 +1,15 @@
+"""Operators: parse arguments, call the core and the scene binding, report."""
+
+from . import io_json, rig
+
+modules = (io_json, rig)
+
+
+def register():
+    for module in modules:
+        module.register()
+
+
+def unregister():
+    for module in reversed(modules):
+        module.unregister()

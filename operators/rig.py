@@ -1,0 +1,48 @@
+"""Operators that work on an imported rig."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import StringProperty
+
+from .. import binding
+
+
+class CALIBRATION_OT_look_through(bpy.types.Operator):
+    """Look through this camera: make it the scene camera with its calibrated resolution and pixel aspect"""
+
+    bl_idname = "calibration.look_through"
+    bl_label = "Look Through"
+    bl_options = {"REGISTER", "UNDO"}
+
+    camera: StringProperty(name="Camera", description="Camera object (default: the active object)", default="")
+
+    @classmethod
+    def poll(cls, context):
+        return context.active_object is not None and context.active_object.type == "CAMERA"
+
+    def execute(self, context):
+        obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
+        if obj is None or obj.type != "CAMERA":
+            self.report({"ERROR"}, f"{self.camera or 'the active object'} is not a camera")
+            return {"CANCELLED"}
+        binding.look_through(context.scene, obj)
+        for area in context.screen.areas if context.screen else ():
+            if area.type == "VIEW_3D":
+                area.spaces.active.region_3d.view_perspective = "CAMERA"
+        render = context.scene.render
+        self.report({"INFO"}, f"Looking through {obj.name} ({render.resolution_x}x{render.resolution_y})")
+        return {"FINISHED"}
+
+
+classes = (CALIBRATION_OT_look_through,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,15 @@
+"""Panels: they only draw."""
+
+from . import calibration
+
+modules = (calibration,)
+
+
+def register():
+    for module in modules:
+        module.register()
+
+
+def unregister():
+    for module in reversed(modules):
+        module.unregister()
