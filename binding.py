@@ -229,8 +229,7 @@ def build_rig(
         imu.empty_display_type = "ARROWS"
         imu.empty_display_size = size * 0.75
         header = calibration.to_json()
-        header["cameras"] = len(calibration.cameras)
-        header.pop("imuToOutput", None)
+        header["cameras"] = len(calibration.cameras)  # the cameras live on their objects
         imu.calibration.data_json = json.dumps(header)
         imu.calibration.source_path = source_path
         imu.matrix_world = Matrix.Translation(location if location is not None else (0.0, 0.0, 0.0))

@@ -19,7 +19,7 @@ class CALIBRATION_OT_look_through(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.active_object is not None and context.active_object.type == "CAMERA"
+        return context.scene is not None
 
     def execute(self, context):
         obj = context.scene.objects.get(self.camera) if self.camera else context.active_object

@@ -1,0 +1,288 @@
+"""The rig in Blender: import, poses, Blender cameras, edits, export (through the operators)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from blender_helpers import FLIP, data_snapshot, export_file, import_file, matrix, pixel_errors, write
+from samples import EXAMPLE, MODELS, example, model_document, mutated, rigid_list, same_bits
+from test_document import _rejections
+
+
+def _objects(bpy):
+    return {o.name: o for o in bpy.context.scene.objects}
+
+
+def test_import_builds_the_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    bpy.context.scene.cursor.location = (1.0, 2.0, 3.0)
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    assert set(objects) == {"imu", "cam0", "cam1", "output", "cam0_axes", "cam1_axes"}
+    collection = bpy.data.collections["calibration"]
+    assert set(o.name for o in collection.objects) == set(objects)
+    imu = objects["imu"]
+    assert tuple(imu.matrix_world.translation) == (1.0, 2.0, 3.0)
+    for name in ("cam0", "cam1", "output"):
+        assert objects[name].parent == imu
+    assert objects["cam0"].type == "CAMERA" and objects["output"].type == "EMPTY"
+    assert bpy.context.scene.camera == objects["cam0"]
+    doc = example()
+    for i in range(2):
+        expected = matrix(imu.matrix_world) @ np.linalg.inv(np.array(doc["cameras"][i]["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(objects[f"cam{i}"].matrix_world) - expected).max() < 1e-6
+        # the drawn axes are OpenCV's: X right, Y down, Z forward
+        axes = matrix(objects[f"cam{i}_axes"].matrix_world)
+        camera_to_world = matrix(imu.matrix_world) @ np.linalg.inv(np.array(doc["cameras"][i]["imuToCamera"]))
+        assert np.abs(axes[:3, :3] - camera_to_world[:3, :3]).max() < 1e-6
+    expected = matrix(imu.matrix_world) @ np.linalg.inv(np.array(doc["imuToOutput"]))
+    assert np.abs(matrix(objects["output"].matrix_world) - expected).max() < 1e-6
+    render = bpy.context.scene.render
+    assert (render.resolution_x, render.resolution_y, render.resolution_percentage) == (1280, 800, 100)
+
+
+def test_moving_the_imu_moves_the_rig_and_exports_the_same_numbers(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    before = matrix(objects["cam1"].matrix_world)
+    objects["imu"].location = (10.0, -3.0, 0.5)
+    objects["imu"].rotation_euler = (0.3, -0.2, 1.1)
+    bpy.context.view_layer.update()
+    assert np.abs(matrix(objects["cam1"].matrix_world) - before).max() > 1.0
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), example())
+
+
+@pytest.mark.parametrize("model,count", MODELS)
+def test_round_trip_through_the_scene_is_bit_for_bit(bpy_scene, tmp_path, model, count):
+    bpy = bpy_scene
+    source = model_document(model, count)
+    import_file(bpy, write(tmp_path, source))
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), source)
+
+
+@pytest.mark.parametrize("model,count", MODELS)
+def test_blender_camera_matches_pinhole_part(bpy_scene, tmp_path, model, count):
+    bpy = bpy_scene
+    source = model_document(model, count)
+    source["cameras"][0]["focalLengthY"] = source["cameras"][0]["focalLengthX"] * 1.07  # fx != fy
+    source["cameras"][0]["principalPointX"] = 600.25
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    camera = source["cameras"][0]
+    pinhole = None
+    if model == "omnidir":
+        xi = camera["distortionCoefficients"][3]
+        pinhole = (camera["focalLengthX"] / (1 + xi), camera["focalLengthY"] / (1 + xi), camera["principalPointX"], camera["principalPointY"])
+    errors = pixel_errors(bpy, objects["cam0"], objects["imu"], camera, pinhole=pinhole)
+    assert errors.max() < 1e-3, errors.max()
+
+
+def test_look_through_switches_resolution_and_aspect(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    source = example()
+    source["cameras"][1].update(imageWidth=640, imageHeight=480, focalLengthX=500.0, focalLengthY=540.0, principalPointX=330.5, principalPointY=235.0)
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    assert bpy.ops.calibration.look_through(camera="cam1") == {"FINISHED"}
+    scene = bpy.context.scene
+    assert scene.camera == objects["cam1"]
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (640, 480)
+    assert scene.render.pixel_aspect_x == pytest.approx(540.0 / 500.0)
+    assert pixel_errors(bpy, objects["cam1"], objects["imu"], source["cameras"][1]).max() < 1e-3
+    assert bpy.ops.calibration.look_through(camera="cam0") == {"FINISHED"}
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (1280, 800)
+    assert pixel_errors(bpy, objects["cam0"], objects["imu"], source["cameras"][0]).max() < 1e-3
+
+
+def _camera_pose_in_imu(doc_camera):
+    return np.linalg.inv(np.array(doc_camera["imuToCamera"], dtype=np.float64))
+
+
+@pytest.mark.parametrize("metres_per_unit", [1.0, 0.001])
+def test_moved_camera_exports_new_extrinsics(bpy_scene, tmp_path, metres_per_unit):
+    bpy = bpy_scene
+    scene = bpy.context.scene
+    scene.unit_settings.scale_length = metres_per_unit
+    if metres_per_unit != 1.0:
+        scene.unit_settings.length_unit = "MILLIMETERS"
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu, cam1 = objects["imu"], objects["cam1"]
+    source = example()
+    # the rig is built in metres of the file: cam1 sits 12.9 cm from cam0
+    baseline = (cam1.matrix_world.translation - objects["cam0"].matrix_world.translation).length * metres_per_unit
+    expected_baseline = np.linalg.norm(_camera_pose_in_imu(source["cameras"][1])[:3, 3] - _camera_pose_in_imu(source["cameras"][0])[:3, 3])
+    assert baseline == pytest.approx(expected_baseline, rel=1e-6)
+    # move cam1 by 1 cm along the IMU's x and turn it 2 degrees about its optical axis
+    from mathutils import Matrix
+
+    step = 0.01 / metres_per_unit
+    cam1.matrix_world = Matrix.Translation((step, 0.0, 0.0)) @ cam1.matrix_world @ Matrix.Rotation(math.radians(2.0), 4, "Z")
+    bpy.context.view_layer.update()
+    out = export_file(bpy, tmp_path / "out.json")
+    assert same_bits(out["cameras"][0], source["cameras"][0])
+    assert same_bits(out["imuToOutput"], source["imuToOutput"])
+    new = np.array(out["cameras"][1]["imuToCamera"])
+    rotation = new[:3, :3]
+    assert np.abs(rotation.T @ rotation - np.eye(3)).max() < 1e-12
+    assert np.linalg.det(rotation) > 0
+    old_pose = _camera_pose_in_imu(source["cameras"][1])
+    new_pose = np.linalg.inv(new)
+    assert np.abs(new_pose[:3, 3] - (old_pose[:3, 3] + [0.01, 0.0, 0.0])).max() < 2e-6
+    turn = old_pose[:3, :3].T @ new_pose[:3, :3]
+    # a turn about the optical axis (OpenCV z is Blender's -z: the sign flips)
+    assert np.degrees(math.atan2(turn[1, 0], turn[0, 0])) == pytest.approx(-2.0, abs=1e-4)
+    assert out["cameras"][1]["distortionCoefficients"] == source["cameras"][1]["distortionCoefficients"]
+
+
+def test_millimetre_scene_round_trip_and_scale(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    bpy.context.scene.unit_settings.scale_length = 0.001
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    pose = _camera_pose_in_imu(example()["cameras"][1])
+    assert np.abs(matrix(objects["cam1"].matrix_world)[:3, 3] - pose[:3, 3] * 1000.0).max() < 1e-3
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), example())
+
+
+def test_reparented_and_snapped_camera(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    cam0 = objects["cam0"]
+    # a CAD part somewhere; parent the camera to it, keeping its world pose
+    part = bpy.data.objects.new("bracket", None)
+    bpy.context.scene.collection.objects.link(part)
+    part.location = (0.2, 0.1, -0.05)
+    part.rotation_euler = (0.1, 0.2, 0.3)
+    bpy.context.view_layer.update()
+    world = cam0.matrix_world.copy()
+    cam0.parent = part
+    cam0.matrix_world = world
+    bpy.context.view_layer.update()
+    assert same_bits(export_file(bpy, tmp_path / "same.json"), example())
+    # snapped onto the part's mounting point: exports the part's pose
+    from mathutils import Matrix
+
+    mount = Matrix.Translation((0.0, 0.03, 0.0))
+    cam0.matrix_parent_inverse = Matrix.Identity(4)
+    cam0.matrix_basis = mount
+    bpy.context.view_layer.update()
+    out = export_file(bpy, tmp_path / "snapped.json")
+    camera_world = matrix(part.matrix_world) @ matrix(mount)
+    expected = np.linalg.inv(camera_world @ FLIP) @ matrix(objects["imu"].matrix_world)
+    assert np.abs(np.array(out["cameras"][0]["imuToCamera"]) - expected).max() < 1e-6
+    assert same_bits(out["cameras"][1], example()["cameras"][1])
+
+
+def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    cam0 = _objects(bpy)["cam0"]
+    props = cam0.calibration
+    assert props.focal_length_x == "689.9600212721717"
+    props.focal_length_x = "700.123456789012345"
+    props.principal_point_y = "400.5"
+    assert props.edit_error == ""
+    source = example()
+    source["cameras"][0]["focalLengthX"] = 700.123456789012345
+    source["cameras"][0]["principalPointY"] = 400.5
+    assert pixel_errors(bpy, cam0, _objects(bpy)["imu"], source["cameras"][0]).max() < 1e-3
+    props.focal_length_y = "-3"
+    assert "must be positive" in props.edit_error
+    props.distortion_coefficients = "0.1, 0.2"
+    assert "takes 4 coefficients" in props.edit_error
+    props.distortion_coefficients = "0.1, 0.2, 0.3, 0.4"
+    props.image_width = "1281.5"
+    assert "not a whole number" in props.edit_error
+    props.model = "brown-conrady"
+    out = export_file(bpy, tmp_path / "out.json")
+    source["cameras"][0]["model"] = "brown-conrady"
+    source["cameras"][0]["distortionCoefficients"] = [0.1, 0.2, 0.3, 0.4]
+    assert same_bits(out, source)
+
+
+def test_multi_file_import_and_choosing_the_rig_to_export(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    first = write(tmp_path, example(), "left.json")
+    other = model_document("brown-conrady", 8)
+    second = write(tmp_path, other, "right.json")
+    assert bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "left.json"}, {"name": "right.json"}]) == {"FINISHED"}
+    assert {"left", "right"} <= set(bpy.data.collections.keys())
+    imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+    assert len(imus) == 2
+    # with two rigs and nothing of one active, export refuses and says why
+    bpy.context.view_layer.objects.active = None
+    with pytest.raises(RuntimeError, match="has 2 rigs"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"))
+    right_imu = next(o for o in imus if o.users_collection[0].name == "right")
+    assert same_bits(export_file(bpy, tmp_path / "r.json", rig=right_imu.name), other)
+    cam = next(o for o in bpy.data.collections["left"].objects if o.calibration.role == "CAMERA")
+    bpy.context.view_layer.objects.active = cam
+    assert same_bits(export_file(bpy, tmp_path / "l.json"), example())
+    assert first.exists()
+
+
+@pytest.mark.parametrize("bad,path,message", _rejections())
+def test_rejected_file_leaves_scene_unchanged(bpy_scene, tmp_path, bad, path, message):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)  # something already there
+    before = data_snapshot(bpy)
+    bad_file = write(tmp_path, bad, "calib.json")
+    with pytest.raises(RuntimeError) as caught:
+        bpy.ops.import_scene.calibration_json(filepath=str(bad_file))
+    assert "calib.json: " + (f"{path}: " if path else "") in str(caught.value)
+    assert message in str(caught.value)
+    assert data_snapshot(bpy) == before
+
+
+def test_multi_file_import_with_one_bad_file_imports_nothing(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    write(tmp_path, example(), "good.json")
+    (tmp_path / "bad.json").write_text('{"cameras": [')
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match="bad.json: invalid JSON"):
+        bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "good.json"}, {"name": "bad.json"}])
+    assert data_snapshot(bpy) == before
+
+
+def test_failed_export_leaves_existing_file(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    out = tmp_path / "out.json"
+    out.write_text("keep me")
+    with pytest.raises(RuntimeError, match="no calibration rig"):
+        bpy.ops.export_scene.calibration_json(filepath=str(out))
+    import_file(bpy, EXAMPLE)
+    cam0 = _objects(bpy)["cam0"]
+    cam0.calibration.data_json = json.dumps(mutated(example()["cameras"][0], ["focalLengthX"], -5.0))
+    with pytest.raises(RuntimeError, match="focalLengthX: must be positive"):
+        bpy.ops.export_scene.calibration_json(filepath=str(out))
+    assert out.read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+
+
+def test_deleted_camera_and_output_are_left_out(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    bpy.data.objects.remove(objects["cam0"])
+    bpy.data.objects.remove(objects["output"])
+    out = export_file(bpy, tmp_path / "out.json")
+    assert "imuToOutput" not in out
+    assert same_bits(out["cameras"], [example()["cameras"][1]])
+
+
+def test_file_menu_and_drag_and_drop_are_registered(bpy_scene):
+    bpy = bpy_scene
+    handler = bpy.types.FileHandler.bl_rna_get_subclass_py("CALIBRATION_FH_json")
+    assert handler is not None
+    assert handler.bl_import_operator == "import_scene.calibration_json"
+    assert ".json" in handler.bl_file_extensions
+    import_menu_draw = [f.__name__ for f in bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()]
+    assert "_menu_import" in import_menu_draw
+    assert bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_sidebar").bl_category == "Calibration"
