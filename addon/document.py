@@ -135,14 +135,14 @@ class Calibration:
 def _ordered(values: dict, extra: dict, key_order: Sequence[str], canonical: Sequence[str]) -> dict:
     """Known ``values`` and ``extra`` fields in the source order; new fields after, canonically."""
     merged = {**extra, **values}
-    out: dict[str, Any] = {}
-    for key in key_order:
-        if key in merged:
-            out[key] = merged[key]
-    for key in list(canonical) + list(extra):
-        if key in merged and key not in out:
-            out[key] = merged[key]
-    return out
+    order = [key for key in key_order if key in merged]
+    for position, key in enumerate(canonical):
+        if key in merged and key not in order:
+            # after the closest earlier canonical field that is there, else first
+            before = [k for k in canonical[:position] if k in order]
+            order.insert(order.index(before[-1]) + 1 if before else 0, key)
+    order += [key for key in extra if key not in order]
+    return {key: merged[key] for key in order}
 
 
 def matrix_to_tuple(matrix) -> Matrix4:

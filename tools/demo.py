@@ -1,0 +1,131 @@
+"""The main job on the bundled example, headless: ``make demo``.
+
+Imports the manual's example calibration (examples/calibration.json) into a small scene,
+renders what each camera sees (Cycles, CPU), and writes into out/:
+
+- ``out/calibration.json``: the rig exported again (bit-for-bit the input: checked here);
+- ``out/demo.blend``: the scene, to open in Blender;
+- ``out/cam0.png``, ``out/cam1.png``: each camera's view at its calibrated resolution.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import struct
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import blender_session  # noqa: E402
+
+ROOT = blender_session.ROOT
+
+
+def _material(bpy, name, color, checker=False):
+    material = bpy.data.materials.new(name)
+    if material.node_tree is None:  # Blender < 5 makes materials without nodes
+        material.use_nodes = True
+    nodes = material.node_tree.nodes
+    shader = nodes.get("Principled BSDF")
+    shader.inputs["Base Color"].default_value = (*color, 1.0)
+    shader.inputs["Roughness"].default_value = 0.6
+    if checker:
+        texture = nodes.new("ShaderNodeTexChecker")
+        texture.inputs["Scale"].default_value = 8.0
+        texture.inputs["Color1"].default_value = (0.9, 0.9, 0.9, 1.0)
+        texture.inputs["Color2"].default_value = (0.05, 0.05, 0.05, 1.0)
+        material.node_tree.links.new(texture.outputs["Color"], shader.inputs["Base Color"])
+    return material
+
+
+def _add(bpy, mesh_op, location, material, **kwargs):
+    mesh_op(location=location, **kwargs)
+    obj = bpy.context.active_object
+    obj.data.materials.append(material)
+    return obj
+
+
+def build_set(bpy, forward, up, origin):
+    """A checkerboard wall, a floor and a few shapes in front of the rig."""
+    from mathutils import Vector
+
+    forward, up, origin = Vector(forward).normalized(), Vector(up).normalized(), Vector(origin)
+    right = forward.cross(up).normalized()
+    up = right.cross(forward).normalized()
+    wall = _add(bpy, bpy.ops.mesh.primitive_plane_add, origin + forward * 3.0, _material(bpy, "checker", (1, 1, 1), True), size=4.0)
+    wall.rotation_euler = forward.to_track_quat("Z", "Y").to_euler()
+    floor = _add(bpy, bpy.ops.mesh.primitive_plane_add, origin - up * 0.8 + forward * 1.5, _material(bpy, "floor", (0.35, 0.3, 0.25)), size=8.0)
+    floor.rotation_euler = up.to_track_quat("Z", "Y").to_euler()
+    colours = [(0.8, 0.1, 0.1), (0.1, 0.6, 0.2), (0.1, 0.3, 0.9), (0.9, 0.7, 0.1)]
+    for i, (side, depth, height) in enumerate([(-0.7, 1.2, -0.3), (0.5, 1.6, 0.2), (0.0, 2.2, -0.5), (1.1, 2.5, 0.6)]):
+        location = origin + right * side + forward * depth + up * height
+        if i % 2:
+            _add(bpy, bpy.ops.mesh.primitive_uv_sphere_add, location, _material(bpy, f"shape{i}", colours[i]), radius=0.2)
+        else:
+            _add(bpy, bpy.ops.mesh.primitive_cube_add, location, _material(bpy, f"shape{i}", colours[i]), size=0.3)
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(40), math.radians(10), math.radians(30))
+    bpy.context.scene.collection.objects.link(sun)
+    world = bpy.data.worlds.new("world")
+    if world.node_tree is None:
+        world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.55, 0.65, 0.8, 1.0)
+    bpy.context.scene.world = world
+
+
+def same_bits(a, b) -> bool:
+    if isinstance(a, dict):
+        return isinstance(b, dict) and list(a) == list(b) and all(same_bits(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(same_bits(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return isinstance(b, float) and struct.pack("<d", a) == struct.pack("<d", b)
+    return type(a) is type(b) and a == b
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("calibration", nargs="?", default=str(ROOT / "examples" / "calibration.json"))
+    parser.add_argument("-o", "--output", default=str(ROOT / "out"))
+    parser.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel")
+    args = parser.parse_args(argv)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    bpy, _ = blender_session.start()
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    if bpy.ops.import_scene.calibration_json(filepath=args.calibration) != {"FINISHED"}:
+        return 1
+    cameras = sorted((o for o in scene.objects if o.calibration.role == "CAMERA"), key=lambda o: o.calibration.index)
+    cam0 = cameras[0].matrix_world
+    forward = -cam0.col[2].xyz
+    up = cam0.col[1].xyz
+    build_set(bpy, forward, up, cam0.translation)
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = args.samples
+    scene.cycles.use_denoising = False
+    scene.render.image_settings.file_format = "PNG"
+    for camera in cameras:
+        started = time.perf_counter()
+        assert bpy.ops.calibration.look_through(camera=camera.name) == {"FINISHED"}
+        scene.render.filepath = str(out / f"{camera.name}.png")
+        bpy.ops.render.render(write_still=True)
+        print(f"rendered {scene.render.filepath} ({scene.render.resolution_x}x{scene.render.resolution_y}, {time.perf_counter() - started:.1f} s)")
+    bpy.ops.calibration.look_through(camera=cameras[0].name)
+    exported = out / "calibration.json"
+    bpy.context.view_layer.objects.active = cameras[0]
+    assert bpy.ops.export_scene.calibration_json(filepath=str(exported)) == {"FINISHED"}
+    identical = same_bits(json.loads(exported.read_text()), json.loads(Path(args.calibration).read_text()))
+    print(f"exported {exported}: {'bit-for-bit identical to' if identical else 'DIFFERENT from'} {args.calibration}")
+    bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
+    print(f"saved {out / 'demo.blend'}")
+    return 0 if identical else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
