@@ -1,8 +1,8 @@
 """Camera-IMU Calibration: author, review and convert Spectacular AI calibration.json files."""
 
-from . import operators, panels, properties
+from . import cli, operators, panels, properties
 
-_modules = (properties, operators, panels)
+_modules = (properties, operators, panels, cli)
 
 
 def register():

@@ -1,0 +1,318 @@
+"""Batch work on calibration files without Blender: validate, convert, compose, check.
+
+Each operation takes many inputs and returns one :class:`FileResult` per file; a bad file is
+reported with its field path and the others go on. The command line (``cli.py``) prints them.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from . import document, extrinsics
+from .document import Calibration
+from .errors import CalibrationError
+
+#: format name -> (reader module attribute, default output suffix)
+FORMATS = ("json", "kalibr", "ros", "opencv")
+SUFFIXES = {"json": ".json", "kalibr": "-camchain.yaml", "ros": ".yaml", "opencv": "-stereo.yaml"}
+INPUT_EXTENSIONS = (".json", ".yaml", ".yml")
+
+
+@dataclass
+class FileResult:
+    """What happened to one input file."""
+
+    path: str
+    ok: bool
+    format: str = ""
+    error: CalibrationError | None = None
+    outputs: list[str] = field(default_factory=list)
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def line(self) -> str:
+        """One line for a person: ``OK path (…)`` or ``FAIL path: field: message``."""
+        if not self.ok:
+            where = f"{self.error.path}: " if self.error and self.error.path else ""
+            return f"FAIL {self.path}: {where}{self.error.message if self.error else 'failed'}"
+        text = f"OK   {self.path}"
+        summary = self.details.get("summary")
+        if summary:
+            text += f" ({summary})"
+        if self.outputs:
+            text += " -> " + ", ".join(self.outputs)
+        return text
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"file": self.path, "ok": self.ok, "format": self.format or None}
+        if self.error is not None:
+            out["error"] = {"file": self.error.file, "path": self.error.path, "message": self.error.message}
+        if self.outputs:
+            out["outputs"] = self.outputs
+        out.update({k: v for k, v in self.details.items() if k != "summary"})
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# formats
+
+
+def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
+    """``json``, ``kalibr``, ``ros``, ``opencv`` or ``kalibr-target``, from the name and content."""
+    name = os.fspath(path).lower()
+    if name.endswith(".json"):
+        return "json"
+    if text is None:
+        try:
+            with open(path, "r", encoding="utf-8", errors="replace") as handle:
+                text = handle.read(65536)
+        except OSError as err:
+            raise CalibrationError(f"cannot read: {err.strerror}", file=os.path.basename(os.fspath(path))) from None
+    head = text.lstrip()
+    if head.startswith("{"):
+        return "json"
+    if "camera_model" in text:  # Kalibr, also when copied as OpenCV FileStorage (%YAML:1.0)
+        return "kalibr"
+    if head.startswith("%YAML:1") or "!!opencv-matrix" in text:
+        return "opencv"
+    if "camera_matrix" in text and "image_width" in text:
+        return "ros"
+    if "target_type" in text:
+        return "kalibr-target"
+    raise CalibrationError(
+        "cannot tell the format (not calibration.json, Kalibr camchain, ROS camera_info or OpenCV stereo YAML)",
+        file=os.path.basename(os.fspath(path)),
+    )
+
+
+def output_format(path: str | os.PathLike, to: str | None) -> str:
+    if to:
+        if to not in FORMATS:
+            raise CalibrationError(f"unknown output format {to!r} (known: {', '.join(FORMATS)})")
+        return to
+    name = os.fspath(path).lower()
+    if name.endswith(".json"):
+        return "json"
+    if name.endswith(("camchain.yaml", "camchain-imucam.yaml", "camchain.yml")):
+        return "kalibr"
+    raise CalibrationError(f"cannot tell the output format from {os.path.basename(os.fspath(path))!r}: give --to ({', '.join(FORMATS)})")
+
+
+def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:
+    """Read and validate a calibration in any supported format."""
+    fmt = fmt or detect_format(path)
+    name = os.path.basename(os.fspath(path))
+    if fmt == "json":
+        return document.load(path), fmt
+    if fmt == "kalibr-target":
+        raise CalibrationError("a Kalibr calibration target, not a camera calibration", file=name)
+    reader = _readers()[fmt]
+    data = reader(path)
+    try:
+        return document.parse_calibration(data), fmt
+    except CalibrationError as err:
+        raise err.with_file(name) from None
+
+
+def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0) -> None:
+    """Write atomically in ``fmt``; an existing file is only replaced by a complete new one."""
+    from .formats import kalibr, opencv_stereo, ros_camera_info
+
+    data = calibration.to_json()
+    if fmt == "json":
+        document.dump(calibration, path)
+    elif fmt == "kalibr":
+        kalibr.dump(data, path)
+    elif fmt == "ros":
+        ros_camera_info.dump(data, path, camera)
+    elif fmt == "opencv":
+        opencv_stereo.dump(data, path)
+    else:
+        raise CalibrationError(f"unknown output format {fmt!r}")
+
+
+def _readers() -> dict[str, Callable[[str], dict]]:
+    from .formats import kalibr, opencv_stereo, ros_camera_info
+
+    return {"kalibr": kalibr.load, "ros": ros_camera_info.load, "opencv": opencv_stereo.load}
+
+
+def summary(calibration: Calibration) -> str:
+    models = ", ".join(f"{c.model}/{len(c.distortion_coefficients)}" for c in calibration.cameras)
+    output = ", imuToOutput" if calibration.imu_to_output is not None else ""
+    return f"{len(calibration.cameras)} camera(s): {models}{output}"
+
+
+# --------------------------------------------------------------------------------------------
+# inputs
+
+
+def expand_inputs(patterns: Iterable[str]) -> list[str]:
+    """Files, globs (``calib/*.json``, ``**``) and directories (their calibration files), in order."""
+    out: list[str] = []
+    seen = set()
+
+    def add(path: str):
+        key = os.path.abspath(path)
+        if key not in seen:
+            seen.add(key)
+            out.append(path)
+
+    for pattern in patterns:
+        if os.path.isdir(pattern):
+            for root, dirs, files in os.walk(pattern):
+                dirs.sort()
+                for name in sorted(files):
+                    if name.lower().endswith(INPUT_EXTENSIONS) and not name.startswith("."):
+                        add(os.path.join(root, name))
+        elif glob.has_magic(pattern):
+            matches = sorted(glob.glob(pattern, recursive=True))
+            for match in matches:
+                if os.path.isfile(match):
+                    add(match)
+            if not matches:
+                add(pattern)  # reported as unreadable, not silently dropped
+        else:
+            add(pattern)
+    return out
+
+
+def _run(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[FileResult]:
+    results = []
+    for path in paths:
+        try:
+            results.append(work(path))
+        except CalibrationError as err:
+            results.append(FileResult(path, False, error=err if err.file else err.with_file(os.path.basename(path))))
+        except OSError as err:
+            results.append(FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror}", file=os.path.basename(path))))
+    return results
+
+
+# --------------------------------------------------------------------------------------------
+# operations
+
+
+def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
+    def work(path):
+        calibration, found = load_any(path, fmt)
+        return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
+
+    return _run(paths, work)
+
+
+def output_path_for(path: str, output_dir: str, fmt: str) -> str:
+    stem = Path(path).name
+    for suffix in (".json", ".yaml", ".yml"):
+        if stem.lower().endswith(suffix):
+            stem = stem[: -len(suffix)]
+    return os.path.join(output_dir, stem + SUFFIXES[fmt])
+
+
+def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str | None = None,
+            camera: int | None = None) -> list[FileResult]:
+    """``convert IN OUT`` (one file) or ``convert IN... -o DIR`` (each into DIR)."""
+    to_dir = os.path.isdir(output) or len(inputs) > 1 or output.endswith(os.sep)
+    if to_dir:
+        os.makedirs(output, exist_ok=True)
+        if not to:
+            raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
+
+    def work(path):
+        calibration, found = load_any(path, fmt)
+        target_format = output_format(output, to) if not to_dir else to
+        outputs = []
+        if target_format == "ros" and camera is None and len(calibration.cameras) > 1:
+            # ROS holds one camera per file: one file per camera
+            base = output_path_for(path, output, "ros") if to_dir else output
+            stem, ext = os.path.splitext(base)
+            for index in range(len(calibration.cameras)):
+                target = f"{stem}_cam{index}{ext or '.yaml'}"
+                save_any(calibration, target, "ros", index)
+                outputs.append(target)
+        else:
+            target = output_path_for(path, output, target_format) if to_dir else output
+            save_any(calibration, target, target_format, camera or 0)
+            outputs.append(target)
+        return FileResult(path, True, found, outputs=outputs, details={"summary": f"{found} -> {target_format}"})
+
+    return _run(inputs, work)
+
+
+def compose(stereo_path: str, designed_path: str, output: str, reference: int = 0, to: str | None = None) -> FileResult:
+    """Per-device intrinsics and camera-to-camera extrinsics + as-designed IMU extrinsics.
+
+    From the per-device calibration (``stereo_path``) come every camera's intrinsics and the
+    accurate ``T_ref->k``; from the as-designed one (``designed_path``, e.g. exported from
+    CAD) the reference camera's ``imuToCamera`` and ``imuToOutput``. Then, by the manual,
+    ``T_IMU->Cam,k = T_ref->k . T_IMU->Cam,ref``.
+    """
+    def work(_):
+        stereo, _fmt = load_any(stereo_path)
+        designed, _fmt2 = load_any(designed_path)
+        for name, calibration in ((stereo_path, stereo), (designed_path, designed)):
+            if not 0 <= reference < len(calibration.cameras):
+                raise CalibrationError(f"has no camera {reference} to use as the reference", "cameras", os.path.basename(name))
+        imu_to_reference = designed.cameras[reference].imu_to_camera_matrix
+        stereo_reference = stereo.cameras[reference].imu_to_camera_matrix
+        cameras = []
+        for index, camera in enumerate(stereo.cameras):
+            if index == reference:
+                matrix = designed.cameras[reference].imu_to_camera
+            else:
+                reference_to_k = extrinsics.camera_to_camera(stereo_reference, camera.imu_to_camera_matrix)
+                matrix = extrinsics.imu_to_camera_via(reference_to_k, imu_to_reference)
+            cameras.append(camera.with_changes(imu_to_camera=matrix))
+        changes: dict[str, Any] = {"cameras": cameras}
+        if designed.imu_to_output is not None:
+            changes["imu_to_output"] = designed.imu_to_output
+        result = stereo.with_changes(**changes)
+        fmt = output_format(output, to)
+        save_any(result, output, fmt)
+        return FileResult(stereo_path, True, "compose", outputs=[output],
+                          details={"summary": f"intrinsics and T_{reference}->k from {stereo_path}, IMU extrinsics from {designed_path}"})
+
+    return _run([stereo_path], work)[0]
+
+
+def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:
+    """Compare the IMU-to-camera extrinsics of ``path`` with ``reference_path`` against the
+    manual's accuracy requirements (1 degree, or 3 indoors; 5 % or 3 mm, whichever is greater),
+    and the stereo extrinsic ``T_0->1`` between the two."""
+    def work(_):
+        calibration, _f = load_any(path)
+        reference, _g = load_any(reference_path)
+        if len(calibration.cameras) != len(reference.cameras):
+            raise CalibrationError(
+                f"has {len(calibration.cameras)} cameras, the reference {len(reference.cameras)}", "cameras",
+                os.path.basename(path),
+            )
+        cameras = []
+        for index, (camera, ref) in enumerate(zip(calibration.cameras, reference.cameras)):
+            err = extrinsics.extrinsic_error(camera.imu_to_camera_matrix, ref.imu_to_camera_matrix, indoor)
+            cameras.append({
+                "camera": index,
+                "rotationErrorDeg": err.rotation_deg,
+                "rotationLimitDeg": err.rotation_limit_deg,
+                "translationErrorM": err.translation_m,
+                "translationLimitM": err.translation_limit_m,
+                "ok": err.ok,
+            })
+        ok = all(c["ok"] for c in cameras)
+        text = "; ".join(
+            f"cam{c['camera']}: {c['rotationErrorDeg']:.3f} deg (< {c['rotationLimitDeg']:g}), "
+            f"{c['translationErrorM'] * 1000:.2f} mm (< {c['translationLimitM'] * 1000:.2f})"
+            + ("" if c["ok"] else " OUT OF TOLERANCE")
+            for c in cameras
+        )
+        result = FileResult(path, ok, "check", details={"summary": text, "cameras": cameras, "reference": reference_path})
+        if not ok:
+            bad = [c["camera"] for c in cameras if not c["ok"]]
+            result.error = CalibrationError(f"out of tolerance against {reference_path}: {text}",
+                                            f"cameras[{bad[0]}].imuToCamera", os.path.basename(path))
+        return result
+
+    return _run([path], work)[0]

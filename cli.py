@@ -1,0 +1,213 @@
+"""The command line: ``blender -b -c calibration SUBCOMMAND ...`` (and ``bin/calibration``).
+
+Every subcommand takes many inputs (files, globs, directories), prints one line per file (or,
+with ``--json``, one JSON report), goes on past a bad file and exits non-zero if any failed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Sequence
+
+from .addon import batch
+from .addon.errors import CalibrationError
+
+COMMAND = "calibration"
+
+_handle = None
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog=f"blender -b -c {COMMAND}",
+        description="Validate, convert and combine camera-IMU calibrations (Spectacular AI calibration.json, "
+        "Kalibr camchain, ROS camera_info, OpenCV stereo YAML); build and export Blender rigs.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
+
+    def add(name, help_text):
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--json", action="store_true", help="print one machine-readable JSON report")
+        return p
+
+    p = add("validate", "check calibration files, one line per file")
+    p.add_argument("inputs", nargs="+", metavar="FILE", help="files, globs or directories")
+    p.add_argument("--format", choices=batch.FORMATS, help="read every input as this format (default: by name and content)")
+
+    p = add("convert", "convert calibration files between formats (by extension or --to)")
+    p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
+    p.add_argument("-o", "--output", help="output file, or folder for many inputs")
+    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+    p.add_argument("--format", choices=batch.FORMATS, help="input format (default: by name and content)")
+    p.add_argument("--camera", type=int, help="for ROS camera_info output: which camera (default: one file each)")
+
+    p = add("compose", "per-device intrinsics and stereo extrinsics + as-designed IMU extrinsics (the manual's identities)")
+    p.add_argument("device", metavar="DEVICE", help="per-device calibration: intrinsics and camera-to-camera extrinsics")
+    p.add_argument("designed", metavar="DESIGNED", help="as-designed calibration (e.g. exported from CAD): reference camera's imuToCamera and imuToOutput")
+    p.add_argument("-o", "--output", required=True, help="output file")
+    p.add_argument("--reference", type=int, default=0, help="the camera whose imuToCamera comes from DESIGNED (default 0)")
+    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+
+    p = add("check", "compare IMU-to-camera extrinsics with a reference against the manual's accuracy requirements")
+    p.add_argument("inputs", nargs="+", metavar="FILE", help="calibrations to check")
+    p.add_argument("--reference", required=True, help="the reference calibration (e.g. the per-device one)")
+    p.add_argument("--indoor", action="store_true", help="indoor limits: 3 degrees instead of 1")
+
+    p = add("import", "import calibrations into a new scene and save it as a .blend")
+    p.add_argument("inputs", nargs="+", metavar="IN")
+    p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
+
+    p = add("export", "export the calibration rigs of .blend files as calibration.json")
+    p.add_argument("inputs", nargs="+", metavar="BLEND")
+    p.add_argument("-o", "--output", required=True, help="output .json (one rig), or a folder")
+    p.add_argument("--rig", default="", help="the rig to export (an object of it); default: every rig")
+    return parser
+
+
+def main(argv: Sequence[str]) -> int:
+    parser = _parser()
+    try:
+        args = parser.parse_args(list(argv))
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    try:
+        results = _dispatch(args)
+    except CalibrationError as err:
+        results = [batch.FileResult("", False, error=err)]
+    _print(results, args.json)
+    return 0 if results and all(r.ok for r in results) else 1
+
+
+def _dispatch(args) -> list[batch.FileResult]:
+    if args.command == "validate":
+        return batch.validate(batch.expand_inputs(args.inputs), args.format)
+    if args.command == "convert":
+        inputs = list(args.inputs)
+        output = args.output
+        if output is None:
+            if len(inputs) != 2:
+                raise CalibrationError("give IN OUT, or IN... -o OUT")
+            inputs, output = inputs[:1], inputs[1]
+        return batch.convert(batch.expand_inputs(inputs), output, args.to, args.format, args.camera)
+    if args.command == "compose":
+        return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
+    if args.command == "check":
+        return [batch.check(path, args.reference, args.indoor) for path in batch.expand_inputs(args.inputs)]
+    if args.command == "import":
+        return _import(batch.expand_inputs(args.inputs), args.output)
+    if args.command == "export":
+        return _export(batch.expand_inputs(args.inputs), args.output, args.rig)
+    raise CalibrationError(f"unknown subcommand {args.command!r}")
+
+
+def _print(results: list[batch.FileResult], as_json: bool) -> None:
+    if as_json:
+        report = {"ok": all(r.ok for r in results), "failed": sum(not r.ok for r in results),
+                  "files": [r.to_json() for r in results]}
+        print(json.dumps(report, indent=2))
+        return
+    for result in results:
+        print(result.line() if result.path else f"FAIL {result.error}")
+    failed = sum(not r.ok for r in results)
+    if len(results) > 1 or failed:
+        print(f"{len(results) - failed} ok, {failed} failed", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------------------------
+# subcommands that need Blender
+
+
+def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
+    import bpy
+
+    from . import binding
+    from .addon import document
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    results = []
+    for path in inputs:
+        try:
+            calibration = document.load(path)
+            name = os.path.splitext(os.path.basename(path))[0]
+            binding.build_rig(bpy.context, calibration, name, os.path.abspath(path))
+            results.append(batch.FileResult(path, True, "json", details={"summary": batch.summary(calibration)}))
+        except CalibrationError as err:
+            results.append(batch.FileResult(path, False, error=err))
+    if any(r.ok for r in results):
+        folder = os.path.dirname(os.path.abspath(output))
+        os.makedirs(folder, exist_ok=True)
+        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(output), check_existing=False)
+        for r in results:
+            if r.ok:
+                r.outputs.append(output)
+    return results
+
+
+def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
+    import bpy
+
+    from . import binding
+    from .addon import document
+
+    results = []
+    to_dir = os.path.isdir(output) or len(inputs) > 1 or not output.lower().endswith(".json")
+    if to_dir:
+        os.makedirs(output, exist_ok=True)
+    for path in inputs:
+        name = os.path.basename(path)
+        try:
+            if not os.path.isfile(path):
+                raise CalibrationError("no such file", file=name)
+            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+            scene = bpy.context.scene
+            bpy.context.view_layer.update()
+            imus = [binding.find_rig(scene, None, rig)] if rig else binding.rigs(scene)
+            if not imus:
+                raise CalibrationError(f"scene {scene.name!r} has no calibration rig", file=name)
+            if not to_dir and len(imus) > 1:
+                raise CalibrationError(f"has {len(imus)} rigs: give --rig, or a folder as -o", file=name)
+            outputs = []
+            for imu in imus:
+                calibration = binding.read_rig(imu, scene)
+                if to_dir:
+                    stem = os.path.splitext(name)[0]
+                    collection = imu.users_collection[0].name if imu.users_collection else imu.name
+                    target = os.path.join(output, f"{stem}.json" if len(imus) == 1 else f"{stem}_{collection}.json")
+                else:
+                    target = output
+                document.dump(calibration, target)
+                outputs.append(target)
+            results.append(batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"}))
+        except CalibrationError as err:
+            results.append(batch.FileResult(path, False, error=err if err.file else err.with_file(name)))
+        except RuntimeError as err:  # Blender could not open the file
+            results.append(batch.FileResult(path, False, error=CalibrationError(str(err).strip(), file=name)))
+    return results
+
+
+# --------------------------------------------------------------------------------------------
+# registration
+
+
+def cli_handler(argv: list[str]) -> int:
+    """What Blender calls for ``blender -b -c calibration ARGS``."""
+    return main(argv)
+
+
+def register():
+    global _handle
+    import bpy
+
+    _handle = bpy.utils.register_cli_command(COMMAND, cli_handler)
+
+
+def unregister():
+    global _handle
+    import bpy
+
+    if _handle is not None:
+        bpy.utils.unregister_cli_command(_handle)
+        _handle = None

@@ -1,0 +1,160 @@
+"""The command line, both ways in: the handler Blender calls for ``blender -b -c calibration``
+(registered with ``bpy.utils.register_cli_command``) and the ``bin/calibration`` launcher."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from samples import EXAMPLE, MODELS, example, model_document, mutated, same_bits
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCHER = ROOT / "bin" / "calibration"
+
+
+def run_launcher(*args, cwd=None):
+    env = dict(os.environ, PYTHON=sys.executable)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    return subprocess.run([str(LAUNCHER), *map(str, args)], capture_output=True, text=True, env=env, cwd=cwd, timeout=600)
+
+
+KALIBR_MODELS = [("pinhole", 0), ("brown-conrady", 4), ("kannala-brandt4", 4), ("omnidir", 6)]
+
+
+def _batch(tmp_path: Path, models=MODELS) -> Path:
+    folder = tmp_path / "batch"
+    folder.mkdir()
+    for model, count in models:
+        (folder / f"good_{model}_{count}.json").write_text(json.dumps(model_document(model, count)))
+    (folder / "truncated.json").write_text(EXAMPLE.read_text()[:700])
+    (folder / "typed.json").write_text(json.dumps(mutated(example(), ["cameras", 0, "imageWidth"], "1280")))
+    (folder / "unknown_model.json").write_text(json.dumps(mutated(example(), ["cameras", 1, "model"], "fisheye624")))
+    return folder
+
+
+def test_launcher_batch_reports_each_bad_file_and_converts_the_good(tmp_path):
+    folder = _batch(tmp_path, KALIBR_MODELS)
+    (folder / "rational.json").write_text(json.dumps(model_document("brown-conrady", 8)))
+    out = tmp_path / "kalibr"
+    job = run_launcher("convert", str(folder), "-o", str(out), "--to", "kalibr")
+    assert job.returncode == 1, job.stdout + job.stderr
+    lines = job.stdout.splitlines()
+    assert len(lines) == len(list(folder.iterdir()))
+    fails = sorted(l for l in lines if l.startswith("FAIL"))
+    assert len(fails) == 4
+    assert "rational.json: cameras[0].distortionCoefficients" in fails[0]  # no Kalibr equivalent: refused, not dropped
+    assert "truncated.json: invalid JSON at line" in fails[1]
+    assert "typed.json: cameras[0].imageWidth: must be a whole number" in fails[2]
+    assert "unknown_model.json: cameras[1].model: unknown model 'fisheye624'" in fails[3]
+    converted = sorted(p.name for p in out.iterdir())
+    assert converted == sorted(f"good_{m}_{n}-camchain.yaml" for m, n in KALIBR_MODELS)
+    assert job.stderr.strip().endswith("failed")
+
+
+def test_launcher_json_report_and_validate(tmp_path):
+    folder = _batch(tmp_path)
+    job = run_launcher("validate", "--json", str(folder / "*.json"))
+    assert job.returncode == 1
+    report = json.loads(job.stdout)
+    assert report["failed"] == 3 and not report["ok"]
+    by_name = {Path(f["file"]).name: f for f in report["files"]}
+    assert by_name["typed.json"]["error"] == {"file": "typed.json", "path": "cameras[0].imageWidth", "message": "must be a whole number of pixels, not the string '1280'"}
+    assert by_name["good_omnidir_6.json"]["ok"] and by_name["good_omnidir_6.json"]["cameras"] == 2
+    ok = run_launcher("validate", str(EXAMPLE))
+    assert ok.returncode == 0 and ok.stdout.startswith("OK")
+
+
+def test_launcher_json_kalibr_json_is_lossless(tmp_path):
+    source = model_document("kannala-brandt4", 4)
+    del source["deviceModel"]
+    for camera in source["cameras"]:
+        del camera["serialNumber"]
+    del source["imuToOutput"]  # Kalibr has no output frame
+    (tmp_path / "in.json").write_text(json.dumps(source))
+    first = run_launcher("convert", tmp_path / "in.json", tmp_path / "rig-camchain.yaml")
+    assert first.returncode == 0, first.stdout + first.stderr
+    second = run_launcher("convert", tmp_path / "rig-camchain.yaml", tmp_path / "back.json")
+    assert second.returncode == 0, second.stdout + second.stderr
+    assert same_bits(json.loads((tmp_path / "back.json").read_text()), source)
+
+
+def test_launcher_import_export_blend(tmp_path):
+    blend = tmp_path / "rig.blend"
+    job = run_launcher("import", EXAMPLE, "-o", blend)
+    assert job.returncode == 0, job.stdout + job.stderr
+    assert blend.exists()
+    job = run_launcher("export", blend, "-o", tmp_path / "out.json")
+    assert job.returncode == 0, job.stdout + job.stderr
+    assert same_bits(json.loads((tmp_path / "out.json").read_text()), example())
+    bad = run_launcher("export", tmp_path / "missing.blend", "-o", tmp_path / "x.json")
+    assert bad.returncode == 1 and "missing.blend: no such file" in bad.stdout
+
+
+def test_compose_stereo_with_as_designed_imu_extrinsics(tmp_path):
+    device = model_document("kannala-brandt4", 4)
+    designed = example()
+    (tmp_path / "device.json").write_text(json.dumps(device))
+    (tmp_path / "designed.json").write_text(json.dumps(designed))
+    job = run_launcher("compose", tmp_path / "device.json", tmp_path / "designed.json", "-o", tmp_path / "out.json")
+    assert job.returncode == 0, job.stdout + job.stderr
+    out = json.loads((tmp_path / "out.json").read_text())
+    d0, d1 = (np.array(c["imuToCamera"]) for c in device["cameras"])
+    o0, o1 = (np.array(c["imuToCamera"]) for c in out["cameras"])
+    assert same_bits(out["cameras"][0]["imuToCamera"], designed["cameras"][0]["imuToCamera"])
+    # the stereo extrinsic T_0->1 is the device's, exactly as the manual composes it
+    assert np.abs(o1 @ np.linalg.inv(o0) - d1 @ np.linalg.inv(d0)).max() < 1e-12
+    assert np.abs(o1 - (d1 @ np.linalg.inv(d0)) @ np.array(designed["cameras"][0]["imuToCamera"])).max() < 1e-12
+    assert same_bits(out["imuToOutput"], designed["imuToOutput"])
+    assert out["cameras"][1]["serialNumber"] == "SN-0001"  # per-device fields kept
+
+
+def test_check_against_the_manuals_limits(tmp_path):
+    reference = example()
+    close = example()
+    close["cameras"][0]["imuToCamera"][0][3] += 0.002  # 2 mm
+    far = example()
+    far["cameras"][1]["imuToCamera"][1][3] += 0.01  # 1 cm at a 14 cm lever arm: over 5 %
+    for name, doc in (("ref.json", reference), ("close.json", close), ("far.json", far)):
+        (tmp_path / name).write_text(json.dumps(doc))
+    job = run_launcher("check", tmp_path / "close.json", tmp_path / "far.json", "--reference", tmp_path / "ref.json", "--json")
+    assert job.returncode == 1
+    files = {Path(f["file"]).name: f for f in json.loads(job.stdout)["files"]}
+    assert files["close.json"]["ok"] and not files["far.json"]["ok"]
+    assert files["far.json"]["error"]["path"] == "cameras[1].imuToCamera"
+    assert files["close.json"]["cameras"][0]["translationErrorM"] == pytest.approx(0.002, abs=1e-9)
+
+
+def test_blender_cli_command_handler(extension, tmp_path, capsys):
+    """The handler that `blender -b -c calibration` runs: registered under that name."""
+    import bpy
+
+    registered = {}
+    original = bpy.utils.register_cli_command
+
+    def record(name, handler):
+        registered[name] = handler
+        return original(name, handler)
+
+    bpy.utils.register_cli_command = record
+    try:
+        bpy.ops.preferences.addon_disable(module=extension.__name__)
+        bpy.ops.preferences.addon_enable(module=extension.__name__)
+    finally:
+        bpy.utils.register_cli_command = original
+    handler = registered["calibration"]
+    assert handler(["--help"]) == 0
+    text = capsys.readouterr().out
+    for sub in ("validate", "convert", "compose", "check", "import", "export"):
+        assert sub in text
+    folder = _batch(tmp_path)
+    assert handler(["validate", str(folder)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert sum(l.startswith("OK") for l in lines) == len(MODELS) and sum(l.startswith("FAIL") for l in lines) == 3
+    assert handler(["convert", str(EXAMPLE), str(tmp_path / "x.json")]) == 0
+    assert same_bits(json.loads((tmp_path / "x.json").read_text()), example())
