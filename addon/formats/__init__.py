@@ -1,0 +1,482 @@
+"""Other calibration file formats <-> calibration.json documents (no bpy).
+
+A *document* is the plain dict shape of calibration.json::
+
+    {"cameras": [{"imageWidth", "imageHeight", "focalLengthX", "focalLengthY",
+                  "principalPointX", "principalPointY", "model",
+                  "distortionCoefficients", "imuToCamera"}, ...],
+     "imuToOutput": 4x4 (optional)}
+
+Modules, each with ``read_*(text_or_path)``, ``write_*(...) -> str``, ``load(path)`` and
+``dump(..., path)``:
+
+- ``kalibr``: Kalibr ``camchain.yaml`` / ``camchain-imucam.yaml``
+- ``kalibr_target``: Kalibr calibration target YAML (AprilGrid, checkerboard)
+- ``ros_camera_info``: ROS ``camera_info`` YAML (camera_calibration_parsers layout)
+- ``opencv_stereo``: OpenCV FileStorage stereo YAML (``!!opencv-matrix`` nodes)
+
+This module holds what they share: a strict YAML loader that keeps every double and names
+the file and field of what is wrong, a lossless float writer, atomic file writes and typed
+access to the cameras of a document. It imports none of the format modules.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+import yaml
+
+from ..errors import CalibrationError, join_path
+
+# Coefficient counts calibration.json allows per model (manual, "Intrinsic calibration").
+MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
+    "pinhole": (0, 3),
+    "brown-conrady": (4, 5, 8, 12, 14),
+    "kannala-brandt4": (4,),
+    "kannala-brandt18": (18,),
+    "omnidir": (6,),
+}
+
+# OpenCV order of the brown-conrady coefficients, for error messages.
+BROWN_CONRADY_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
+                       "s1", "s2", "s3", "s4", "tx", "ty")
+
+IDENTITY_4 = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+# Tolerance on R^T R - I for the rotation part of a rigid transform read from a file.
+ROTATION_TOLERANCE = 1e-5
+
+
+# --------------------------------------------------------------------------- reading YAML
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys, reads ``1e-05`` as a float and knows
+    OpenCV's ``!!opencv-matrix``."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:
+                    continue  # unhashable key: let PyYAML report it
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {key!r}", key_node.start_mark)
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+# YAML 1.1 (PyYAML) reads 1e-05 or 1.5E5 as strings; Kalibr, OpenCV and repr() write them.
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+@dataclass(frozen=True)
+class OpenCVMatrix:
+    """The raw fields of an ``!!opencv-matrix`` node; checked by whoever reads it."""
+
+    fields: dict
+    line: int
+
+
+def _construct_opencv_matrix(loader: _Loader, node):
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(
+            None, None, "!!opencv-matrix must be a mapping with rows, cols, dt, data",
+            node.start_mark)
+    return OpenCVMatrix(loader.construct_mapping(node, deep=True), node.start_mark.line + 1)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:opencv-matrix", _construct_opencv_matrix)
+
+
+def read_source(source, file: str | None = None) -> tuple[str, str | None]:
+    """Text and file name of ``source``.
+
+    ``source`` is a path (``os.PathLike``, or a one-line ``str`` naming an existing file) or
+    the YAML text itself. ``file`` overrides the name used in error messages.
+    """
+    if isinstance(source, bytes):
+        try:
+            source = source.decode("utf-8-sig")
+        except UnicodeDecodeError as err:
+            raise CalibrationError(f"not UTF-8 text (byte {err.start})", file=file) from None
+    is_path = isinstance(source, os.PathLike) or (
+        isinstance(source, str) and "\n" not in source and source.strip() != ""
+        and os.path.isfile(source))
+    if is_path:
+        path = os.fspath(source)
+        name = file or os.path.basename(path)
+        try:
+            with open(path, "r", encoding="utf-8-sig") as handle:
+                return handle.read(), name
+        except FileNotFoundError:
+            raise CalibrationError("file not found", file=name) from None
+        except UnicodeDecodeError as err:
+            raise CalibrationError(f"not UTF-8 text (byte {err.start})", file=name) from None
+        except OSError as err:
+            raise CalibrationError(f"cannot read the file: {err.strerror or err}", file=name) from None
+    if isinstance(source, str):
+        if "\n" not in source and source.strip().lower().endswith((".yaml", ".yml")):
+            # A one-line "text" naming a YAML file is a mistyped path, not a document.
+            raise CalibrationError("file not found", file=file or os.path.basename(source.strip()))
+        return source, file
+    raise TypeError(f"expected YAML text or a path, got {type(source).__name__}")
+
+
+def _blank_opencv_directive(text: str) -> str:
+    # OpenCV writes "%YAML:1.0", which YAML parsers reject; blank it and keep line numbers.
+    text = text.lstrip("\ufeff")
+    first, newline, rest = text.partition("\n")
+    if first.startswith("%YAML:"):
+        return newline + rest
+    return text
+
+
+def parse_yaml(text: str, file: str | None = None) -> Any:
+    """Parse YAML text; any syntax problem becomes a CalibrationError naming file and line."""
+    try:
+        return yaml.load(_blank_opencv_directive(text), Loader=_Loader)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        problem = err.problem or err.context or "syntax error"
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+        raise CalibrationError(f"not valid YAML: {problem}{where}", file=file) from None
+    except yaml.YAMLError as err:
+        raise CalibrationError(f"not valid YAML: {err}", file=file) from None
+
+
+def load_mapping(source, file: str | None = None) -> tuple[dict, "Fields"]:
+    """Read ``source`` (text or path) as a YAML mapping; returns it with its ``Fields``."""
+    text, name = read_source(source, file)
+    data = parse_yaml(text, name)
+    fields = Fields(name)
+    if data is None:
+        raise fields.error("the file is empty", None)
+    if not isinstance(data, dict):
+        raise fields.error(f"expected a mapping of fields at the top, got {describe(data)}", None)
+    return data, fields
+
+
+def describe(value) -> str:
+    """A short description of a parsed YAML value, for error messages."""
+    if isinstance(value, bool):
+        return f"the boolean {value}"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the text {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, OpenCVMatrix):
+        return "an !!opencv-matrix"
+    if value is None:
+        return "nothing"
+    return type(value).__name__
+
+
+_MISSING = object()
+
+
+class Fields:
+    """Typed access to values read from one file; every error names the file and path."""
+
+    def __init__(self, file: str | None):
+        self.file = file
+
+    def error(self, message: str, path: str | None) -> CalibrationError:
+        return CalibrationError(message, path, self.file)
+
+    def get(self, mapping: dict, key: str, path: str, default=_MISSING):
+        if key in mapping and mapping[key] is not None:
+            return mapping[key]
+        if default is not _MISSING:
+            return default
+        raise self.error("missing field", join_path(path, key))
+
+    def mapping(self, value, path: str) -> dict:
+        if not isinstance(value, dict):
+            raise self.error(f"expected a mapping, got {describe(value)}", path)
+        return value
+
+    def string(self, value, path: str) -> str:
+        if not isinstance(value, str):
+            raise self.error(f"expected text, got {describe(value)}", path)
+        return value
+
+    def number(self, value, path: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(f"expected a number, got {describe(value)}", path)
+        number = float(value)
+        if not math.isfinite(number):
+            raise self.error(f"expected a finite number, got {number!r}", path)
+        return number
+
+    def integer(self, value, path: str, minimum: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(f"expected a whole number, got {describe(value)}", path)
+        if minimum is not None and value < minimum:
+            raise self.error(f"must be at least {minimum}, got {value}", path)
+        return int(value)
+
+    def numbers(self, value, path: str, counts: Iterable[int] | None = None) -> list[float]:
+        if not isinstance(value, list):
+            raise self.error(f"expected a list of numbers, got {describe(value)}", path)
+        if counts is not None:
+            counts = tuple(counts)
+            if len(value) not in counts:
+                raise self.error(f"expected {_count_text(counts)} numbers, got {len(value)}", path)
+        return [self.number(item, join_path(path, i)) for i, item in enumerate(value)]
+
+    def matrix(self, value, path: str, rows: int, cols: int, allow_flat: bool = False) -> list[list[float]]:
+        """A rows x cols matrix given as nested lists (or, if allowed, one flat list)."""
+        if allow_flat and isinstance(value, list) and len(value) == rows * cols and not any(
+                isinstance(item, list) for item in value):
+            flat = self.numbers(value, path)
+            return [flat[r * cols:(r + 1) * cols] for r in range(rows)]
+        shape = f"{rows} rows of {cols} numbers" + (f" (or {rows * cols} numbers)" if allow_flat else "")
+        if not isinstance(value, list) or len(value) != rows:
+            raise self.error(f"expected {shape}, got {describe(value)}", path)
+        result = []
+        for r, row in enumerate(value):
+            row_path = join_path(path, r)
+            if not isinstance(row, list) or len(row) != cols:
+                raise self.error(f"expected a row of {cols} numbers, got {describe(row)}", row_path)
+            result.append([self.number(item, join_path(row_path, c)) for c, item in enumerate(row)])
+        return result
+
+    def rigid(self, value, path: str, allow_flat: bool = False) -> list[list[float]]:
+        """A 4x4 rigid transform: last row [0, 0, 0, 1] and an orthonormal, right-handed R."""
+        matrix = self.matrix(value, path, 4, 4, allow_flat)
+        check_rigid(matrix, path, self.file)
+        return matrix
+
+
+def _count_text(counts: Sequence[int]) -> str:
+    if len(counts) == 1:
+        return str(counts[0])
+    return ", ".join(str(c) for c in counts[:-1]) + f" or {counts[-1]}"
+
+
+def check_rigid(matrix, path: str | None, file: str | None = None) -> None:
+    """Raise unless ``matrix`` (4x4 lists) is a rigid transform."""
+    if [float(x) for x in matrix[3]] != [0.0, 0.0, 0.0, 1.0]:
+        raise CalibrationError(f"row 4 must be [0, 0, 0, 1], got {list(matrix[3])}", path, file)
+    rotation = np.asarray([row[:3] for row in matrix[:3]], dtype=np.float64)
+    error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
+    if error > ROTATION_TOLERANCE or np.linalg.det(rotation) <= 0.0:
+        raise CalibrationError(
+            f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = "
+            f"{np.linalg.det(rotation):.6g})", path, file)
+
+
+# --------------------------------------------------------------------------- transforms
+
+
+def is_identity(matrix) -> bool:
+    return all(float(matrix[r][c]) == (1.0 if r == c else 0.0) for r in range(4) for c in range(4))
+
+
+def rigid_inverse(matrix) -> list[list[float]]:
+    """Inverse of a rigid 4x4 transform: [R^T, -R^T t; 0 0 0 1]."""
+    array = np.asarray(matrix, dtype=np.float64)
+    rotation_t = array[:3, :3].T
+    result = np.eye(4)
+    result[:3, :3] = rotation_t
+    result[:3, 3] = -rotation_t @ array[:3, 3]
+    return result.tolist()
+
+
+def relative_transform(imu_to_target, imu_to_source) -> list[list[float]]:
+    """``source_to_target = imu_to_target @ inv(imu_to_source)``.
+
+    The manual's T_0->1 = T_IMU->Cam1 . T_IMU->Cam0^-1. When ``imu_to_source`` is exactly
+    the identity the result is an exact copy of ``imu_to_target``, so a camera-referenced
+    chain converts back bit for bit.
+    """
+    if is_identity(imu_to_source):
+        return [[float(x) for x in row] for row in imu_to_target]
+    product = np.asarray(imu_to_target, dtype=np.float64) @ np.asarray(rigid_inverse(imu_to_source))
+    product[3] = (0.0, 0.0, 0.0, 1.0)
+    return product.tolist()
+
+
+def compose(source_to_target, imu_to_source) -> list[list[float]]:
+    """``imu_to_target = source_to_target @ imu_to_source`` (exact copy if ``imu_to_source`` is I)."""
+    if is_identity(imu_to_source):
+        return [[float(x) for x in row] for row in source_to_target]
+    product = np.asarray(source_to_target, dtype=np.float64) @ np.asarray(imu_to_source, dtype=np.float64)
+    product[3] = (0.0, 0.0, 0.0, 1.0)
+    return product.tolist()
+
+
+def identity() -> list[list[float]]:
+    return [list(row) for row in IDENTITY_4]
+
+
+# --------------------------------------------------------------------------- documents
+
+
+@dataclass
+class Camera:
+    """One camera of a document, checked and as float64 Python numbers."""
+
+    index: int
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    model: str
+    coefficients: list[float]
+    imu_to_camera: list[list[float]] | None
+
+    @property
+    def path(self) -> str:
+        return f"cameras[{self.index}]"
+
+    def coefficient_path(self, i: int) -> str:
+        return f"{self.path}.distortionCoefficients[{i}]"
+
+    def require_imu_to_camera(self) -> list[list[float]]:
+        if self.imu_to_camera is None:
+            raise CalibrationError("missing field", f"{self.path}.imuToCamera")
+        return self.imu_to_camera
+
+
+def make_camera(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+                model: str, coefficients: Sequence[float], imu_to_camera) -> dict:
+    """A calibration.json camera dict, keys in the manual's order."""
+    return {
+        "imageWidth": int(width),
+        "imageHeight": int(height),
+        "focalLengthX": float(fx),
+        "focalLengthY": float(fy),
+        "principalPointX": float(cx),
+        "principalPointY": float(cy),
+        "model": model,
+        "distortionCoefficients": [float(c) for c in coefficients],
+        "imuToCamera": [[float(x) for x in row] for row in imu_to_camera],
+    }
+
+
+def document_cameras(document) -> list[Camera]:
+    """The checked cameras of a calibration document (raises CalibrationError)."""
+    fields = Fields(None)
+    fields.mapping(document, "")
+    cameras = fields.get(document, "cameras", "")
+    if not isinstance(cameras, list) or not cameras:
+        raise fields.error("expected a non-empty list of cameras", "cameras")
+    result = []
+    for index, camera in enumerate(cameras):
+        path = join_path("cameras", index)
+        fields.mapping(camera, path)
+        width = fields.integer(fields.get(camera, "imageWidth", path), join_path(path, "imageWidth"), 1)
+        height = fields.integer(fields.get(camera, "imageHeight", path), join_path(path, "imageHeight"), 1)
+        numbers = [fields.number(fields.get(camera, key, path), join_path(path, key))
+                   for key in ("focalLengthX", "focalLengthY", "principalPointX", "principalPointY")]
+        model = fields.string(fields.get(camera, "model", path), join_path(path, "model"))
+        if model not in MODEL_COEFFICIENT_COUNTS:
+            raise fields.error(f"unknown model {model!r}; expected one of "
+                               f"{', '.join(MODEL_COEFFICIENT_COUNTS)}", join_path(path, "model"))
+        coefficients = fields.numbers(
+            fields.get(camera, "distortionCoefficients", path, []),
+            join_path(path, "distortionCoefficients"), MODEL_COEFFICIENT_COUNTS[model])
+        imu_to_camera = None
+        if camera.get("imuToCamera") is not None:
+            imu_to_camera = fields.rigid(camera["imuToCamera"], join_path(path, "imuToCamera"))
+        result.append(Camera(index, width, height, *numbers, model, coefficients, imu_to_camera))
+    return result
+
+
+def first_nonzero(values: Sequence[float], start: int) -> int | None:
+    """Index of the first value from ``start`` on that is not zero, or None."""
+    for i in range(start, len(values)):
+        if values[i] != 0.0:
+            return i
+    return None
+
+
+# --------------------------------------------------------------------------- writing YAML
+
+
+def yaml_float(value, path: str | None = None) -> str:
+    """Shortest text that reads back as the same double in YAML 1.1 and 1.2 readers.
+
+    ``repr`` round-trips, but its ``1e-05`` is a string to YAML 1.1 readers (PyYAML, so
+    Kalibr); ``1.0e-05`` is a float to all of them. NaN and infinity are refused.
+    """
+    if isinstance(value, bool):
+        raise CalibrationError(f"expected a number, got {value!r}", path)
+    number = float(value)
+    if not math.isfinite(number):
+        raise CalibrationError(f"cannot write the non-finite number {number!r}", path)
+    text = repr(number)
+    if "e" in text and "." not in text:
+        mantissa, exponent = text.split("e")
+        text = f"{mantissa}.0e{exponent}"
+    return text
+
+
+def yaml_floats(values: Iterable, path: str | None = None) -> str:
+    """A YAML flow list of floats, e.g. ``[458.654, 457.296]``."""
+    return "[" + ", ".join(yaml_float(v, path) for v in values) + "]"
+
+
+_PLAIN = re.compile(r"^[A-Za-z/_][A-Za-z0-9_./-]*$")
+_YAML_WORDS = {"y", "n", "yes", "no", "true", "false", "on", "off", "null", "none", "nan", "inf"}
+
+
+def yaml_string(text: str) -> str:
+    """``text`` as a YAML scalar: plain when unambiguous, else double-quoted."""
+    if _PLAIN.match(text) and text.lower() not in _YAML_WORDS:
+        return text
+    escaped = (text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+               .replace("\t", "\\t").replace("\r", "\\r"))
+    return f'"{escaped}"'
+
+
+# --------------------------------------------------------------------------- files
+
+
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temp file in the same folder, then os.replace.
+
+    If anything fails the previous file (if any) is untouched and the temp file removed.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    handle, temp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        try:
+            mode = os.stat(path).st_mode & 0o7777
+        except FileNotFoundError:
+            mode = 0o644
+        os.chmod(temp, mode)
+        os.replace(temp, path)
+    except BaseException:
+        try:
+            os.unlink(temp)
+        except FileNotFoundError:
+            pass
+        raise

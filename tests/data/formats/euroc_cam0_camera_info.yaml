@@ -1,0 +1,24 @@
+# EuRoC MAV cam0 (mav0/cam0/sensor.yaml of the EuRoC dataset: intrinsics
+# [458.654, 457.296, 367.215, 248.375], radial-tangential [-0.28340811, 0.07395907,
+# 0.00019359, 1.76187114e-05]) typed into the ROS camera_calibration_parsers layout, with the
+# yaml-cpp number style ("0.") ROS tools write.
+image_width: 752
+image_height: 480
+camera_name: euroc_cam0
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [458.654, 0., 367.215, 0., 457.296, 248.375, 0., 0., 1.]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.]
+rectification_matrix:
+  rows: 3
+  cols: 3
+  data: [1., 0., 0., 0., 1., 0., 0., 0., 1.]
+projection_matrix:
+  rows: 3
+  cols: 4
+  data: [458.654, 0., 367.215, 0., 0., 457.296, 248.375, 0., 0., 0., 1., 0.]
