@@ -23,6 +23,7 @@ def test_build_install_import_export(tmp_path):
     names = zipfile.ZipFile(built[0]).namelist()
     assert "blender_manifest.toml" in names and "binding.py" in names and "addon/document.py" in names
     assert any(n.startswith("wheels/opencv_contrib_python_headless-4.11.0.86") and "manylinux" in n for n in names)
+    assert any(n.startswith("wheels/PyYAML-6.0.2-cp311") and "manylinux" in n for n in names)
     assert not any(n.startswith(("tests/", ".venv/", ".git/", "wheels/opencv_contrib_python_headless-4.11.0.86-cp37-abi3-win")) for n in names)
     user = tmp_path / "user"
     user.mkdir()
@@ -40,4 +41,5 @@ def test_build_install_import_export(tmp_path):
     assert result["import"] == ["FINISHED"] and result["export"] == ["FINISHED"]
     assert {"imu", "cam0", "cam1", "output"} <= set(result["objects"])
     assert result["bundled_cv2"], "the OpenCV wheel was not installed with the extension"
+    assert result["bundled_yaml"], "the PyYAML wheel was not installed with the extension"
     assert same_bits(json.loads(out.read_text()), example())

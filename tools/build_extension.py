@@ -59,8 +59,8 @@ def download_wheel(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     command = [
         sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:",
-        "--python-version", "3.11", "--implementation", "cp", "-d", str(path.parent),
-        f"{match['dist'].replace('_', '-')}=={match['version']}",
+        "--python-version", "3.11", "--implementation", "cp", "--abi", match["abi"], "-d", str(path.parent),
+        f"{match['dist'].replace('_', '-').lower()}=={match['version']}",
     ]
     for platform in match["plat"].split("."):
         command += ["--platform", platform]

@@ -56,7 +56,7 @@ ROTATION_TOLERANCE = 1e-5
 # --------------------------------------------------------------------------- reading YAML
 
 
-class _Loader(yaml.SafeLoader):
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml when there
     """SafeLoader that rejects duplicate keys, reads ``1e-05`` as a float and knows
     OpenCV's ``!!opencv-matrix``."""
 
