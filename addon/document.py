@@ -10,13 +10,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import struct
 from dataclasses import dataclass, field, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
 from .errors import CalibrationError, join_path
+from .files import write_text_atomic
 
 #: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
 MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
@@ -399,35 +400,23 @@ def _is_scalar(value: Any) -> bool:
     return not isinstance(value, (dict, list, tuple))
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Replace ``path`` with ``text`` only once the whole text is on disk."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    handle, temp = tempfile.mkstemp(prefix=".", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as out:
-            out.write(text)
-            out.flush()
-            os.fsync(out.fileno())
-        if os.path.exists(path):
-            os.chmod(temp, os.stat(path).st_mode & 0o7777)
-        else:
-            os.chmod(temp, 0o644)
-        os.replace(temp, path)
-    except BaseException:
-        try:
-            os.unlink(temp)
-        except OSError:
-            pass
-        raise
-
-
 def dump(calibration: Calibration | dict, path: str | os.PathLike) -> None:
     """Validate and write atomically; an existing file is only replaced by a complete new one."""
     data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
     parse_calibration(data)  # never write a document we would not read back
     text = dumps(data)
     write_text_atomic(path, text)
+
+
+def same_values(a: Any, b: Any) -> bool:
+    """Equal as JSON values, key order included, every number of the same type and float64 bits."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and list(a) == list(b) and all(same_values(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return isinstance(b, list) and len(a) == len(b) and all(same_values(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return isinstance(b, float) and struct.pack("<d", a) == struct.pack("<d", b)
+    return type(a) is type(b) and a == b
 
 
 def iter_numbers(value: Any, path: str = "") -> Iterable[tuple[str, Any]]:

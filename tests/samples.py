@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import copy
 import json
-import struct
+import sys
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from addon import document  # noqa: E402
+
 EXAMPLE = ROOT / "examples" / "calibration.json"
 
 #: realistic coefficients per model and count
@@ -66,13 +69,7 @@ def model_document(model: str, count: int) -> dict:
 
 def same_bits(a, b) -> bool:
     """Equal as JSON values, each number with the same type and the same float64 bits."""
-    if isinstance(a, dict):
-        return isinstance(b, dict) and list(a) == list(b) and all(same_bits(a[k], b[k]) for k in a)
-    if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(same_bits(x, y) for x, y in zip(a, b))
-    if isinstance(a, float):
-        return isinstance(b, float) and struct.pack("<d", a) == struct.pack("<d", b)
-    return type(a) is type(b) and a == b
+    return document.same_values(a, b)
 
 
 def mutated(doc: dict, path: list, value=..., delete: bool = False) -> dict:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import struct
 import sys
 import time
 from pathlib import Path
@@ -77,16 +76,6 @@ def build_set(bpy, forward, up, origin):
     bpy.context.scene.world = world
 
 
-def same_bits(a, b) -> bool:
-    if isinstance(a, dict):
-        return isinstance(b, dict) and list(a) == list(b) and all(same_bits(a[k], b[k]) for k in a)
-    if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(same_bits(x, y) for x, y in zip(a, b))
-    if isinstance(a, float):
-        return isinstance(b, float) and struct.pack("<d", a) == struct.pack("<d", b)
-    return type(a) is type(b) and a == b
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("calibration", nargs="?", default=str(ROOT / "examples" / "calibration.json"))
@@ -95,7 +84,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
-    bpy, _ = blender_session.start()
+    bpy, package = blender_session.start()
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     if bpy.ops.import_scene.calibration_json(filepath=args.calibration) != {"FINISHED"}:
@@ -120,7 +109,7 @@ def main(argv=None) -> int:
     exported = out / "calibration.json"
     bpy.context.view_layer.objects.active = cameras[0]
     assert bpy.ops.export_scene.calibration_json(filepath=str(exported)) == {"FINISHED"}
-    identical = same_bits(json.loads(exported.read_text()), json.loads(Path(args.calibration).read_text()))
+    identical = package.addon.document.same_values(json.loads(exported.read_text()), json.loads(Path(args.calibration).read_text()))
     print(f"exported {exported}: {'bit-for-bit identical to' if identical else 'DIFFERENT from'} {args.calibration}")
     bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
     print(f"saved {out / 'demo.blend'}")

@@ -25,23 +25,16 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 import yaml
 
+from ..document import MODEL_COEFFICIENT_COUNTS
 from ..errors import CalibrationError, join_path
+from ..files import write_text_atomic  # noqa: F401  (re-exported for the format modules)
 
-# Coefficient counts calibration.json allows per model (manual, "Intrinsic calibration").
-MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
-    "pinhole": (0, 3),
-    "brown-conrady": (4, 5, 8, 12, 14),
-    "kannala-brandt4": (4,),
-    "kannala-brandt18": (18,),
-    "omnidir": (6,),
-}
 
 # OpenCV order of the brown-conrady coefficients, for error messages.
 BROWN_CONRADY_NAMES = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
@@ -455,28 +448,3 @@ def yaml_string(text: str) -> str:
 # --------------------------------------------------------------------------- files
 
 
-def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a temp file in the same folder, then os.replace.
-
-    If anything fails the previous file (if any) is untouched and the temp file removed.
-    """
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    handle, temp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        try:
-            mode = os.stat(path).st_mode & 0o7777
-        except FileNotFoundError:
-            mode = 0o644
-        os.chmod(temp, mode)
-        os.replace(temp, path)
-    except BaseException:
-        try:
-            os.unlink(temp)
-        except FileNotFoundError:
-            pass
-        raise
