@@ -56,6 +56,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", required=True, help="the reference calibration (e.g. the per-device one)")
     p.add_argument("--indoor", action="store_true", help="indoor limits: 3 degrees instead of 1")
 
+    p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
+    p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
+    p.add_argument("--cols", type=int, required=True, help="AprilGrid: tags across; checkerboard: inner corners across")
+    p.add_argument("--rows", type=int, required=True, help="AprilGrid: tags down; checkerboard: inner corners down")
+    p.add_argument("--tag-size", type=float, help="AprilGrid: tag size in metres, edge to edge of one tag")
+    p.add_argument("--measured-width", type=float, help="AprilGrid: measured width of the whole grid in metres (instead of --tag-size)")
+    p.add_argument("--spacing", type=float, help="AprilGrid: gap / tag size (default 0.3); checkerboard: square size in metres")
+    p.add_argument("--row-spacing", type=float, help="checkerboard: square height in metres when not square")
+    p.add_argument("-o", "--output", required=True)
+
     p = add("import", "import calibrations into a new scene and save it as a .blend")
     p.add_argument("inputs", nargs="+", metavar="IN")
     p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
@@ -96,6 +106,9 @@ def _dispatch(args) -> list[batch.FileResult]:
         return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
     if args.command == "check":
         return [batch.check(path, args.reference, args.indoor) for path in batch.expand_inputs(args.inputs)]
+    if args.command == "target":
+        return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
+                                  measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
     if args.command == "import":
         return _import(batch.expand_inputs(args.inputs), args.output)
     if args.command == "export":

@@ -198,10 +198,50 @@ def _run(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[FileRe
 
 def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
     def work(path):
+        if (fmt or detect_format(path)) == "kalibr-target":
+            from .formats import kalibr_target
+
+            target = kalibr_target.load(path)
+            return FileResult(path, True, "kalibr-target", details={"summary": target_summary(target)})
         calibration, found = load_any(path, fmt)
         return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
 
     return _run(paths, work)
+
+
+def target_summary(target) -> str:
+    from .formats import kalibr_target
+
+    if isinstance(target, kalibr_target.AprilGrid):
+        return (f"AprilGrid {target.tag_cols}x{target.tag_rows}, tagSize {target.tag_size:.6g} m, spacing {target.tag_spacing:g}, "
+                f"{target.width:.4g} x {target.height:.4g} m")
+    return f"checkerboard {target.target_cols}x{target.target_rows} corners, {target.col_spacing:g} x {target.row_spacing:g} m"
+
+
+def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float | None = None,
+                measured_width: float | None = None, spacing: float | None = None,
+                row_spacing: float | None = None) -> FileResult:
+    """Write a Kalibr target YAML. For an AprilGrid give ``tag_size``, or the ``measured_width``
+    of the whole printed or on-screen grid, edge to edge (tagSize = width / (cols + (cols + 1) spacing))."""
+    from .formats import kalibr_target
+
+    def work(_):
+        if kind == "aprilgrid":
+            gap = 0.3 if spacing is None else spacing
+            if (tag_size is None) == (measured_width is None):
+                raise CalibrationError("give either --tag-size or --measured-width", "tagSize")
+            size = tag_size if tag_size is not None else kalibr_target.aprilgrid_tag_size(measured_width, cols, gap)
+            target = kalibr_target.AprilGrid(cols, rows, size, gap)
+        elif kind == "checkerboard":
+            if spacing is None:
+                raise CalibrationError("give --spacing (the square size in metres)", "colSpacingMeters")
+            target = kalibr_target.Checkerboard(cols, rows, spacing, spacing if row_spacing is None else row_spacing)
+        else:
+            raise CalibrationError(f"unknown target type {kind!r} (aprilgrid or checkerboard)", "target_type")
+        kalibr_target.dump(target, output)
+        return FileResult(output, True, "kalibr-target", outputs=[output], details={"summary": target_summary(target)})
+
+    return _run([output], work)[0]
 
 
 def output_path_for(path: str, output_dir: str, fmt: str) -> str:

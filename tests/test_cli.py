@@ -158,3 +158,21 @@ def test_blender_cli_command_handler(extension, tmp_path, capsys):
     assert sum(l.startswith("OK") for l in lines) == len(MODELS) and sum(l.startswith("FAIL") for l in lines) == 3
     assert handler(["convert", str(EXAMPLE), str(tmp_path / "x.json")]) == 0
     assert same_bits(json.loads((tmp_path / "x.json").read_text()), example())
+
+
+def test_target_from_a_measured_width(tmp_path):
+    out = tmp_path / "aprilgrid.yaml"
+    job = run_launcher("target", "aprilgrid", "--cols", 6, "--rows", 6, "--measured-width", 0.3051, "-o", out)
+    assert job.returncode == 0, job.stdout + job.stderr
+    import yaml
+
+    data = yaml.safe_load(out.read_text())
+    assert data["target_type"] == "aprilgrid" and data["tagCols"] == 6 and data["tagSpacing"] == 0.3
+    assert data["tagSize"] == pytest.approx(0.3051 / 8.1, rel=1e-15)  # the manual: width = 8.1 x tagSize
+    checker = run_launcher("target", "checkerboard", "--cols", 7, "--rows", 6, "--spacing", 0.04, "-o", tmp_path / "checker.yaml")
+    assert checker.returncode == 0
+    both = run_launcher("validate", out, tmp_path / "checker.yaml")
+    assert both.returncode == 0 and "AprilGrid 6x6" in both.stdout and "checkerboard 7x6" in both.stdout
+    bad = run_launcher("target", "aprilgrid", "--cols", 6, "--rows", 6, "-o", tmp_path / "bad.yaml")
+    assert bad.returncode == 1 and "tagSize: give either --tag-size or --measured-width" in bad.stdout
+    assert not (tmp_path / "bad.yaml").exists()
