@@ -5,6 +5,7 @@ renders what each camera sees (Cycles, CPU), and writes into out/:
 
 - ``out/calibration.json``: the rig exported again (bit-for-bit the input: checked here);
 - ``out/demo.blend``: the scene, to open in Blender;
+- ``out/overview.png``: the rig (camera frustums, OpenCV axes, the IMU and the output frame);
 - ``out/cam0.png``, ``out/cam1.png``: each camera's view at its calibrated resolution.
 """
 
@@ -19,6 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import blender_session  # noqa: E402
+import overview  # noqa: E402
 
 ROOT = blender_session.ROOT
 
@@ -93,6 +95,8 @@ def main(argv=None) -> int:
     cam0 = cameras[0].matrix_world
     forward = -cam0.col[2].xyz
     up = cam0.col[1].xyz
+    overview.render_overview(bpy, scene, out / "overview.png")
+    print(f"rendered {out / 'overview.png'} (the rig: camera frustums, OpenCV axes, IMU, output frame)")
     build_set(bpy, forward, up, cam0.translation)
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"

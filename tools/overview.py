@@ -1,0 +1,144 @@
+"""A picture of a calibration rig: each camera's frustum and OpenCV axes, the IMU and the
+output frame, as stand-in geometry rendered with Workbench (the README's screenshot).
+
+Used by tools/demo.py; the stand-ins live in their own scene, so the rig's scene is untouched.
+"""
+
+from __future__ import annotations
+
+AXIS_COLOURS = ((0.9, 0.15, 0.15, 1.0), (0.2, 0.75, 0.2, 1.0), (0.2, 0.35, 0.95, 1.0))
+
+
+def _link(scene, obj, colour):
+    scene.collection.objects.link(obj)
+    obj.color = colour
+    return obj
+
+
+def _bar(bpy, scene, start, end, radius, colour, name):
+    """A thin box from ``start`` to ``end``."""
+    from mathutils import Vector
+
+    start, end = Vector(start), Vector(end)
+    length = (end - start).length
+    mesh = bpy.data.meshes.new(name)
+    r = radius
+    verts = [(x, y, z) for z in (0.0, length) for x, y in ((-r, -r), (r, -r), (r, r), (-r, r))]
+    faces = [(0, 1, 2, 3), (4, 7, 6, 5), (0, 4, 5, 1), (1, 5, 6, 2), (2, 6, 7, 3), (3, 7, 4, 0)]
+    mesh.from_pydata(verts, [], faces)
+    obj = bpy.data.objects.new(name, mesh)
+    direction = (end - start).normalized()
+    obj.matrix_world = direction.to_track_quat("Z", "Y").to_matrix().to_4x4()
+    obj.matrix_world.translation = start
+    return _link(scene, obj, colour)
+
+
+def _axes(bpy, scene, matrix, size, name, thickness):
+    origin = matrix.translation
+    tips = []
+    for i, colour in enumerate(AXIS_COLOURS):
+        tip = origin + matrix.col[i].xyz.normalized() * size
+        _bar(bpy, scene, origin, tip, thickness, colour, f"{name}_{'xyz'[i]}")
+        tips.append(tip)
+    return tips
+
+
+def _label(bpy, scene, text, location, size, view_rotation):
+    curve = bpy.data.curves.new(text, "FONT")
+    curve.body = text
+    curve.size = size
+    curve.align_x = "CENTER"
+    obj = bpy.data.objects.new(f"label_{text}", curve)
+    obj.location = location
+    obj.rotation_euler = view_rotation
+    obj.show_in_front = True
+    return _link(scene, obj, (0.05, 0.05, 0.05, 1.0))
+
+
+def render_overview(bpy, source_scene, filepath, width=960, height=600):
+    """Render the calibration rigs of ``source_scene`` from above and aside into ``filepath``."""
+    from mathutils import Matrix, Vector
+
+    rig = [o for o in source_scene.objects if o.calibration.role in ("IMU", "CAMERA", "OUTPUT")]
+    if not rig:
+        raise ValueError("no calibration rig in the scene")
+    scene = bpy.data.scenes.new("rig overview")
+    try:
+        points = [o.matrix_world.translation for o in rig]
+        centre = sum(points, Vector()) / len(points)
+        extent = max(max((p - centre).length for p in points), 0.02)
+        size = extent * 0.5
+        thickness = size * 0.03
+        cameras = sorted((o for o in rig if o.calibration.role == "CAMERA"), key=lambda o: o.calibration.index)
+        # a three-quarter view from behind and above the first camera, its up (-Y of OpenCV) up
+        reference = cameras[0].matrix_world.normalized() if cameras else Matrix.Identity(4)
+        forward = -reference.col[2].xyz
+        up = reference.col[1].xyz
+        side = forward.cross(up)
+        view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
+        view_up = (up - view_direction * up.dot(view_direction)).normalized()
+        view_matrix = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
+        view_rotation = view_matrix.to_euler()
+        drawn = []
+        for obj in rig:
+            matrix = obj.matrix_world.normalized()
+            role = obj.calibration.role
+            if role == "CAMERA":
+                data = obj.data
+                frame = [matrix @ (Vector(c) * (size * 1.2 / abs(c[2]))) for c in data.view_frame(scene=source_scene)]
+                apex = matrix.translation
+                for corner in frame:
+                    _bar(bpy, scene, apex, corner, thickness * 0.5, (0.2, 0.2, 0.2, 1.0), f"{obj.name}_edge")
+                for a, b in zip(frame, frame[1:] + frame[:1]):
+                    _bar(bpy, scene, a, b, thickness * 0.5, (0.2, 0.2, 0.2, 1.0), f"{obj.name}_rim")
+                drawn += frame + [apex]
+                # OpenCV axes: X right, Y down, Z forward
+                drawn += _axes(bpy, scene, matrix @ Matrix.Diagonal((1.0, -1.0, -1.0, 1.0)), size * 0.7, obj.name, thickness)
+                label_at = matrix.translation + view_up * size * 0.2
+            else:
+                drawn += _axes(bpy, scene, matrix, size * (1.2 if role == "OUTPUT" else 1.0), obj.name, thickness * 1.3)
+                drawn.append(matrix.translation)
+                label_at = matrix.translation - view_up * size * 0.35 - view_matrix.col[0].xyz * size * 0.3
+            _label(bpy, scene, obj.name, label_at, size * 0.28, view_rotation)
+        # frame everything drawn
+        to_view = view_matrix.transposed()
+        flat = [to_view @ (p - centre) for p in drawn]
+        low = Vector((min(p.x for p in flat), min(p.y for p in flat)))
+        high = Vector((max(p.x for p in flat), max(p.y for p in flat)))
+        middle = centre + view_matrix @ Vector(((low.x + high.x) / 2, (low.y + high.y) / 2, 0.0))
+        camera_data = bpy.data.cameras.new("overview")
+        camera_data.type = "ORTHO"
+        camera_data.ortho_scale = 1.25 * max(high.x - low.x, (high.y - low.y) * width / height)
+        camera = bpy.data.objects.new("overview", camera_data)
+        scene.collection.objects.link(camera)
+        camera.matrix_world = Matrix.Translation(middle + view_direction * extent * 10) @ view_matrix.to_4x4()
+        camera_data.clip_end = extent * 40
+        scene.camera = camera
+        scene.render.engine = "BLENDER_WORKBENCH"
+        scene.display.shading.light = "STUDIO"
+        scene.display.shading.color_type = "OBJECT"
+        scene.display.shading.show_shadows = False
+        scene.display.render_aa = "8"
+        world = bpy.data.worlds.new("overview")
+        world.color = (0.92, 0.92, 0.9)
+        scene.world = world
+        scene.render.resolution_x, scene.render.resolution_y = width, height
+        scene.render.resolution_percentage = 100
+        scene.render.film_transparent = False
+        scene.render.filepath = str(filepath)
+        scene.render.image_settings.file_format = "PNG"
+        bpy.ops.render.render(write_still=True, scene=scene.name)
+    finally:
+        for obj in list(scene.objects):
+            data = obj.data
+            bpy.data.objects.remove(obj)
+            if data is not None and data.users == 0:
+                if isinstance(data, bpy.types.Mesh):
+                    bpy.data.meshes.remove(data)
+                elif isinstance(data, bpy.types.Curve):
+                    bpy.data.curves.remove(data)
+                elif isinstance(data, bpy.types.Camera):
+                    bpy.data.cameras.remove(data)
+        if scene.world is not None:
+            bpy.data.worlds.remove(scene.world)
+        bpy.data.scenes.remove(scene)
