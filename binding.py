@@ -173,6 +173,16 @@ def apply_resolution(scene: bpy.types.Scene, settings: intrinsics.BlenderCameraS
     render.pixel_aspect_y = settings.pixel_aspect_y
 
 
+def apply_scene_resolution(scene: bpy.types.Scene, obj: bpy.types.Object) -> None:
+    """The resolution and pixel aspect of a calibrated camera, on its scene (only if they differ)."""
+    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera_entry(obj)))
+    render = scene.render
+    now = (render.resolution_x, render.resolution_y, render.pixel_aspect_x, render.pixel_aspect_y)
+    wanted = (settings.resolution_x, settings.resolution_y, settings.pixel_aspect_x, settings.pixel_aspect_y)
+    if any(abs(a - b) > 1e-6 for a, b in zip(now, wanted)) or render.resolution_percentage != 100:
+        apply_resolution(scene, settings)
+
+
 def look_through(scene: bpy.types.Scene, obj: bpy.types.Object) -> None:
     """Make ``obj`` the scene camera, with the resolution and pixel aspect it needs."""
     scene.camera = obj

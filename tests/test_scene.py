@@ -286,3 +286,22 @@ def test_file_menu_and_drag_and_drop_are_registered(bpy_scene):
     import_menu_draw = [f.__name__ for f in bpy.types.TOPBAR_MT_file_import._dyn_ui_initialize()]
     assert "_menu_import" in import_menu_draw
     assert bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_sidebar").bl_category == "Calibration"
+
+
+def test_resolution_follows_the_scene_camera(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    source = example()
+    source["cameras"][1].update(imageWidth=640, imageHeight=480, focalLengthY=700.0)
+    import_file(bpy, write(tmp_path, source))
+    scene = bpy.context.scene
+    objects = _objects(bpy)
+    scene.camera = objects["cam1"]  # as Ctrl+Numpad0 or a script would
+    bpy.context.view_layer.update()
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (640, 480)
+    assert pixel_errors(bpy, objects["cam1"], objects["imu"], source["cameras"][1]).max() < 1e-3
+    scene.render.resolution_percentage = 50  # the user's choice afterwards is kept
+    bpy.context.view_layer.update()
+    assert scene.render.resolution_percentage == 50
+    scene.camera = objects["cam0"]
+    bpy.context.view_layer.update()
+    assert (scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage) == (1280, 800, 100)

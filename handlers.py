@@ -1,0 +1,48 @@
+"""Scene handlers: the render resolution and pixel aspect follow the scene camera.
+
+They are per scene in Blender, so when the scene camera becomes another calibrated camera
+(Look Through, Ctrl+Numpad0, a script), its resolution is applied once. Changes the user makes
+afterwards (a lower resolution percentage for quick renders) are left alone.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.app.handlers import persistent
+
+from . import binding
+
+#: scene name -> name of the camera last applied
+_last_camera: dict[str, str] = {}
+
+
+@persistent
+def follow_scene_camera(scene, _depsgraph=None):
+    camera = scene.camera
+    name = camera.name if camera is not None else ""
+    if _last_camera.get(scene.name) == name:
+        return
+    _last_camera[scene.name] = name
+    if camera is not None and binding.role(camera) == binding.ROLE_CAMERA:
+        try:
+            binding.apply_scene_resolution(scene, camera)
+        except Exception as err:  # a broken object must not break every depsgraph update
+            print(f"Camera-IMU Calibration: cannot apply the resolution of {camera.name}: {err}")
+
+
+@persistent
+def forget_cameras(*_args):
+    _last_camera.clear()
+
+
+def register():
+    bpy.app.handlers.depsgraph_update_post.append(follow_scene_camera)
+    bpy.app.handlers.load_post.append(forget_cameras)
+
+
+def unregister():
+    for handlers, function in ((bpy.app.handlers.depsgraph_update_post, follow_scene_camera),
+                               (bpy.app.handlers.load_post, forget_cameras)):
+        if function in handlers:
+            handlers.remove(function)
+    _last_camera.clear()
