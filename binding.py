@@ -297,8 +297,35 @@ def build_rig(
 # finding and reading a rig
 
 
-def rig_members(scene: bpy.types.Scene, rig_id: str) -> list[bpy.types.Object]:
-    return [obj for obj in scene.objects if role(obj) != "NONE" and obj.calibration.rig_id == rig_id]
+def _imu_above(obj: bpy.types.Object) -> bpy.types.Object | None:
+    parent = obj.parent
+    while parent is not None:
+        if role(parent) == ROLE_IMU:
+            return parent
+        parent = parent.parent
+    return None
+
+
+def rig_members(scene: bpy.types.Scene, imu: bpy.types.Object) -> list[bpy.types.Object]:
+    """The objects of ``imu``'s rig: its sensors below it, and those re-parented elsewhere.
+
+    A duplicated rig (Shift+D) shares the original's id: its objects belong to the IMU they
+    hang under; an object re-parented away from a duplicated rig cannot be told apart.
+    """
+    rig_id = imu.calibration.rig_id
+    same_id = [obj for obj in scene.objects if role(obj) != "NONE" and obj.calibration.rig_id == rig_id]
+    imus = [obj for obj in same_id if role(obj) == ROLE_IMU]
+    members = []
+    for obj in same_id:
+        owner = obj if role(obj) == ROLE_IMU else _imu_above(obj)
+        if owner is None and len(imus) > 1:
+            names = ", ".join(sorted(i.name for i in imus))
+            raise CalibrationError(
+                f"{obj.name!r} belongs to a rig that was duplicated ({names}): parent it under one of them"
+            )
+        if owner is None or owner == imu:
+            members.append(obj)
+    return members
 
 
 def rigs(scene: bpy.types.Scene) -> list[bpy.types.Object]:
@@ -311,6 +338,9 @@ def imu_of(obj: bpy.types.Object | None, scene: bpy.types.Scene) -> bpy.types.Ob
         return None
     if role(obj) == ROLE_IMU:
         return obj
+    above = _imu_above(obj)
+    if above is not None and above.calibration.rig_id == obj.calibration.rig_id:
+        return above
     for candidate in rigs(scene):
         if candidate.calibration.rig_id == obj.calibration.rig_id:
             return candidate
@@ -343,7 +373,7 @@ def _sorted_cameras(objects: Iterable[bpy.types.Object]) -> list[bpy.types.Objec
 
 def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
     """The calibration that the rig describes now (what export writes)."""
-    members = rig_members(scene, imu.calibration.rig_id)
+    members = rig_members(scene, imu)
     header = json.loads(imu.calibration.data_json) if imu.calibration.data_json else {}
     cameras_data = []
     for obj in _sorted_cameras(members):

@@ -47,7 +47,7 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
                 matrix, untouched = binding.current_imu_to_output(imu, obj, scene)
                 _draw_matrix(layout, "imuToOutput", matrix, untouched)
             elif props.role == binding.ROLE_IMU:
-                cameras = [o for o in binding.rig_members(scene, imu.calibration.rig_id) if binding.role(o) == binding.ROLE_CAMERA]
+                cameras = [o for o in binding.rig_members(scene, imu) if binding.role(o) == binding.ROLE_CAMERA]
                 layout.label(text=f"{len(cameras)} camera(s)")
                 for cam in sorted(cameras, key=lambda o: o.calibration.index):
                     row = layout.row()

@@ -305,3 +305,34 @@ def test_resolution_follows_the_scene_camera(bpy_scene, tmp_path):
     scene.camera = objects["cam0"]
     bpy.context.view_layer.update()
     assert (scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage) == (1280, 800, 100)
+
+
+def test_duplicated_rig_exports_each_copy(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    scene = bpy.context.scene
+    originals = [o for o in scene.objects]
+    copies = {}
+    for obj in originals:  # what Shift+D on the whole rig makes: same properties, copied objects
+        copy = obj.copy()
+        if obj.data is not None:
+            copy.data = obj.data.copy()
+        scene.collection.objects.link(copy)
+        copies[obj] = copy
+    for obj, copy in copies.items():
+        if obj.parent in copies:
+            copy.parent = copies[obj.parent]
+    imu_copy = copies[_objects(bpy)["imu"]]
+    imu_copy.location = (2.0, 0.0, 0.0)
+    cam1_copy = next(c for o, c in copies.items() if o.name == "cam1")
+    cam1_copy.location.x += 0.01
+    bpy.context.view_layer.update()
+    assert same_bits(export_file(bpy, tmp_path / "a.json", rig="imu"), example())
+    moved = export_file(bpy, tmp_path / "b.json", rig=imu_copy.name)
+    assert same_bits(moved["cameras"][0], example()["cameras"][0])
+    assert not same_bits(moved["cameras"][1]["imuToCamera"], example()["cameras"][1]["imuToCamera"])
+    # an object taken out from under a duplicated rig is ambiguous: export says so
+    cam1_copy.parent = None
+    bpy.context.view_layer.update()
+    with pytest.raises(RuntimeError, match="was duplicated"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "c.json"), rig="imu")
