@@ -164,6 +164,21 @@ def apply_intrinsics(obj: bpy.types.Object, camera: Camera | None = None, scene=
         apply_resolution(scene, settings)
 
 
+def camera_in_sync(obj: bpy.types.Object) -> bool:
+    """Whether the Blender camera still shows the calibration (nobody changed lens or shift)."""
+    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera_entry(obj)))
+    data = obj.data
+    close = lambda a, b: abs(a - b) <= 1e-6 * max(1.0, abs(b))  # float32 storage
+    return (
+        data.type == "PERSP"
+        and data.sensor_fit == settings.sensor_fit
+        and close(data.lens, settings.lens)
+        and close(data.sensor_width, settings.sensor_width)
+        and close(data.shift_x, settings.shift_x)
+        and close(data.shift_y, settings.shift_y)
+    )
+
+
 def apply_resolution(scene: bpy.types.Scene, settings: intrinsics.BlenderCameraSettings) -> None:
     render = scene.render
     render.resolution_x = settings.resolution_x

@@ -35,7 +35,26 @@ class CALIBRATION_OT_look_through(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (CALIBRATION_OT_look_through,)
+class CALIBRATION_OT_reset_camera(bpy.types.Operator):
+    """Set the Blender camera's lens, sensor and shift back to what the calibration says"""
+
+    bl_idname = "calibration.reset_camera"
+    bl_label = "Reset Blender Camera"
+    bl_options = {"REGISTER", "UNDO"}
+
+    camera: StringProperty(name="Camera", description="Camera object (default: the active object)", default="")
+
+    def execute(self, context):
+        obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
+        if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
+            self.report({"ERROR"}, f"{self.camera or 'the active object'} is not a calibrated camera")
+            return {"CANCELLED"}
+        binding.apply_intrinsics(obj, scene=context.scene if context.scene.camera == obj else None)
+        self.report({"INFO"}, f"{obj.name}: Blender camera set from its calibration")
+        return {"FINISHED"}
+
+
+classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera)
 
 
 def register():

@@ -74,6 +74,11 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
         if props.edit_error:
             layout.label(text=props.edit_error, icon="ERROR")
         camera = binding.camera_entry(obj)
+        if not binding.camera_in_sync(obj):
+            box = layout.box()
+            box.label(text="The Blender camera was changed by hand;", icon="ERROR")
+            box.label(text="export uses the calibration's values")
+            box.operator("calibration.reset_camera", icon="FILE_REFRESH").camera = obj.name
         if camera.model == "omnidir":
             layout.label(text="Blender shows the paraxial focal length fx/(1+xi)", icon="INFO")
             if float(camera.distortion_coefficients[2]) != 0.0:

@@ -336,3 +336,75 @@ def test_duplicated_rig_exports_each_copy(bpy_scene, tmp_path):
     bpy.context.view_layer.update()
     with pytest.raises(RuntimeError, match="was duplicated"):
         bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "c.json"), rig="imu")
+
+
+def test_camera_changed_by_hand_is_noticed_and_reset(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    cam0 = _objects(bpy)["cam0"]
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    assert package.binding.camera_in_sync(cam0)
+    cam0.data.lens = 50.0
+    cam0.data.shift_x = 0.2
+    assert not package.binding.camera_in_sync(cam0)
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), example())  # the calibration is the truth
+    assert bpy.ops.calibration.reset_camera(camera="cam0") == {"FINISHED"}
+    assert package.binding.camera_in_sync(cam0)
+    assert pixel_errors(bpy, cam0, _objects(bpy)["imu"], example()["cameras"][0]).max() < 1e-3
+
+
+class _Layout:
+    """Stands in for a UI layout: records what a panel draws, checks every property it names."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            if name == "prop":
+                owner, attribute = args[0], args[1]
+                assert attribute in owner.bl_rna.properties, attribute
+                self.log.append(("prop", attribute, getattr(owner, attribute)))
+            elif name == "label":
+                self.log.append(("label", kwargs.get("text", "")))
+            elif name == "operator":
+                assert args[0].split(".")[0] in ("calibration", "import_scene", "export_scene")
+                self.log.append(("operator", args[0]))
+                return type("Props", (), {})()
+            return _Layout(self.log)
+
+        return call
+
+
+def _draw(bpy, active):
+    from types import SimpleNamespace
+
+    panel_class = bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_sidebar")
+    log = []
+    context = SimpleNamespace(scene=bpy.context.scene, active_object=active)
+    panel_class.draw(SimpleNamespace(layout=_Layout(log), _draw_camera=lambda *a: panel_class._draw_camera(None, *a)), context)
+    return log
+
+
+def test_sidebar_panel_draws_each_role(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    source = model_document("omnidir", 6)
+    source["cameras"][0]["distortionCoefficients"][2] = 0.5  # skew
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    log = _draw(bpy, objects["cam0"])
+    assert ("prop", "focal_length_x", repr(source["cameras"][0]["focalLengthX"])) in log
+    assert ("prop", "model", "omnidir") in log
+    labels = [entry[1] for entry in log if entry[0] == "label"]
+    assert any("fx/(1+xi)" in text for text in labels) and any("no skew" in text for text in labels)
+    assert "imuToCamera" in labels and "as imported" in labels
+    objects["cam0"].data.lens = 10.0
+    objects["cam0"].location.x += 0.1
+    bpy.context.view_layer.update()
+    labels = [entry[1] for entry in _draw(bpy, objects["cam0"]) if entry[0] == "label"]
+    assert "edited in scene" in labels and any("changed by hand" in text for text in labels)
+    labels = [entry[1] for entry in _draw(bpy, objects["output"]) if entry[0] == "label"]
+    assert "imuToOutput" in labels
+    labels = [entry[1] for entry in _draw(bpy, objects["imu"]) if entry[0] == "label"]
+    assert "2 camera(s)" in labels
+    assert any("Select an object" in entry[1] for entry in _draw(bpy, None) if entry[0] == "label")
