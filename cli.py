@@ -56,6 +56,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", required=True, help="the reference calibration (e.g. the per-device one)")
     p.add_argument("--indoor", action="store_true", help="indoor limits: 3 degrees instead of 1")
 
+    p = add("rectify", "stereo-rectify a calibration: one pinhole for the pair, imuToCamera' = g(R_i) imuToCamera_i")
+    p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
+    p.add_argument("-o", "--output", help="output file, or folder for many inputs")
+    p.add_argument("--left", type=int, default=0, help="the left camera (default 0)")
+    p.add_argument("--right", type=int, default=1, help="the right camera (default 1)")
+    p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
+    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+
     p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
     p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
     p.add_argument("--cols", type=int, required=True, help="AprilGrid: tags across; checkerboard: inner corners across")
@@ -106,6 +114,26 @@ def _dispatch(args) -> list[batch.FileResult]:
         return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
     if args.command == "check":
         return [batch.check(path, args.reference, args.indoor) for path in batch.expand_inputs(args.inputs)]
+    if args.command == "rectify":
+        from .addon import rectification
+
+        inputs, output = list(args.inputs), args.output
+        if output is None:
+            if len(inputs) != 2:
+                raise CalibrationError("give IN OUT, or IN... -o DIR")
+            inputs, output = inputs[:1], inputs[1]
+        paths = batch.expand_inputs(inputs)
+        to_dir = os.path.isdir(output) or len(paths) > 1
+        if to_dir:
+            os.makedirs(output, exist_ok=True)
+        return [
+            rectification.rectify_file(
+                path,
+                batch.output_path_for(path, output, args.to or "json").replace(".json", "-rectified.json") if to_dir else output,
+                args.left, args.right, args.alpha, args.to,
+            )
+            for path in paths
+        ]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

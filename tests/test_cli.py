@@ -176,3 +176,19 @@ def test_target_from_a_measured_width(tmp_path):
     bad = run_launcher("target", "aprilgrid", "--cols", 6, "--rows", 6, "-o", tmp_path / "bad.yaml")
     assert bad.returncode == 1 and "tagSize: give either --tag-size or --measured-width" in bad.stdout
     assert not (tmp_path / "bad.yaml").exists()
+
+
+def test_rectify_subcommand(tmp_path):
+    out = tmp_path / "rectified.json"
+    job = run_launcher("rectify", EXAMPLE, out, "--alpha", 0.5)
+    assert job.returncode == 0, job.stdout + job.stderr
+    rectified = json.loads(out.read_text())
+    cam0, cam1 = rectified["cameras"]
+    assert cam0["model"] == cam1["model"] == "pinhole" and cam0["distortionCoefficients"] == []
+    assert cam0["focalLengthX"] == cam1["focalLengthX"] == cam0["focalLengthY"]
+    stereo = np.array(cam1["imuToCamera"]) @ np.linalg.inv(np.array(cam0["imuToCamera"]))
+    assert np.abs(stereo[:3, :3] - np.eye(3)).max() < 1e-12 and np.abs(stereo[1:3, 3]).max() < 1e-12
+    assert same_bits(rectified["imuToOutput"], example()["imuToOutput"])
+    (tmp_path / "mono.json").write_text(json.dumps({**example(), "cameras": example()["cameras"][:1]}))
+    bad = run_launcher("rectify", tmp_path / "mono.json", tmp_path / "x.json")
+    assert bad.returncode == 1 and "mono.json: cameras:" in bad.stdout and not (tmp_path / "x.json").exists()
