@@ -64,6 +64,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
     p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
 
+    p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, CPU)")
+    p.add_argument("input", metavar="IN", help="the calibration")
+    p.add_argument("--camera", type=int, default=0, help="which camera (default 0)")
+    p.add_argument("--scene", help="the .blend to render in (default: an empty scene); its rig is used if it has one")
+    p.add_argument("-o", "--output", required=True, help="the image to write (.png)")
+    p.add_argument("--samples", type=int, default=32, help="Cycles samples per pixel")
+    p.add_argument("--scale", type=float, default=1.0, help="scale the calibrated resolution (0.5: half size)")
+
     p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
     p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
     p.add_argument("--cols", type=int, required=True, help="AprilGrid: tags across; checkerboard: inner corners across")
@@ -134,6 +142,10 @@ def _dispatch(args) -> list[batch.FileResult]:
             )
             for path in paths
         ]
+    if args.command == "preview":
+        from . import preview_render
+
+        return [preview_render.preview_file(args.input, args.camera, args.scene, args.output, args.samples, args.scale)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

@@ -62,6 +62,7 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
         row.operator("calibration.look_through", icon="HIDE_OFF").camera = obj.name
         if context.scene.camera == obj:
             row.label(text="scene camera", icon="CHECKMARK")
+        layout.operator("calibration.render_preview", icon="RENDER_STILL").camera = obj.name
         column = layout.column(align=True)
         column.prop(props, "model")
         column.prop(props, "image_width", text="Width")

@@ -192,3 +192,15 @@ def test_rectify_subcommand(tmp_path):
     (tmp_path / "mono.json").write_text(json.dumps({**example(), "cameras": example()["cameras"][:1]}))
     bad = run_launcher("rectify", tmp_path / "mono.json", tmp_path / "x.json")
     assert bad.returncode == 1 and "mono.json: cameras:" in bad.stdout and not (tmp_path / "x.json").exists()
+
+
+def test_preview_subcommand(tmp_path):
+    out = tmp_path / "cam1.png"
+    job = run_launcher("preview", EXAMPLE, "--camera", 1, "--scale", 0.05, "--samples", 1, "-o", out)
+    assert job.returncode == 0, job.stdout + job.stderr
+    import cv2
+
+    image = cv2.imread(str(out), cv2.IMREAD_UNCHANGED)
+    assert image.shape[:2] == (40, 64)
+    bad = run_launcher("preview", EXAMPLE, "--camera", 5, "-o", tmp_path / "x.png")
+    assert bad.returncode == 1 and "calibration.json: " in bad.stdout and not (tmp_path / "x.png").exists()

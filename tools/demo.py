@@ -6,7 +6,9 @@ renders what each camera sees (Cycles, CPU), and writes into out/:
 - ``out/calibration.json``: the rig exported again (bit-for-bit the input: checked here);
 - ``out/demo.blend``: the scene, to open in Blender;
 - ``out/overview.png``: the rig (camera frustums, OpenCV axes, the IMU and the output frame);
-- ``out/cam0.png``, ``out/cam1.png``: each camera's view at its calibrated resolution.
+- ``out/cam0.png``, ``out/cam1.png``: each camera's pinhole view at its calibrated resolution;
+- ``out/cam0_distorted.png``, ``out/cam1_distorted.png``: what each camera sees with its
+  distortion (half size).
 """
 
 from __future__ import annotations
@@ -109,6 +111,11 @@ def main(argv=None) -> int:
         scene.render.filepath = str(out / f"{camera.name}.png")
         bpy.ops.render.render(write_still=True)
         print(f"rendered {scene.render.filepath} ({scene.render.resolution_x}x{scene.render.resolution_y}, {time.perf_counter() - started:.1f} s)")
+    for camera in cameras:  # what each camera really sees: its distortion applied
+        started = time.perf_counter()
+        target = out / f"{camera.name}_distorted.png"
+        assert bpy.ops.calibration.render_preview(camera=camera.name, filepath=str(target), samples=args.samples, scale=0.5) == {"FINISHED"}
+        print(f"rendered {target} (distortion preview at half size, {time.perf_counter() - started:.1f} s)")
     bpy.ops.calibration.look_through(camera=cameras[0].name)
     exported = out / "calibration.json"
     bpy.context.view_layer.objects.active = cameras[0]

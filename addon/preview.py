@@ -1,0 +1,349 @@
+"""Distortion previews, the maths: an ideal render camera and the remap to the distorted image.
+
+A Blender camera cannot show lens distortion, so a preview is made in two steps:
+
+1. render an *ideal* camera at the calibrated camera's pose, one whose direction-to-pixel map
+   is known exactly: a perspective camera, or a Cycles panoramic camera (equidistant fisheye or
+   equirectangular) for lenses too wide for a perspective one;
+2. for each pixel ``p`` of the calibrated image, ``ray = model.unproject(p)`` and sample the ideal
+   render where that ray landed (bilinear). Pixels without a ray get a fill colour.
+
+Every ideal camera here maps a unit ray ``(X, Y, Z)`` of the OpenCV camera frame (X right, Y
+down, Z forward) to OpenCV pixel centres (rows top to bottom) as ``pixel = f * g(ray) + (cx, cy)``:
+
+* ``PERSP``: ``g = (X / Z, Y / Z)``, the pinhole of ``intrinsics.pinhole_to_blender`` with square
+  pixels.
+* ``FISHEYE_EQUIDISTANT``: ``g = theta * (X, Y) / rho`` with ``rho = |(X, Y)|`` and
+  ``theta = atan2(rho, Z)``; the image is N x N, ``f = N / fisheye_fov``, ``cx = cy = (N - 1) / 2``.
+  Cycles (``direction_to_fisheye_equidistant``) works in a frame with x forward; Blender's
+  camera-to-panorama rotation makes its ``u`` grow with the camera's X and its ``v`` with the
+  camera's up (OpenCV -Y), both over [0, 1] across the whole image, the circle inscribed in it.
+  With rows counted from the top and pixel centres at ``(i + 0.5) / N`` that is the formula above
+  (checked against renders in tests/test_preview.py).
+* ``EQUIRECTANGULAR``: ``g = (atan2(X, Z), asin(Y))``, longitude to the right and latitude
+  downwards; Cycles spreads ``[longitude_min, longitude_max]`` over the width (left to right) and
+  ``[latitude_min, latitude_max]`` over the height (bottom to top), so ``f = W / (lon_max -
+  lon_min) = H / (lat_max - lat_min)``, ``cx = -f lon_min - 0.5``, ``cy = f lat_max - 0.5``. Its
+  poles are the camera's up and down, so it suits wide images that stay clear of them.
+
+Sharpness: the ideal camera's focal ``f`` is chosen so that, everywhere in the calibrated image,
+one output pixel step covers at least ``supersample`` ideal pixels in every direction (the
+smallest singular value of the Jacobian of ``p -> f * g(unproject(p))``). Of the candidates that
+can see every ray the image needs, the one with the fewest pixels is rendered.
+
+No bpy here; ``distort`` uses OpenCV's ``cv2.remap``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera_models import CameraModel, camera_model_from_json
+from .errors import CalibrationError
+from .intrinsics import Pinhole, pinhole_to_blender
+
+PERSPECTIVE = "PERSP"
+FISHEYE = "FISHEYE_EQUIDISTANT"
+EQUIRECTANGULAR = "EQUIRECTANGULAR"
+
+#: ideal pixels kept around the needed region, for the bilinear lookup and Cycles' pixel filter
+MARGIN_PX = 3
+#: a perspective ideal camera only for rays up to this angle from its axis (beyond it its
+#: pixels spread as 1 / cos^2 and a panorama is cheaper anyway)
+MAX_PERSPECTIVE_ANGLE = math.radians(80.0)
+#: the largest ideal render (pixels), and per side (cv2.remap takes sources below 32767)
+DEFAULT_MAX_PIXELS = 25_000_000
+MAX_SIDE = 32_000
+#: grid over the calibrated image for the sharpness estimate (per side, at most)
+_JACOBIAN_GRID = 97
+_STEP_PX = 0.25
+
+
+@dataclass(frozen=True)
+class IdealCamera:
+    """The camera rendered before the remap: ``pixel = focal * g(ray) + (cx, cy)``.
+
+    ``density`` is what was achieved: the fewest ideal pixels per output pixel step anywhere in
+    the calibrated image (``supersample``, unless the ``max_pixels`` budget capped it).
+    """
+
+    kind: str
+    width: int
+    height: int
+    focal: float
+    cx: float
+    cy: float
+    density: float
+    fov: float = 0.0  # fisheye: fisheye_fov
+    longitude: tuple[float, float] = (0.0, 0.0)  # equirectangular: (min, max)
+    latitude: tuple[float, float] = (0.0, 0.0)
+
+    def project(self, rays) -> np.ndarray:
+        """(N, 3) rays in the OpenCV camera frame -> (N, 2) pixels of the ideal render; NaN where
+        this camera does not see the ray."""
+        rays = np.asarray(rays, dtype=np.float64).reshape(-1, 3)
+        return _g(self.kind, rays) * self.focal + np.array([self.cx, self.cy])
+
+    def blender_settings(self) -> dict:
+        """What to set on a Blender camera (``data``) and the render (``resolution_x`` ...)."""
+        data: dict = {}
+        if self.kind == PERSPECTIVE:
+            settings = pinhole_to_blender(Pinhole(self.width, self.height, self.focal, self.focal, self.cx, self.cy))
+            data = {
+                "type": "PERSP",
+                "lens_unit": "MILLIMETERS",
+                "sensor_fit": settings.sensor_fit,
+                "sensor_width": settings.sensor_width,
+                "lens": settings.lens,
+                "shift_x": settings.shift_x,
+                "shift_y": settings.shift_y,
+            }
+        elif self.kind == FISHEYE:
+            data = {"type": "PANO", "panorama_type": FISHEYE, "fisheye_fov": self.fov, "shift_x": 0.0, "shift_y": 0.0}
+        else:
+            data = {
+                "type": "PANO",
+                "panorama_type": EQUIRECTANGULAR,
+                "longitude_min": self.longitude[0],
+                "longitude_max": self.longitude[1],
+                "latitude_min": self.latitude[0],
+                "latitude_max": self.latitude[1],
+                "shift_x": 0.0,
+                "shift_y": 0.0,
+            }
+        return {"data": data, "resolution": (self.width, self.height)}
+
+    def describe(self) -> str:
+        what = {PERSPECTIVE: "perspective", FISHEYE: "equidistant fisheye", EQUIRECTANGULAR: "equirectangular"}[self.kind]
+        extra = ""
+        if self.kind == FISHEYE:
+            extra = f", {math.degrees(self.fov):.1f} deg"
+        elif self.kind == EQUIRECTANGULAR:
+            extra = (f", longitude {math.degrees(self.longitude[0]):.1f}..{math.degrees(self.longitude[1]):.1f} deg,"
+                     f" latitude {math.degrees(self.latitude[0]):.1f}..{math.degrees(self.latitude[1]):.1f} deg")
+        return f"{what} {self.width}x{self.height}{extra}, {self.density:.2f} px per output px"
+
+
+def _g(kind: str, rays: np.ndarray) -> np.ndarray:
+    """The ideal camera's map before its focal and centre (see the module docstring)."""
+    x, y, z = rays[:, 0], rays[:, 1], rays[:, 2]
+    out = np.empty((rays.shape[0], 2))
+    with np.errstate(all="ignore"):
+        if kind == PERSPECTIVE:
+            ok = z > 0
+            out[:, 0] = x / z
+            out[:, 1] = y / z
+            out[~ok] = np.nan
+        elif kind == FISHEYE:
+            rho = np.hypot(x, y)
+            theta = np.arctan2(rho, z)
+            # theta / rho -> 1 / z on the axis
+            k = np.where(rho > 1e-12, theta / np.where(rho > 1e-12, rho, 1.0), 1.0 / np.where(z > 0, z, 1.0))
+            out[:, 0] = k * x
+            out[:, 1] = k * y
+        else:
+            norm = np.sqrt(x * x + y * y + z * z)
+            out[:, 0] = np.arctan2(x, z)
+            out[:, 1] = np.arcsin(np.clip(y / norm, -1.0, 1.0))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# the calibrated camera
+
+
+def scaled_camera(camera: dict, scale: float) -> dict:
+    """A ``cameras[]`` entry for the same lens imaged at ``scale`` times the resolution.
+
+    The image edges stay the image edges: ``u' + 0.5 = (u + 0.5) * W' / W`` (pixel centres at
+    integers, edges at -0.5), so ``fx' = fx W'/W`` and ``cx' = (cx + 0.5) W'/W - 0.5``; the
+    distortion coefficients live on normalised coordinates and do not change.
+    """
+    if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+        raise CalibrationError(f"preview scale must be a positive number, got {scale!r}")
+    out = dict(camera)
+    if scale == 1.0:
+        return out
+    width, height = int(camera["imageWidth"]), int(camera["imageHeight"])
+    new_width, new_height = max(1, round(width * scale)), max(1, round(height * scale))
+    sx, sy = new_width / width, new_height / height
+    out["imageWidth"], out["imageHeight"] = new_width, new_height
+    out["focalLengthX"] = float(camera["focalLengthX"]) * sx
+    out["focalLengthY"] = float(camera["focalLengthY"]) * sy
+    out["principalPointX"] = (float(camera["principalPointX"]) + 0.5) * sx - 0.5
+    out["principalPointY"] = (float(camera["principalPointY"]) + 0.5) * sy - 0.5
+    if camera.get("model") == "omnidir":
+        coefficients = list(camera["distortionCoefficients"])
+        coefficients[2] = float(coefficients[2]) * sx  # the skew s of u = fx x + s y + cx
+        out["distortionCoefficients"] = coefficients
+    return out
+
+
+def preview_model(camera: dict, scale: float = 1.0, path: str = "") -> CameraModel:
+    """The camera model of a ``cameras[]`` entry at the preview's resolution."""
+    return camera_model_from_json(scaled_camera(camera, scale), path)
+
+
+@dataclass
+class _Rays:
+    """Rays of the calibrated image: every pixel centre, the image border, and a grid with
+    neighbours for the sharpness estimate."""
+
+    pixels: np.ndarray  # (H*W, 3) rays of the pixel centres, row by row
+    border: np.ndarray  # (M, 3) rays of the image border (edges at -0.5, W - 0.5)
+    grid: np.ndarray  # (G, 3) rays of a grid over the image
+    grid_du: np.ndarray  # (G, 3) rays a step to the right
+    grid_dv: np.ndarray  # (G, 3) rays a step down
+    needed: np.ndarray = field(init=False)  # every ray the ideal render must see
+
+    def __post_init__(self):
+        both = np.concatenate([self.pixels, self.border, self.grid, self.grid_du, self.grid_dv])
+        self.needed = both[np.isfinite(both[:, 0])]
+
+
+def _image_rays(model: CameraModel) -> _Rays:
+    w, h = model.width, model.height
+    edge_u = np.linspace(-0.5, w - 0.5, 4 * w + 1)
+    edge_v = np.linspace(-0.5, h - 0.5, 4 * h + 1)
+    border = np.concatenate([
+        np.column_stack([edge_u, np.full_like(edge_u, -0.5)]),
+        np.column_stack([edge_u, np.full_like(edge_u, h - 0.5)]),
+        np.column_stack([np.full_like(edge_v, -0.5), edge_v]),
+        np.column_stack([np.full_like(edge_v, w - 0.5), edge_v]),
+    ])
+    gu = np.linspace(-0.5, w - 0.5, min(_JACOBIAN_GRID, w + 1))
+    gv = np.linspace(-0.5, h - 0.5, min(_JACOBIAN_GRID, h + 1))
+    grid = np.stack(np.meshgrid(gu, gv), axis=-1).reshape(-1, 2)
+    step = np.array([_STEP_PX, 0.0])
+    return _Rays(
+        model.unproject(model.pixel_grid()),
+        model.unproject(border),
+        model.unproject(grid),
+        model.unproject(grid + step),
+        model.unproject(grid + step[::-1]),
+    )
+
+
+def _smallest_stretch(kind: str, rays: _Rays) -> float:
+    """min over the image of the smallest singular value of d g(unproject(p)) / d p."""
+    g0, gu, gv = _g(kind, rays.grid), _g(kind, rays.grid_du), _g(kind, rays.grid_dv)
+    a, c = (gu - g0).T / _STEP_PX  # first column of the Jacobian: (dgx/du, dgy/du)
+    b, d = (gv - g0).T / _STEP_PX
+    if kind == EQUIRECTANGULAR:  # a step across the longitude seam is not a stretch
+        a = np.where(np.abs(a) > 1.0, np.nan, a)
+        b = np.where(np.abs(b) > 1.0, np.nan, b)
+    # singular values of [[a, b], [c, d]]: sqrt of the eigenvalues of J^T J
+    p = a * a + c * c
+    q = b * b + d * d
+    r = a * b + c * d
+    smallest = np.sqrt(np.maximum(0.0, 0.5 * (p + q) - np.sqrt(0.25 * (p - q) ** 2 + r * r)))
+    smallest = smallest[np.isfinite(smallest) & (smallest > 0)]
+    if smallest.size == 0:
+        raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
+    return float(smallest.min())
+
+
+def _candidate(kind: str, rays: _Rays, supersample: float, max_pixels: int) -> IdealCamera | None:
+    """The ideal camera of one kind for these rays, or None when it cannot see them all."""
+    needed = rays.needed
+    g = _g(kind, needed)
+    if not np.isfinite(g).all():
+        return None
+    theta_max = float(np.arccos(np.clip(needed[:, 2] / np.linalg.norm(needed, axis=1), -1.0, 1.0)).max())
+    if kind == PERSPECTIVE and theta_max >= MAX_PERSPECTIVE_ANGLE:
+        return None
+    if kind == FISHEYE and theta_max >= 0.999 * math.pi:
+        return None
+    if kind == EQUIRECTANGULAR and (g[:, 0] > 0.9 * math.pi).any() and (g[:, 0] < -0.9 * math.pi).any():
+        return None  # the rays wrap around behind the camera: no longitude window holds them
+    lo, hi = g.min(axis=0), g.max(axis=0)
+
+    def size(f: float) -> tuple[int, int]:
+        if kind == FISHEYE:  # the whole circle, centred
+            side = 2 * math.ceil(f * theta_max + MARGIN_PX)
+            return side, side
+        w, h = np.ceil(f * (hi - lo) + 2 * MARGIN_PX)
+        return int(w), int(h)
+
+    stretch = _smallest_stretch(kind, rays)
+    focal = supersample / stretch
+    # over budget: a lower focal (``density`` says so) rather than a render that never ends
+    while size(focal)[0] * size(focal)[1] > max_pixels or max(size(focal)) > MAX_SIDE:
+        focal *= 0.9
+    width, height = size(focal)
+    if kind == FISHEYE:
+        fov = min(width / focal, 2.0 * math.pi)
+        focal = width / fov  # Cycles' equidistant fisheye: side = fov * f
+        return IdealCamera(FISHEYE, width, height, focal, (width - 1) / 2.0, (height - 1) / 2.0, focal * stretch, fov=fov)
+    # the needed window in the middle of the render
+    gx0 = 0.5 * (lo[0] + hi[0]) - 0.5 * width / focal
+    gy0 = 0.5 * (lo[1] + hi[1]) - 0.5 * height / focal
+    if kind == PERSPECTIVE:
+        return IdealCamera(PERSPECTIVE, width, height, focal, -focal * gx0 - 0.5, -focal * gy0 - 0.5, focal * stretch)
+    longitude = (gx0, gx0 + width / focal)
+    latitude = (-gy0 - height / focal, -gy0)  # latitude is -g_y
+    if latitude[0] < -math.pi / 2 or latitude[1] > math.pi / 2 or longitude[0] < -math.pi or longitude[1] > math.pi:
+        return None  # over a pole or round the back: the fisheye does it
+    return IdealCamera(EQUIRECTANGULAR, width, height, focal, -focal * longitude[0] - 0.5, focal * latitude[1] - 0.5,
+                       focal * stretch, longitude=longitude, latitude=latitude)
+
+
+def choose_ideal_camera(model: CameraModel, supersample: float = 1.5, max_pixels: int = DEFAULT_MAX_PIXELS,
+                        kinds=(PERSPECTIVE, EQUIRECTANGULAR, FISHEYE)) -> IdealCamera:
+    """The cheapest ideal camera that sees every ray of ``model``'s image, ``supersample`` times
+    as sharp as the calibrated image everywhere (see the module docstring)."""
+    if not (math.isfinite(supersample) and supersample > 0):
+        raise CalibrationError(f"supersample must be a positive number, got {supersample!r}")
+    rays = _image_rays(model)
+    if rays.needed.shape[0] == 0:
+        raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
+    found = [c for c in (_candidate(k, rays, supersample, max_pixels) for k in kinds) if c is not None]
+    if not found:
+        raise CalibrationError(f"no ideal camera ({', '.join(kinds)}) can see every ray of this image")
+    return min(found, key=lambda c: (c.width * c.height, -c.density))
+
+
+# --------------------------------------------------------------------------------------------
+# the remap
+
+
+@dataclass(frozen=True)
+class RemapTable:
+    """For ``cv2.remap``: where each calibrated pixel samples the ideal render."""
+
+    map_x: np.ndarray  # (H, W) float32
+    map_y: np.ndarray  # (H, W) float32
+    valid: np.ndarray  # (H, W) bool: the pixel has a ray (else it gets the fill colour)
+
+
+def remap_table(model: CameraModel, ideal: IdealCamera) -> RemapTable:
+    rays = model.unproject(model.pixel_grid())
+    pixels = ideal.project(rays)
+    valid = np.isfinite(pixels).all(axis=1)
+    pixels[~valid] = -1.0
+    h, w = model.height, model.width
+    return RemapTable(
+        pixels[:, 0].reshape(h, w).astype(np.float32),
+        pixels[:, 1].reshape(h, w).astype(np.float32),
+        valid.reshape(h, w),
+    )
+
+
+def distort(ideal_image: np.ndarray, table: RemapTable, fill=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
+    """The calibrated camera's image from the ideal render (rows top to bottom, any channels).
+
+    Bilinear; at the ideal render's own edge the edge pixels are repeated (the needed region
+    lies ``MARGIN_PX`` inside it anyway); pixels without a ray get ``fill``.
+    """
+    import cv2
+
+    out = cv2.remap(ideal_image, table.map_x, table.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    if out.ndim == 2:
+        out = out[:, :, None]
+    channels = out.shape[2]
+    colour = np.asarray(tuple(fill) + (1.0,) * max(0, channels - len(fill)), dtype=out.dtype)[:channels]
+    out[~table.valid] = colour
+    return out

@@ -1,0 +1,300 @@
+"""Distortion previews in the scene: render what a calibrated camera sees, with its distortion.
+
+The maths (which ideal camera, and the remap) is in ``addon/preview.py``; here a temporary
+camera object at the calibrated camera's pose renders the ideal view with Cycles, the render is
+remapped into the calibrated W x H image, and the result goes into an image data-block named
+``"<camera> preview"`` (and optionally a file). The scene is left as it was: the temporary
+camera and files are removed, and the scene camera, resolution, render settings, engine and
+output path are restored.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import bpy
+import numpy as np
+
+from . import binding
+from .addon import batch, document
+from .addon import preview as core
+from .addon.errors import CalibrationError
+
+#: Cycles samples per pixel of the ideal render (it is supersampled as well)
+DEFAULT_SAMPLES = 32
+
+Progress = Callable[[float, str], None]
+
+
+@dataclass
+class PreviewResult:
+    """A rendered preview: RGBA pixels (float32, rows top to bottom) and where they went."""
+
+    pixels: np.ndarray
+    image: "bpy.types.Image"
+    ideal: core.IdealCamera
+    model: object
+    filepath: str = ""
+    seconds: float = 0.0
+    details: dict = field(default_factory=dict)
+
+    def summary(self) -> str:
+        return (f"{self.model.width}x{self.model.height} from an ideal {self.ideal.describe()}"
+                f" in {self.seconds:.1f} s")
+
+
+def preview_image_name(camera_obj: bpy.types.Object) -> str:
+    return f"{camera_obj.name} preview"
+
+
+# --------------------------------------------------------------------------------------------
+# scene state
+
+
+def _render_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
+    """(owner, attribute, value) of everything a preview render changes, in restore order."""
+    render = scene.render
+    image = render.image_settings
+    pairs = [(scene, "camera")]
+    pairs += [(render, a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
+                                    "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
+    if hasattr(image, "media_type"):  # Blender 5: the media type decides which formats are offered
+        pairs.append((image, "media_type"))
+    pairs += [(image, a) for a in ("file_format", "color_mode", "color_depth", "compression")]
+    return [(owner, name, getattr(owner, name)) for owner, name in pairs]
+
+
+def _cycles_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
+    cycles = scene.cycles
+    return [(cycles, a, getattr(cycles, a)) for a in ("samples", "use_denoising")]
+
+
+def _restore(state) -> None:
+    for owner, name, value in state:
+        try:
+            setattr(owner, name, value)
+        except (TypeError, AttributeError, ValueError):  # e.g. an enum item no longer offered
+            pass
+
+
+def _apply_camera_data(data: bpy.types.Camera, settings: dict) -> None:
+    """Camera data-block attributes from ``IdealCamera.blender_settings()``. (Like
+    ``binding.apply_intrinsics``, but for a pinhole or panorama that is not a calibration.)"""
+    for name in ("type", "panorama_type"):  # the type first: it decides what the rest means
+        if name in settings:
+            setattr(data, name, settings[name])
+    for name, value in settings.items():
+        if name not in ("type", "panorama_type"):
+            setattr(data, name, value)
+
+
+# --------------------------------------------------------------------------------------------
+# rendering
+
+
+def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera,
+                 samples: int = DEFAULT_SAMPLES) -> np.ndarray:
+    """Render ``ideal`` at ``camera_obj``'s pose with Cycles: RGBA float32 in [0, 1], rows top
+    to bottom, display-referred (the scene's view transform applies, as in any render)."""
+    state = _render_state(scene)
+    had_render_result = "Render Result" in bpy.data.images
+    folder = tempfile.mkdtemp(prefix="calibration-preview-")
+    data = bpy.data.cameras.new(f"{camera_obj.name} ideal (temporary)")
+    obj = None
+    try:
+        _apply_camera_data(data, ideal.blender_settings()["data"])
+        if camera_obj.type == "CAMERA":
+            data.clip_start = camera_obj.data.clip_start
+            data.clip_end = camera_obj.data.clip_end
+        obj = bpy.data.objects.new(data.name, data)
+        scene.collection.objects.link(obj)
+        obj.matrix_world = camera_obj.matrix_world.copy()
+        cycles_state = []
+        render = scene.render
+        render.engine = "CYCLES"  # panoramic cameras are Cycles only
+        cycles_state = _cycles_state(scene)
+        scene.cycles.samples = max(1, int(samples))
+        scene.cycles.use_denoising = False  # a denoiser would smear the small details a preview is for
+        scene.camera = obj
+        render.resolution_x, render.resolution_y = ideal.width, ideal.height
+        render.resolution_percentage = 100
+        render.pixel_aspect_x = render.pixel_aspect_y = 1.0
+        render.use_border = False
+        render.use_multiview = False
+        image = render.image_settings
+        if hasattr(image, "media_type"):
+            image.media_type = "IMAGE"
+        image.file_format = "PNG"
+        image.color_mode = "RGBA"
+        image.color_depth = "16"
+        image.compression = 0  # faster; the file is gone in a moment
+        render.use_file_extension = False
+        path = os.path.join(folder, "ideal.png")
+        render.filepath = path
+        try:
+            bpy.ops.render.render(write_still=True, scene=scene.name)
+        finally:
+            _restore(cycles_state)
+        import cv2
+
+        pixels = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        if pixels is None or pixels.shape[:2] != (ideal.height, ideal.width):
+            raise CalibrationError(f"the ideal render of {camera_obj.name!r} failed (no {ideal.width}x{ideal.height} image)")
+        pixels = cv2.cvtColor(pixels, cv2.COLOR_BGRA2RGBA if pixels.shape[2] == 4 else cv2.COLOR_BGR2RGBA)
+        return pixels.astype(np.float32) / np.float32(65535.0 if pixels.dtype == np.uint16 else 255.0)
+    finally:
+        _restore(state)
+        if obj is not None:
+            bpy.data.objects.remove(obj)
+        bpy.data.cameras.remove(data)
+        if not had_render_result and "Render Result" in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images["Render Result"])
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _store_image(name: str, pixels: np.ndarray) -> bpy.types.Image:
+    """The preview in an image data-block (replacing an older preview of the same name)."""
+    height, width = pixels.shape[:2]
+    image = bpy.data.images.get(name)
+    if image is not None and (image.source != "GENERATED" or tuple(image.size) != (width, height)):
+        bpy.data.images.remove(image)
+        image = None
+    if image is None:
+        image = bpy.data.images.new(name, width, height, alpha=True)
+    image.pixels.foreach_set(np.ascontiguousarray(pixels[::-1]).ravel())  # Blender's rows go bottom up
+    image.update()
+    image.pack()  # generated pixels are lost on save otherwise
+    return image
+
+
+def _write_file(path: str, pixels: np.ndarray) -> None:
+    import cv2
+
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    sixteen = path.lower().endswith((".png", ".tif", ".tiff"))
+    scale = 65535.0 if sixteen else 255.0
+    out = np.clip(np.rint(pixels * scale), 0, scale).astype(np.uint16 if sixteen else np.uint8)
+    if path.lower().endswith((".jpg", ".jpeg")):
+        out = cv2.cvtColor(out, cv2.COLOR_RGBA2BGR)
+    else:
+        out = cv2.cvtColor(out, cv2.COLOR_RGBA2BGRA)
+    # write beside, then replace: an existing file is only replaced by a complete new one
+    stem, ext = os.path.splitext(path)
+    partial = f"{stem}.partial{ext}"
+    try:
+        if not cv2.imwrite(partial, out):
+            raise CalibrationError(f"cannot write an image with extension {ext!r}", file=os.path.basename(path))
+        os.replace(partial, path)
+    finally:
+        if os.path.exists(partial):
+            os.remove(partial)
+
+
+def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
+                   samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
+                   fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
+                   kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
+                   progress: Progress | None = None) -> PreviewResult:
+    """Render what calibration camera ``camera_obj`` sees, with its distortion.
+
+    The preview is ``scale`` times the calibrated resolution; it is stored in the image
+    data-block ``"<camera> preview"`` and, when ``filepath`` is given, written there (PNG and
+    TIFF in 16 bits). Raises CalibrationError for an object that is not a calibration camera.
+    """
+    started = time.perf_counter()
+    report = progress or (lambda fraction, text: None)
+    if binding.role(camera_obj) != binding.ROLE_CAMERA or camera_obj.type != "CAMERA":
+        name = camera_obj.name if camera_obj is not None else "nothing"
+        raise CalibrationError(f"{name!r} is not a camera of a calibration rig")
+    camera = binding.camera_entry(camera_obj)
+    report(0.0, "choosing the ideal camera")
+    model = core.preview_model(camera.to_json(), scale, f"cameras[{camera_obj.calibration.index}]")
+    ideal = core.choose_ideal_camera(model, supersample, max_pixels, kinds)
+    table = core.remap_table(model, ideal)
+    report(0.1, f"rendering an ideal {ideal.describe()}")
+    ideal_pixels = render_ideal(scene, camera_obj, ideal, samples)
+    report(0.9, "distorting")
+    pixels = core.distort(ideal_pixels, table, fill)
+    image = _store_image(preview_image_name(camera_obj), pixels)
+    if filepath:
+        _write_file(bpy.path.abspath(filepath), pixels)
+    report(1.0, "done")
+    return PreviewResult(pixels, image, ideal, model, filepath or "", time.perf_counter() - started,
+                         {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
+
+
+# --------------------------------------------------------------------------------------------
+# the command line
+
+
+def _camera_of_rig(scene, imu, index: int, file: str) -> bpy.types.Object:
+    cameras = [o for o in binding.rig_members(scene, imu)
+               if binding.role(o) == binding.ROLE_CAMERA and o.calibration.index == index]
+    if not cameras:
+        raise CalibrationError(f"rig {imu.name!r} has no camera {index}", f"cameras[{index}]", file)
+    return cameras[0]
+
+
+def _rig_for(scene, calibration_path: str, file: str):
+    """The scene's rig from this file, or its only rig; None when it has none."""
+    imus = binding.rigs(scene)
+    if not imus:
+        return None
+    same = [i for i in imus if i.calibration.source_path
+            and os.path.abspath(bpy.path.abspath(i.calibration.source_path)) == os.path.abspath(calibration_path)]
+    if len(same) == 1:
+        return same[0]
+    if len(imus) == 1:
+        return imus[0]
+    names = ", ".join(sorted(i.name for i in imus))
+    raise CalibrationError(f"the scene has {len(imus)} rigs ({names}) and none was imported from {file}", file=file)
+
+
+def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str | None = None,
+                 output_png: str = "preview.png", samples: int = DEFAULT_SAMPLES, scale: float = 1.0,
+                 supersample: float = 1.5) -> batch.FileResult:
+    """``preview IN --camera N --scene X.blend -o OUT.png``: open X.blend (or an empty scene),
+    use its rig (the one imported from IN, or its only one) or import IN into it, render camera
+    N's distorted view and write OUT.png. Nothing is saved into X.blend.
+
+    Bad input gives a failed FileResult whose CalibrationError names the file and field; it is
+    found before any scene is opened.
+    """
+    name = os.path.basename(calibration_path)
+    try:
+        calibration = document.load(calibration_path)
+        if not 0 <= camera_index < len(calibration.cameras):
+            raise CalibrationError(f"has no camera {camera_index} ({len(calibration.cameras)} camera(s))",
+                                   "cameras", name)
+        core.preview_model(calibration.cameras[camera_index].to_json(), scale, f"cameras[{camera_index}]")
+        if scene_blend:
+            if not os.path.isfile(scene_blend):
+                raise CalibrationError("no such file", file=os.path.basename(scene_blend))
+            try:
+                bpy.ops.wm.open_mainfile(filepath=os.path.abspath(scene_blend), load_ui=False)
+            except RuntimeError as err:
+                raise CalibrationError(str(err).strip(), file=os.path.basename(scene_blend)) from None
+        scene = bpy.context.scene
+        imu = _rig_for(scene, calibration_path, name)
+        imported = imu is None
+        if imported:
+            stem = os.path.splitext(name)[0]
+            imu = binding.build_rig(bpy.context, calibration, stem, os.path.abspath(calibration_path))
+        bpy.context.view_layer.update()
+        camera_obj = _camera_of_rig(scene, imu, camera_index, name)
+        result = render_preview(scene, camera_obj, output_png, samples=samples, scale=scale, supersample=supersample)
+        details = dict(result.details)
+        details.update({"summary": f"{camera_obj.name}: {result.summary()}", "camera": camera_index,
+                        "rig": imu.name, "imported": imported, "seconds": result.seconds})
+        return batch.FileResult(calibration_path, True, "json", outputs=[output_png], details=details)
+    except CalibrationError as err:
+        return batch.FileResult(calibration_path, False, error=err if err.file else err.with_file(name))
+    except OSError as err:
+        return batch.FileResult(calibration_path, False,
+                                error=CalibrationError(f"cannot write: {err.strerror}", file=os.path.basename(output_png)))

@@ -1,0 +1,396 @@
+"""Distortion previews: the ideal camera maths (no Blender), and renders whose geometry is checked
+against the camera model: tiny emissive spheres at known points must appear where
+``model.project`` puts them."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+
+from addon import preview as core
+from addon.camera_models import camera_model_from_json
+from addon.errors import CalibrationError
+from blender_helpers import FLIP, data_snapshot, write
+from samples import example
+
+#: strong distortion, all at about 160 x 100 so that a render takes a fraction of a second
+BROWN_CONRADY = dict(model="brown-conrady", imageWidth=320, imageHeight=200, focalLengthX=220.0, focalLengthY=216.0,
+                     principalPointX=162.3, principalPointY=97.1,
+                     distortionCoefficients=[-0.3, 0.08, 0.001, -0.0005, -0.01])  # previewed at scale 0.5
+FISHEYE_190 = dict(model="kannala-brandt4", imageWidth=160, imageHeight=100, focalLengthX=48.0, focalLengthY=48.5,
+                   principalPointX=81.3, principalPointY=48.2, distortionCoefficients=[-0.01, 0.002, 0.0, 0.0])
+OMNIDIR = dict(model="omnidir", imageWidth=160, imageHeight=100, focalLengthX=95.0, focalLengthY=96.0,
+               principalPointX=78.6, principalPointY=51.4, distortionCoefficients=[-0.1, 0.02, 0.0, 0.9, 0.0003, -0.0002])
+
+#: blob centroid vs model.project, in preview pixels. Measured: below 0.1 px (see docs/preview.md);
+#: the bound leaves room for Monte Carlo noise at 16 samples and the image of a sphere not being
+#: centred on the image of its centre (second order in its ~2 px size under strong distortion).
+TOLERANCE_PX = 0.3
+
+
+def _camera(entry: dict) -> dict:
+    camera = dict(example()["cameras"][0])
+    camera.update(entry)
+    return camera
+
+
+# --------------------------------------------------------------------------------------------
+# no Blender
+
+
+def test_scaled_camera_keeps_the_image_edges():
+    camera = _camera(BROWN_CONRADY)
+    half = core.scaled_camera(camera, 0.5)
+    assert (half["imageWidth"], half["imageHeight"]) == (160, 100)
+    full, small = camera_model_from_json(camera), camera_model_from_json(half)
+    rays = full.unproject(np.array([[-0.5, -0.5], [319.5, 199.5], [100.25, 37.75]]))
+    expected = (np.array([[-0.5, -0.5], [319.5, 199.5], [100.25, 37.75]]) + 0.5) * 0.5 - 0.5
+    assert np.abs(small.project(rays) - expected).max() < 1e-9
+    assert core.scaled_camera(camera, 1.0) == camera
+    with pytest.raises(CalibrationError):
+        core.scaled_camera(camera, 0.0)
+
+
+def test_omnidir_skew_scales_with_the_width():
+    camera = _camera(dict(OMNIDIR, distortionCoefficients=[-0.1, 0.02, 0.7, 0.9, 0.0003, -0.0002]))
+    full, half = camera_model_from_json(camera), core.preview_model(camera, 0.5)
+    pixels = np.array([[10.0, 80.0], [150.0, 5.0]])
+    assert np.abs(half.project(full.unproject(pixels)) - ((pixels + 0.5) * 0.5 - 0.5)).max() < 1e-9
+
+
+@pytest.mark.parametrize("entry, kind", [(BROWN_CONRADY, None), (FISHEYE_190, core.FISHEYE), (OMNIDIR, None)])
+def test_ideal_camera_is_sharp_enough_everywhere(entry, kind):
+    model = core.preview_model(_camera(entry))
+    ideal = core.choose_ideal_camera(model, supersample=1.5)
+    if kind:
+        assert ideal.kind == kind
+    assert ideal.density == pytest.approx(1.5, rel=1e-6)
+    # every output pixel step covers at least 1.5 ideal pixels, in every direction
+    rng = np.random.default_rng(1)
+    p = np.column_stack([rng.uniform(0, model.width - 1, 2000), rng.uniform(0, model.height - 1, 2000)])
+    q = ideal.project(model.unproject(p))
+    for angle in np.linspace(0, np.pi, 12, endpoint=False):
+        step = 0.01 * np.array([np.cos(angle), np.sin(angle)])
+        stretch = np.linalg.norm(ideal.project(model.unproject(p + step)) - q, axis=1) / 0.01
+        assert stretch.min() >= 1.5 * 0.97
+    # and the ideal render holds every ray, inside its margin
+    table = core.remap_table(model, ideal)
+    assert table.valid.all()
+    assert table.map_x.min() > 1 and table.map_x.max() < ideal.width - 2
+    assert table.map_y.min() > 1 and table.map_y.max() < ideal.height - 2
+
+
+def test_perspective_ideal_camera_is_the_pinhole_of_intrinsics():
+    model = core.preview_model(_camera(BROWN_CONRADY))
+    ideal = core.choose_ideal_camera(model, kinds=(core.PERSPECTIVE,))
+    rays = model.unproject(model.pixel_grid()[::97])
+    expected = np.column_stack([ideal.focal * rays[:, 0] / rays[:, 2] + ideal.cx, ideal.focal * rays[:, 1] / rays[:, 2] + ideal.cy])
+    assert np.abs(ideal.project(rays) - expected).max() < 1e-9
+    settings = ideal.blender_settings()
+    assert settings["data"]["type"] == "PERSP" and settings["resolution"] == (ideal.width, ideal.height)
+
+
+def test_a_190_degree_fisheye_needs_a_panorama():
+    model = core.preview_model(_camera(FISHEYE_190))
+    assert math.degrees(float(np.nanmax(np.arccos(model.unproject(model.pixel_grid())[:, 2])))) > 95
+    with pytest.raises(CalibrationError, match="can see every ray"):
+        core.choose_ideal_camera(model, kinds=(core.PERSPECTIVE,))
+    fisheye = core.choose_ideal_camera(model)
+    assert fisheye.kind == core.FISHEYE and fisheye.fov > math.radians(190)
+
+
+def test_pixel_budget_lowers_the_density_not_the_coverage():
+    model = core.preview_model(_camera(FISHEYE_190))
+    ideal = core.choose_ideal_camera(model, supersample=1.5, max_pixels=20_000)
+    assert ideal.width * ideal.height <= 20_000 and ideal.density < 1.5
+    assert core.remap_table(model, ideal).valid.all()
+
+
+def test_distort_fills_pixels_without_a_ray():
+    model = core.preview_model(_camera(BROWN_CONRADY), 0.25)
+    ideal = core.choose_ideal_camera(model)
+    table = core.remap_table(model, ideal)
+    table.valid[:3, :3] = False
+    out = core.distort(np.full((ideal.height, ideal.width, 4), 0.5, np.float32), table, fill=(1.0, 0.0, 0.0, 1.0))
+    assert out.shape == (model.height, model.width, 4)
+    assert np.allclose(out[0, 0], [1, 0, 0, 1]) and np.allclose(out[10, 10], 0.5)
+
+
+# --------------------------------------------------------------------------------------------
+# in Blender
+
+
+def _module(extension, name):
+    return importlib.import_module(f"{extension.__name__}.{name}")
+
+
+def _emissive(bpy):
+    material = bpy.data.materials.new("blob")
+    if material.node_tree is None:
+        material.use_nodes = True
+    nodes = material.node_tree.nodes
+    for node in list(nodes):
+        if node.type != "OUTPUT_MATERIAL":
+            nodes.remove(node)
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    material.node_tree.links.new(emission.outputs[0], nodes["Material Output"].inputs["Surface"])
+    return material
+
+
+def _scene_with_blobs(bpy, tmp_path, entry, pixels, depth=2.0, blob_px=2.2):
+    """Import a one-camera rig and put a small emissive sphere on the ray of each of ``pixels``
+    (of the calibration's own resolution), ``depth`` metres away; returns (camera object,
+    sphere centres in the OpenCV camera frame)."""
+    doc = example()
+    doc["cameras"] = [_camera(entry)]
+    path = write(tmp_path, doc)
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+    scene = bpy.context.scene
+    scene.view_settings.view_transform = "Standard"
+    world = bpy.data.worlds.new("black")
+    if world.node_tree is None:
+        world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0, 0, 0, 1)
+    scene.world = world
+    camera_obj = scene.objects["cam0"]
+    model = camera_model_from_json(doc["cameras"][0])
+    rays = model.unproject(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
+    camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
+    material = _emissive(bpy)
+    radius = depth * blob_px / model.fx * 0.5
+    for ray in rays:
+        location = camera_to_world @ np.append(ray * depth, 1.0)
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=tuple(location[:3]), segments=24, ring_count=12)
+        bpy.context.active_object.data.materials.append(material)
+    bpy.context.view_layer.update()
+    # the centres where Blender put them (float32), back in the camera frame
+    world_to_camera = FLIP @ np.linalg.inv(np.array(camera_obj.matrix_world))
+    spheres = [o for o in scene.objects if o.type == "MESH"]
+    centres = np.array([(world_to_camera @ np.append(np.array(o.location), 1.0))[:3] for o in spheres])
+    return camera_obj, centres
+
+
+def _blob_centroids(image: np.ndarray, threshold=0.03) -> np.ndarray:
+    import cv2
+
+    weight = image[:, :, :3].mean(axis=2)
+    count, labels = cv2.connectedComponents((weight > threshold).astype(np.uint8))
+    out = []
+    for label in range(1, count):
+        ys, xs = np.nonzero(labels == label)
+        w = weight[ys, xs]
+        out.append((float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())))
+    return np.array(out)
+
+
+def _errors(found: np.ndarray, expected: np.ndarray) -> np.ndarray:
+    """Distance from each expected point to the nearest blob (and every blob is matched once)."""
+    assert len(found) == len(expected), (found, expected)
+    distance = np.linalg.norm(found[None, :, :] - expected[:, None, :], axis=2)
+    assert len(set(distance.argmin(axis=1))) == len(expected)
+    return distance.min(axis=1)
+
+
+# pixels of the calibrated image (full resolution) where the spheres go: centre, edges, corners
+_SPOTS = [(0.5, 0.5), (0.08, 0.1), (0.92, 0.12), (0.1, 0.88), (0.9, 0.9), (0.5, 0.07), (0.04, 0.5), (0.97, 0.55), (0.3, 0.6)]
+
+
+def _spots(entry):
+    return [(u * (entry["imageWidth"] - 1), v * (entry["imageHeight"] - 1)) for u, v in _SPOTS]
+
+
+CASES = [
+    ("brown-conrady k1=-0.3, perspective ideal", BROWN_CONRADY, 0.5, (core.PERSPECTIVE,)),
+    ("brown-conrady k1=-0.3, equirectangular ideal", BROWN_CONRADY, 0.5, (core.EQUIRECTANGULAR,)),
+    ("brown-conrady k1=-0.3, fisheye ideal", BROWN_CONRADY, 0.5, (core.FISHEYE,)),
+    ("kannala-brandt4 190 deg", FISHEYE_190, 1.0, None),
+    ("omnidir xi=0.9", OMNIDIR, 1.0, None),
+]
+
+
+@pytest.mark.parametrize("name, entry, scale, kinds", CASES, ids=[c[0] for c in CASES])
+def test_preview_geometry_matches_the_model(bpy_scene, extension, tmp_path, name, entry, scale, kinds):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, centres = _scene_with_blobs(bpy, tmp_path, entry, _spots(entry), blob_px=2.4 / scale)
+    options = {"kinds": kinds} if kinds else {}
+    started = time.perf_counter()
+    result = preview_render.render_preview(bpy.context.scene, camera_obj, samples=16, scale=scale, **options)
+    seconds = time.perf_counter() - started
+    model = result.model
+    assert (model.width, model.height) == (round(entry["imageWidth"] * scale), round(entry["imageHeight"] * scale))
+    assert result.pixels.shape == (model.height, model.width, 4)
+    expected = model.project(centres)
+    errors = _errors(_blob_centroids(result.pixels), expected)
+    print(f"\n{name}: ideal {result.ideal.describe()}; centroid error max {errors.max():.3f} px, "
+          f"mean {errors.mean():.3f} px; {seconds:.2f} s")
+    assert errors.max() < TOLERANCE_PX
+    if kinds is None and entry is FISHEYE_190:
+        assert result.ideal.kind == core.FISHEYE
+        assert (np.arccos(centres[:, 2] / np.linalg.norm(centres, axis=1)) > math.radians(90)).any()
+
+
+@pytest.mark.parametrize("kind", [core.FISHEYE, core.EQUIRECTANGULAR])
+def test_cycles_panorama_maps_directions_as_documented(bpy_scene, extension, tmp_path, kind):
+    """The ideal render on its own: Cycles' panoramas put each ray where IdealCamera.project says,
+    also for an off-centre equirectangular window (which tells the signs apart)."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    if kind == core.FISHEYE:
+        ideal = core.IdealCamera(core.FISHEYE, 120, 120, 120 / math.radians(200), 59.5, 59.5, 1.0, fov=math.radians(200))
+    else:
+        lon, lat = (math.radians(-70), math.radians(40)), (math.radians(-20), math.radians(60))
+        f = 90 / (lat[1] - lat[0])
+        width = round(f * (lon[1] - lon[0]))
+        lon = (lon[0], lon[0] + width / f)
+        ideal = core.IdealCamera(core.EQUIRECTANGULAR, width, 90, f, -f * lon[0] - 0.5, f * lat[1] - 0.5, 1.0,
+                                 longitude=lon, latitude=lat)
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, [])
+    if kind == core.FISHEYE:  # (angle from the axis, azimuth from X towards Y), degrees
+        polar = np.radians([(0, 0), (40, 30), (75, 160), (95, -60), (98, 110), (60, -150)])
+        directions = np.column_stack([np.sin(polar[:, 0]) * np.cos(polar[:, 1]), np.sin(polar[:, 0]) * np.sin(polar[:, 1]),
+                                      np.cos(polar[:, 0])])
+    else:  # (longitude right, latitude up), degrees
+        lonlat = np.radians([(-60, 50), (-30, -10), (0, 0), (20, 30), (30, -8), (-10, 52)])
+        directions = np.column_stack([np.cos(lonlat[:, 1]) * np.sin(lonlat[:, 0]), -np.sin(lonlat[:, 1]),
+                                      np.cos(lonlat[:, 1]) * np.cos(lonlat[:, 0])])
+    expected = ideal.project(directions)
+    inside = (expected[:, 0] > 3) & (expected[:, 0] < ideal.width - 4) & (expected[:, 1] > 3) & (expected[:, 1] < ideal.height - 4)
+    assert inside.all()
+    camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
+    material = bpy.data.materials["blob"] if "blob" in bpy.data.materials else _emissive(bpy)
+    for d in directions[inside]:
+        location = camera_to_world @ np.append(d * 2.0, 1.0)
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=2.0 * 1.2 / ideal.focal, location=tuple(location[:3]), segments=24, ring_count=12)
+        bpy.context.active_object.data.materials.append(material)
+    image = preview_render.render_ideal(bpy.context.scene, camera_obj, ideal, samples=16)
+    errors = _errors(_blob_centroids(image), expected[inside])
+    print(f"\n{kind}: centroid error max {errors.max():.3f} px")
+    assert errors.max() < TOLERANCE_PX
+
+
+def test_scene_is_unchanged_but_for_the_preview_image(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    scene.camera = scene.objects["cam0"]
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 640, 480, 50
+    scene.render.filepath = "//renders/frame_"
+    scene.render.image_settings.file_format = "JPEG"
+    scene.cycles.samples = 77
+    scene.cycles.use_denoising = True
+    before = data_snapshot(bpy)
+    settings = (scene.camera.name, scene.render.engine, scene.render.resolution_x, scene.render.resolution_y,
+                scene.render.resolution_percentage, scene.render.filepath, scene.render.image_settings.file_format,
+                scene.cycles.samples, scene.cycles.use_denoising, scene.render.pixel_aspect_x, scene.render.pixel_aspect_y)
+    output = tmp_path / "out" / "cam0.png"
+    result = preview_render.render_preview(scene, camera_obj, str(output), samples=2, scale=0.5)
+    after = data_snapshot(bpy)
+    assert after["images"] == sorted(before["images"] + ["cam0 preview"])
+    after["images"] = before["images"]
+    assert after == before
+    assert settings == (scene.camera.name, scene.render.engine, scene.render.resolution_x, scene.render.resolution_y,
+                        scene.render.resolution_percentage, scene.render.filepath, scene.render.image_settings.file_format,
+                        scene.cycles.samples, scene.cycles.use_denoising, scene.render.pixel_aspect_x, scene.render.pixel_aspect_y)
+    image = bpy.data.images["cam0 preview"]
+    assert tuple(image.size) == (80, 50) and image is result.image
+    # the data-block and the file hold the same picture (Blender's rows bottom up)
+    stored = np.array(image.pixels[:]).reshape(50, 80, 4)[::-1]
+    assert np.abs(stored - result.pixels).max() < 1.0 / 255 + 1e-6
+    import cv2
+
+    written = cv2.imread(str(output), cv2.IMREAD_UNCHANGED)
+    assert written.shape == (50, 80, 4) and written.dtype == np.uint16
+    # a second preview replaces the first
+    preview_render.render_preview(scene, camera_obj, samples=1, scale=0.25)
+    assert tuple(bpy.data.images["cam0 preview"].size) == (40, 25)
+    assert sorted(bpy.data.images.keys()) == sorted(before["images"] + ["cam0 preview"])
+
+
+def test_not_a_calibration_camera_is_refused(bpy_scene, extension):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    data = bpy.data.cameras.new("plain")
+    obj = bpy.data.objects.new("plain", data)
+    bpy.context.scene.collection.objects.link(obj)
+    before = data_snapshot(bpy)
+    with pytest.raises(_module(extension, "addon.errors").CalibrationError, match="not a camera of a calibration rig"):
+        preview_render.render_preview(bpy.context.scene, obj)
+    assert data_snapshot(bpy) == before
+
+
+@pytest.fixture()
+def operator(extension):
+    """The operator, as the add-on registers it."""
+    import bpy
+
+    assert hasattr(bpy.types, "CALIBRATION_OT_render_preview")
+    return bpy.ops.calibration.render_preview
+
+
+def test_operator_renders_into_an_image_and_a_file(bpy_scene, operator, tmp_path):
+    bpy = bpy_scene
+    doc = example()
+    path = write(tmp_path, doc)
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+    output = tmp_path / "cam1.png"
+    assert operator(camera="cam1", filepath=str(output), samples=1, scale=0.05) == {"FINISHED"}
+    assert tuple(bpy.data.images["cam1 preview"].size) == (64, 40)
+    assert output.is_file()
+    # the active object when no camera is named; refused for a non-camera
+    bpy.context.view_layer.objects.active = bpy.context.scene.objects["cam0"]
+    assert operator(samples=1, scale=0.05) == {"FINISHED"}
+    assert "cam0 preview" in bpy.data.images
+    with pytest.raises(RuntimeError, match="not a camera of a calibration rig"):
+        operator(camera="imu")
+
+
+def test_preview_file_imports_into_a_scene_or_uses_its_rig(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    doc = example()
+    path = write(tmp_path, doc)
+    # a .blend with a set but no rig: the calibration is imported into it
+    bpy.ops.mesh.primitive_cube_add(location=(0, 0, -3))
+    empty_blend = tmp_path / "set.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(empty_blend))
+    output = tmp_path / "preview.png"
+    result = preview_render.preview_file(str(path), 1, str(empty_blend), str(output), samples=1, scale=0.05)
+    assert result.ok, result.line()
+    assert result.details["imported"] and output.is_file() and result.outputs == [str(output)]
+    # a .blend with the rig: used as it is
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+    rig_blend = tmp_path / "rig.blend"
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+    bpy.ops.wm.save_as_mainfile(filepath=str(rig_blend))
+    result = preview_render.preview_file(str(path), 0, str(rig_blend), str(output), samples=1, scale=0.05)
+    assert result.ok and not result.details["imported"], result.line()
+
+
+def test_preview_file_bad_input_names_the_file_and_field(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    doc = example()
+    good = write(tmp_path, doc)
+    before = data_snapshot(bpy)
+    result = preview_render.preview_file(str(good), 5, None, str(tmp_path / "x.png"))
+    assert not result.ok and result.error.path == "cameras" and result.error.file == "calib.json"
+    assert "no camera 5" in result.line()
+    doc["cameras"][0]["focalLengthX"] = -1.0
+    bad = write(tmp_path, doc, "bad.json")
+    result = preview_render.preview_file(str(bad), 0, None, str(tmp_path / "x.png"))
+    assert not result.ok and result.error.file == "bad.json" and "focalLengthX" in result.error.path
+    result = preview_render.preview_file(str(good), 0, str(tmp_path / "missing.blend"), str(tmp_path / "x.png"))
+    assert not result.ok and result.error.file == "missing.blend"
+    assert data_snapshot(bpy) == before
+    assert not (tmp_path / "x.png").exists()
+    json.dumps(result.to_json())
