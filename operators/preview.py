@@ -100,12 +100,4 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
 classes = (CALIBRATION_OT_render_preview,)
 
-
-def register():
-    for cls in classes:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(classes):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(classes)

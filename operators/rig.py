@@ -56,12 +56,4 @@ class CALIBRATION_OT_reset_camera(bpy.types.Operator):
 
 classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera)
 
-
-def register():
-    for cls in classes:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(classes):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(classes)

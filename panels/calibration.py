@@ -92,12 +92,4 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
 
 classes = (CALIBRATION_PT_sidebar,)
 
-
-def register():
-    for cls in classes:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(classes):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(classes)
