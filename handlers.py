@@ -19,15 +19,16 @@ _last_camera: dict[str, str] = {}
 @persistent
 def follow_scene_camera(scene, _depsgraph=None):
     camera = scene.camera
-    name = camera.name if camera is not None else ""
-    if _last_camera.get(scene.name) == name:
+    # only calibrated cameras count: a temporary camera (a preview render) and back changes nothing
+    if camera is None or binding.role(camera) != binding.ROLE_CAMERA:
         return
-    _last_camera[scene.name] = name
-    if camera is not None and binding.role(camera) == binding.ROLE_CAMERA:
-        try:
-            binding.apply_scene_resolution(scene, camera)
-        except Exception as err:  # a broken object must not break every depsgraph update
-            print(f"Camera-IMU Calibration: cannot apply the resolution of {camera.name}: {err}")
+    if _last_camera.get(scene.name) == camera.name:
+        return
+    _last_camera[scene.name] = camera.name
+    try:
+        binding.apply_scene_resolution(scene, camera)
+    except Exception as err:  # a broken object must not break every depsgraph update
+        print(f"Camera-IMU Calibration: cannot apply the resolution of {camera.name}: {err}")
 
 
 @persistent

@@ -394,3 +394,14 @@ def test_preview_file_bad_input_names_the_file_and_field(bpy_scene, extension, t
     assert data_snapshot(bpy) == before
     assert not (tmp_path / "x.png").exists()
     json.dumps(result.to_json())
+
+
+def test_preview_keeps_the_users_resolution_percentage(bpy_scene, operator, tmp_path):
+    bpy = bpy_scene
+    assert bpy.ops.import_scene.calibration_json(filepath=str(write(tmp_path, example()))) == {"FINISHED"}
+    scene = bpy.context.scene
+    bpy.context.view_layer.update()
+    scene.render.resolution_percentage = 40
+    assert operator(camera="cam0", samples=1, scale=0.05) == {"FINISHED"}
+    bpy.context.view_layer.update()
+    assert scene.camera.name == "cam0" and scene.render.resolution_percentage == 40
