@@ -408,3 +408,24 @@ def test_sidebar_panel_draws_each_role(bpy_scene, tmp_path):
     labels = [entry[1] for entry in _draw(bpy, objects["imu"]) if entry[0] == "label"]
     assert "2 camera(s)" in labels
     assert any("Select an object" in entry[1] for entry in _draw(bpy, None) if entry[0] == "label")
+
+
+def test_moved_output_frame_exports_new_imu_to_output(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    from mathutils import Matrix
+
+    bpy.context.scene.unit_settings.scale_length = 0.001
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    output = objects["output"]
+    output.matrix_world = Matrix.Translation((0.0, 0.0, 50.0)) @ output.matrix_world @ Matrix.Rotation(math.radians(90.0), 4, "X")
+    bpy.context.view_layer.update()
+    out = export_file(bpy, tmp_path / "out.json")
+    assert same_bits(out["cameras"], example()["cameras"])
+    old = np.linalg.inv(np.array(example()["imuToOutput"]))
+    new = np.linalg.inv(np.array(out["imuToOutput"]))  # output pose in the IMU frame, metres
+    assert np.abs(new[:3, 3] - (old[:3, 3] + [0.0, 0.0, 0.05])).max() < 1e-6
+    turn = old[:3, :3].T @ new[:3, :3]
+    assert np.abs(turn - np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])).max() < 1e-6
+    rotation = np.array(out["imuToOutput"])[:3, :3]
+    assert np.abs(rotation.T @ rotation - np.eye(3)).max() < 1e-12
