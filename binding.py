@@ -308,6 +308,99 @@ def build_rig(
         raise
 
 
+def blender_camera_settings(obj: bpy.types.Object, scene: bpy.types.Scene) -> intrinsics.BlenderCameraSettings:
+    """What a Blender camera and its scene's render settings say, for :func:`intrinsics.blender_to_pinhole`."""
+    data, render = obj.data, scene.render
+    return intrinsics.BlenderCameraSettings(
+        lens=float(data.lens),
+        sensor_width=float(data.sensor_height if data.sensor_fit == "VERTICAL" else data.sensor_width),
+        sensor_fit=data.sensor_fit,
+        shift_x=float(data.shift_x),
+        shift_y=float(data.shift_y),
+        resolution_x=int(render.resolution_x * render.resolution_percentage / 100),
+        resolution_y=int(render.resolution_y * render.resolution_percentage / 100),
+        pixel_aspect_x=float(render.pixel_aspect_x),
+        pixel_aspect_y=float(render.pixel_aspect_y),
+    )
+
+
+def make_rig(context: bpy.types.Context, imu: bpy.types.Object, cameras: list[bpy.types.Object],
+             output: bpy.types.Object | None = None) -> bpy.types.Object:
+    """Turn objects placed by hand (a CAD model's camera mounts) into a rig: ``imu`` (an empty)
+    becomes the IMU, ``cameras`` (Blender cameras) cam0, cam1, ... with the pinhole their lens,
+    shift and the scene resolution give, and their as-designed extrinsics from where they are.
+    Nothing is re-parented. All or nothing: a camera that cannot be one changes nothing."""
+    scene = context.scene
+    if imu.type != "EMPTY" or role(imu) != "NONE":
+        raise CalibrationError(f"{imu.name!r} cannot be the IMU: it must be an empty that is not in a rig")
+    if not cameras:
+        raise CalibrationError("select the cameras of the rig")
+    context.view_layer.update()
+    entries = []
+    for index, obj in enumerate(cameras):
+        path = f"cameras[{index}]"
+        if obj.type != "CAMERA" or role(obj) != "NONE":
+            raise CalibrationError(f"{obj.name!r} is not a camera outside a rig", path)
+        if obj.data.type != "PERSP":
+            raise CalibrationError(f"{obj.name!r} is a {obj.data.type.lower()} camera; only perspective cameras have a pinhole", path)
+        pinhole = intrinsics.blender_to_pinhole(blender_camera_settings(obj, scene))
+        entry = {
+            "imageWidth": pinhole.width,
+            "imageHeight": pinhole.height,
+            "focalLengthX": pinhole.fx,
+            "focalLengthY": pinhole.fy,
+            "principalPointX": pinhole.cx,
+            "principalPointY": pinhole.cy,
+            "model": "pinhole",
+            "distortionCoefficients": [],
+            "imuToCamera": imu_to_sensor_from_scene(imu, obj, scene, flip=True).tolist(),
+        }
+        entries.append(document.parse_camera(entry, path))
+    imu_to_output = None
+    if output is not None:
+        if output.type != "EMPTY" or role(output) != "NONE":
+            raise CalibrationError(f"{output.name!r} cannot be the output frame: it must be an empty that is not in a rig")
+        imu_to_output = document.parse_rigid_matrix(imu_to_sensor_from_scene(imu, output, scene, flip=False).tolist(), "imuToOutput")
+    rig_id = uuid.uuid4().hex
+    imu.calibration.role = ROLE_IMU
+    imu.calibration.rig_id = rig_id
+    imu.calibration.data_json = json.dumps({"cameras": len(entries)})
+    for index, (obj, camera) in enumerate(zip(cameras, entries)):
+        obj.calibration.role = ROLE_CAMERA
+        obj.calibration.rig_id = rig_id
+        obj.calibration.index = index
+        set_camera_entry(obj, camera)
+        _snapshot(imu, obj)
+    if output is not None:
+        output.calibration.role = ROLE_OUTPUT
+        output.calibration.rig_id = rig_id
+        output.calibration.data_json = json.dumps([list(r) for r in imu_to_output])
+        _snapshot(imu, output)
+    return imu
+
+
+def add_output_frame(context: bpy.types.Context, imu: bpy.types.Object) -> bpy.types.Object:
+    """An ``output`` empty at the IMU (``imuToOutput`` = identity), to be moved where wanted."""
+    scene = context.scene
+    if any(role(o) == ROLE_OUTPUT for o in rig_members(scene, imu)):
+        raise CalibrationError(f"rig {imu.name!r} has an output frame already")
+    output = bpy.data.objects.new("output", None)
+    for collection in imu.users_collection:
+        collection.objects.link(output)
+    output.empty_display_type = "ARROWS"
+    output.empty_display_size = imu.empty_display_size * 1.3
+    output.show_name = True
+    output.calibration.role = ROLE_OUTPUT
+    output.calibration.rig_id = imu.calibration.rig_id
+    output.parent = imu
+    output.matrix_parent_inverse = Matrix.Identity(4)
+    output.matrix_basis = Matrix.Identity(4)
+    output.calibration.data_json = json.dumps([[1.0 if i == j else 0.0 for j in range(4)] for i in range(4)])
+    context.view_layer.update()
+    _snapshot(imu, output)
+    return output
+
+
 # --------------------------------------------------------------------------------------------
 # finding and reading a rig
 

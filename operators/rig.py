@@ -6,6 +6,7 @@ import bpy
 from bpy.props import StringProperty
 
 from .. import binding
+from ..addon.errors import CalibrationError
 
 
 class CALIBRATION_OT_look_through(bpy.types.Operator):
@@ -54,6 +55,57 @@ class CALIBRATION_OT_reset_camera(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera)
+class CALIBRATION_OT_make_rig(bpy.types.Operator):
+    """Make a calibration rig of objects placed by hand: the active empty is the IMU, the selected cameras \
+become cam0, cam1, ... (by name) with their as-designed extrinsics and the pinhole their lens gives"""
+
+    bl_idname = "calibration.make_rig"
+    bl_label = "Make Rig from Selection"
+    bl_options = {"REGISTER", "UNDO"}
+
+    output: StringProperty(name="Output Frame", description="An empty to use as the output frame (optional)", default="")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        imu = context.active_object
+        cameras = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
+        output = context.scene.objects.get(self.output) if self.output else None
+        if imu is None or imu.type != "EMPTY":
+            self.report({"ERROR"}, "Make the IMU's empty the active object, with the cameras selected")
+            return {"CANCELLED"}
+        try:
+            binding.make_rig(context, imu, cameras, output)
+        except CalibrationError as err:
+            self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Rig {imu.name}: {', '.join(o.name for o in cameras)}")
+        return {"FINISHED"}
+
+
+class CALIBRATION_OT_add_output(bpy.types.Operator):
+    """Add an output frame (imuToOutput) to the active rig, at the IMU: move it where the output should be"""
+
+    bl_idname = "calibration.add_output"
+    bl_label = "Add Output Frame"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        imu = binding.imu_of(context.active_object, context.scene)
+        if imu is None:
+            self.report({"ERROR"}, "Select an object of a calibration rig")
+            return {"CANCELLED"}
+        try:
+            output = binding.add_output_frame(context, imu)
+        except CalibrationError as err:
+            self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Added {output.name} to rig {imu.name}")
+        return {"FINISHED"}
+
+
+classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera, CALIBRATION_OT_make_rig, CALIBRATION_OT_add_output)
 
 register, unregister = bpy.utils.register_classes_factory(classes)

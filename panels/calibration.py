@@ -35,6 +35,8 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
         row.operator("export_scene.calibration_json", text="Export", icon="EXPORT")
         if imu is None:
             layout.label(text="Select an object of a calibration rig", icon="INFO")
+            layout.label(text="or an empty (the IMU) and cameras placed by hand:")
+            layout.operator("calibration.make_rig", icon="OUTLINER_OB_EMPTY")
             return
         props = obj.calibration
         layout.label(text=f"Rig: {imu.name}  ({props.role.lower()})", icon="OUTLINER_OB_EMPTY")
@@ -49,6 +51,8 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
             elif props.role == binding.ROLE_IMU:
                 cameras = [o for o in binding.rig_members(scene, imu) if binding.role(o) == binding.ROLE_CAMERA]
                 layout.label(text=f"{len(cameras)} camera(s)")
+                if not any(binding.role(o) == binding.ROLE_OUTPUT for o in binding.rig_members(scene, imu)):
+                    layout.operator("calibration.add_output", icon="EMPTY_ARROWS")
                 for cam in sorted(cameras, key=lambda o: o.calibration.index):
                     row = layout.row()
                     row.label(text=f"{cam.name}: {cam.calibration.model}", icon="OUTLINER_OB_CAMERA")

@@ -429,3 +429,88 @@ def test_moved_output_frame_exports_new_imu_to_output(bpy_scene, tmp_path):
     assert np.abs(turn - np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])).max() < 1e-6
     rotation = np.array(out["imuToOutput"])[:3, :3]
     assert np.abs(rotation.T @ rotation - np.eye(3)).max() < 1e-12
+
+
+def _hand_placed_rig(bpy, metres_per_unit=1.0):
+    """An empty and two cameras placed by hand, as on a CAD model (cam_b turned and shifted)."""
+    from mathutils import Euler
+
+    scene = bpy.context.scene
+    scene.unit_settings.scale_length = metres_per_unit
+    scene.render.resolution_x, scene.render.resolution_y = 1024, 768
+    scene.render.pixel_aspect_x = 1.0
+    mount = bpy.data.objects.new("imu_mount", None)
+    scene.collection.objects.link(mount)
+    mount.location = (0.3 / metres_per_unit, 0.1 / metres_per_unit, 0.0)
+    mount.rotation_euler = Euler((0.1, 0.0, 0.4))
+    cameras = []
+    for name, offset, lens, shift in (("cam_a", 0.0, 24.0, (0.0, 0.0)), ("cam_b", 0.08, 18.5, (0.02, -0.01))):
+        data = bpy.data.cameras.new(name)
+        data.lens, data.shift_x, data.shift_y = lens, *shift
+        obj = bpy.data.objects.new(name, data)
+        scene.collection.objects.link(obj)
+        obj.location = (0.3 / metres_per_unit + offset / metres_per_unit, 0.1 / metres_per_unit, 0.05 / metres_per_unit)
+        obj.rotation_euler = Euler((math.radians(85.0), 0.0, math.radians(10.0 + 20.0 * offset)))
+        cameras.append(obj)
+    bpy.context.view_layer.update()
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj in cameras)
+    bpy.context.view_layer.objects.active = mount
+    return mount, cameras
+
+
+@pytest.mark.parametrize("metres_per_unit", [1.0, 0.001])
+def test_make_rig_from_hand_placed_objects(bpy_scene, tmp_path, metres_per_unit):
+    bpy = bpy_scene
+    mount, cameras = _hand_placed_rig(bpy, metres_per_unit)
+    before = data_snapshot(bpy)
+    assert bpy.ops.calibration.make_rig() == {"FINISHED"}
+    assert data_snapshot(bpy) == before  # nothing created, nothing re-parented
+    out = export_file(bpy, tmp_path / "designed.json")
+    assert [c["model"] for c in out["cameras"]] == ["pinhole", "pinhole"]
+    for obj, camera in zip(cameras, out["cameras"]):
+        assert (camera["imageWidth"], camera["imageHeight"]) == (1024, 768)
+        assert camera["focalLengthX"] == pytest.approx(obj.data.lens * 1024 / 36.0, rel=1e-6)
+        expected = np.linalg.inv(np.linalg.inv(matrix(mount.matrix_world)) @ matrix(obj.matrix_world) @ FLIP)
+        expected[:3, 3] *= metres_per_unit
+        assert np.abs(np.array(camera["imuToCamera"]) - expected).max() < 1e-6
+        bpy.context.scene.camera = obj
+        bpy.context.view_layer.update()
+        assert pixel_errors(bpy, obj, mount, camera, metres_per_unit=metres_per_unit).max() < 1e-3
+    # untouched since: the same numbers again, bit for bit
+    assert same_bits(export_file(bpy, tmp_path / "again.json"), out)
+
+
+def test_make_rig_refusals_change_nothing(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    mount, cameras = _hand_placed_rig(bpy)
+    cameras[1].data.type = "ORTHO"
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match=r"cameras\[1\]: 'cam_b' is a ortho camera"):
+        bpy.ops.calibration.make_rig()
+    assert data_snapshot(bpy) == before
+    assert all(o.calibration.role == "NONE" for o in bpy.context.scene.objects)
+    bpy.context.view_layer.objects.active = cameras[0]
+    with pytest.raises(RuntimeError, match="Make the IMU's empty the active object"):
+        bpy.ops.calibration.make_rig()
+
+
+def test_as_designed_rig_composed_with_a_device_calibration(bpy_scene, tmp_path):
+    """The mechanical engineer's job: as-designed extrinsics from CAD + per-device stereo."""
+    bpy = bpy_scene
+    mount, cameras = _hand_placed_rig(bpy)
+    assert bpy.ops.calibration.make_rig() == {"FINISHED"}
+    assert bpy.ops.calibration.add_output() == {"FINISHED"}
+    output = bpy.context.scene.objects["output"]
+    output.location = (0.0, 0.0, -0.04)  # 4 cm below the IMU, in its frame
+    bpy.context.view_layer.update()
+    designed = export_file(bpy, tmp_path / "designed.json")
+    assert np.abs(np.linalg.inv(np.array(designed["imuToOutput"]))[:3, 3] - [0.0, 0.0, -0.04]).max() < 1e-6
+    device = write(tmp_path, model_document("kannala-brandt4", 4), "device.json")
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    result = package.addon.batch.compose(str(device), str(tmp_path / "designed.json"), str(tmp_path / "merged.json"))
+    assert result.ok, result.line()
+    merged = json.loads((tmp_path / "merged.json").read_text())
+    assert same_bits(merged["cameras"][0]["imuToCamera"], designed["cameras"][0]["imuToCamera"])
+    assert same_bits(merged["imuToOutput"], designed["imuToOutput"])
+    assert merged["cameras"][0]["model"] == "kannala-brandt4"
