@@ -406,6 +406,17 @@ def first_nonzero(values: Sequence[float], start: int) -> int | None:
     return None
 
 
+def equidistant_coefficients(camera: "Camera", what: str) -> list[float]:
+    """k0..k3 of a kannala-brandt4 camera, or of a kannala-brandt18 one whose extra terms are 0;
+    ``what`` names the target (``"Kalibr equidistant"``) in the error for one that has more."""
+    c = camera.coefficients
+    extra = first_nonzero(c, 4)
+    if extra is not None:
+        raise CalibrationError(f"{what} has only k0..k3 (k1..k4 in OpenCV's names); kannala-brandt18 coefficient "
+                               f"{extra} = {c[extra]!r} cannot be written", camera.coefficient_path(extra))
+    return c[:4]
+
+
 # --------------------------------------------------------------------------- writing YAML
 
 

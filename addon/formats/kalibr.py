@@ -29,7 +29,7 @@ from __future__ import annotations
 import re
 
 from ..errors import CalibrationError, join_path
-from . import (Fields, compose, document_cameras, first_nonzero, identity, load_mapping,
+from . import (Fields, compose, document_cameras, first_nonzero, equidistant_coefficients, identity, load_mapping,
                make_camera, relative_transform, rigid_inverse, write_text_atomic,
                yaml_floats, yaml_string, BROWN_CONRADY_NAMES)
 
@@ -204,12 +204,7 @@ def _kalibr_camera(camera):
                 camera.coefficient_path(extra))
         return "pinhole", pinhole, "radtan", c[:4]
     if camera.model in ("kannala-brandt4", "kannala-brandt18"):
-        extra = first_nonzero(c, 4)
-        if extra is not None:
-            raise CalibrationError(
-                f"Kalibr equidistant has only k0..k3; kannala-brandt18 coefficient {extra} = {c[extra]!r} "
-                "cannot be written to Kalibr", camera.coefficient_path(extra))
-        return "pinhole", pinhole, "equidistant", c[:4]
+        return "pinhole", pinhole, "equidistant", equidistant_coefficients(camera, "Kalibr equidistant")
     if camera.model == "omnidir":
         k1, k2, skew, xi, p1, p2 = c
         if skew != 0.0:

@@ -32,7 +32,7 @@ k1..k4 of the fisheye model: pass ``model="kannala-brandt4"``. Files we write ca
 from __future__ import annotations
 
 from ..errors import CalibrationError, join_path
-from . import (Fields, OpenCVMatrix, check_rigid, describe, document_cameras, first_nonzero, identity,
+from . import (Fields, OpenCVMatrix, check_rigid, describe, document_cameras, equidistant_coefficients, identity,
                load_mapping, make_camera, relative_transform, write_text_atomic, yaml_floats,
                yaml_string)
 
@@ -215,11 +215,7 @@ def _opencv_distortion(cam):
     if cam.model == "brown-conrady":
         return "brown-conrady", list(c)
     if cam.model in ("kannala-brandt4", "kannala-brandt18"):
-        extra = first_nonzero(c, 4)
-        if extra is not None:
-            raise CalibrationError(f"OpenCV fisheye has only k1..k4; kannala-brandt18 coefficient "
-                                   f"{extra} = {c[extra]!r} cannot be written", cam.coefficient_path(extra))
-        return "kannala-brandt4", c[:4]
+        return "kannala-brandt4", equidistant_coefficients(cam, "OpenCV fisheye")
     raise CalibrationError(f"model {cam.model!r} cannot be written as OpenCV stereo YAML "
                            "(brown-conrady, kannala-brandt4 or pinhole)", f"{cam.path}.model")
 

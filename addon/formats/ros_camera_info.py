@@ -28,7 +28,7 @@ writing gives the unrectified identity and ``[K | 0]``.
 from __future__ import annotations
 
 from ..errors import CalibrationError, join_path
-from . import (Fields, document_cameras, first_nonzero, identity, load_mapping, make_camera,
+from . import (Fields, document_cameras, equidistant_coefficients, identity, load_mapping, make_camera,
                write_text_atomic, yaml_floats, yaml_string)
 
 _DISTORTION_COUNTS = {
@@ -134,11 +134,7 @@ def _ros_distortion(cam):
             return "plumb_bob", c
         return "rational_polynomial", c
     if cam.model in ("kannala-brandt4", "kannala-brandt18"):
-        extra = first_nonzero(c, 4)
-        if extra is not None:
-            raise CalibrationError(f"ROS equidistant has only k1..k4; kannala-brandt18 coefficient "
-                                   f"{extra} = {c[extra]!r} cannot be written", cam.coefficient_path(extra))
-        return "equidistant", c[:4]
+        return "equidistant", equidistant_coefficients(cam, "ROS equidistant")
     raise CalibrationError(f"model {cam.model!r} has no ROS camera_info distortion model "
                            "(plumb_bob, rational_polynomial, equidistant)", f"{cam.path}.model")
 
