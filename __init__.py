@@ -1,8 +1,8 @@
 """Camera-IMU Calibration: author, review and convert Spectacular AI calibration.json files."""
 
-from . import cli, handlers, operators, panels, properties
+from . import cli, handlers, operators, panels, preferences, properties
 
-_modules = (properties, operators, panels, handlers, cli)
+_modules = (preferences, properties, operators, panels, handlers, cli)
 
 
 def register():

@@ -9,7 +9,7 @@ from bpy.props import BoolProperty, CollectionProperty, StringProperty
 from bpy.types import OperatorFileListElement
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
-from .. import binding
+from .. import binding, preferences
 from ..addon import document
 from ..addon.errors import CalibrationError
 
@@ -57,6 +57,9 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
             except CalibrationError as err:
                 self.report({"ERROR"}, f"{err} (nothing imported)")
                 return {"CANCELLED"}
+        prefs = preferences.get(context)
+        if prefs is not None and not self.properties.is_property_set("at_cursor"):
+            self.at_cursor = prefs.import_at_cursor  # the user's default, unless the caller chose
         location = context.scene.cursor.location.copy() if self.at_cursor else None
         built = []
         for path, calibration in calibrations:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
-from .. import binding
+from .. import binding, preferences
 from ..addon.errors import CalibrationError
 
 
@@ -64,6 +64,13 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
     def execute(self, context):
         from .. import preview_render  # heavy (OpenCV): only when used
+
+        prefs = preferences.get(context)
+        if prefs is not None:  # the user's defaults, unless the caller chose
+            if not self.properties.is_property_set("samples"):
+                self.samples = prefs.preview_samples
+            if not self.properties.is_property_set("supersample"):
+                self.supersample = prefs.preview_supersample
 
         scene = context.scene
         obj = scene.objects.get(self.camera) if self.camera else context.active_object

@@ -514,3 +514,22 @@ def test_as_designed_rig_composed_with_a_device_calibration(bpy_scene, tmp_path)
     assert same_bits(merged["cameras"][0]["imuToCamera"], designed["cameras"][0]["imuToCamera"])
     assert same_bits(merged["imuToOutput"], designed["imuToOutput"])
     assert merged["cameras"][0]["model"] == "kannala-brandt4"
+
+
+def test_preferences_are_keyed_by_the_package_and_give_defaults(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    package = "bl_ext.user_default.camera_imu_calibration"
+    prefs = bpy.context.preferences.addons[package].preferences
+    assert prefs.bl_rna.identifier == "CalibrationPreferences"
+    prefs.import_at_cursor = False
+    try:
+        bpy.context.scene.cursor.location = (5.0, 0.0, 0.0)
+        # the preference decides unless the caller chose
+        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}])
+        imu = next(o for o in bpy.context.scene.objects if o.calibration.role == "IMU")
+        assert tuple(imu.matrix_world.translation) == (0.0, 0.0, 0.0)
+        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}], at_cursor=True)
+        imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+        assert sorted(tuple(o.matrix_world.translation) for o in imus) == [(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)]
+    finally:
+        prefs.import_at_cursor = True

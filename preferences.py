@@ -1,0 +1,49 @@
+"""Add-on preferences (Edit > Preferences > Add-ons > Camera-IMU Calibration), keyed by the
+extension's package name as Blender requires for extensions."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import BoolProperty, FloatProperty, IntProperty
+
+
+class CalibrationPreferences(bpy.types.AddonPreferences):
+    bl_idname = __package__
+
+    import_at_cursor: BoolProperty(
+        name="Import at 3D Cursor",
+        description="Place an imported rig's IMU at the 3D cursor (otherwise at the world origin)",
+        default=True,
+    )
+    preview_samples: IntProperty(
+        name="Preview Samples",
+        description="Cycles samples per pixel for distortion previews started from the sidebar",
+        default=32,
+        min=1,
+        soft_max=1024,
+    )
+    preview_supersample: FloatProperty(
+        name="Preview Supersample",
+        description="Ideal render pixels per preview pixel, at least (sharper, slower)",
+        default=1.5,
+        min=1.0,
+        max=4.0,
+    )
+
+    def draw(self, context):
+        layout = self.layout
+        layout.prop(self, "import_at_cursor")
+        row = layout.row()
+        row.prop(self, "preview_samples")
+        row.prop(self, "preview_supersample")
+
+
+def get(context=None) -> CalibrationPreferences | None:
+    context = context or bpy.context
+    addon = context.preferences.addons.get(__package__)
+    return addon.preferences if addon is not None else None
+
+
+classes = (CalibrationPreferences,)
+
+register, unregister = bpy.utils.register_classes_factory(classes)
