@@ -144,14 +144,18 @@ def current_imu_to_output(imu: bpy.types.Object, obj: bpy.types.Object, scene) -
 # intrinsics on Blender cameras
 
 
+def blender_settings_for(camera: Camera) -> intrinsics.BlenderCameraSettings:
+    """The Blender camera and render settings that show ``camera``'s pinhole part."""
+    return intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera))
+
+
 def apply_intrinsics(obj: bpy.types.Object, camera: Camera | None = None, scene=None) -> None:
     """Set the Blender camera of ``obj`` to the calibration's pinhole part.
 
     The render resolution and pixel aspect are per scene: they are set too when ``scene`` is
     given (the scene whose camera this is).
     """
-    camera = camera or camera_entry(obj)
-    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera))
+    settings = blender_settings_for(camera or camera_entry(obj))
     data = obj.data
     data.type = "PERSP"
     data.lens_unit = "MILLIMETERS"
@@ -166,7 +170,7 @@ def apply_intrinsics(obj: bpy.types.Object, camera: Camera | None = None, scene=
 
 def camera_in_sync(obj: bpy.types.Object) -> bool:
     """Whether the Blender camera still shows the calibration (nobody changed lens or shift)."""
-    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera_entry(obj)))
+    settings = blender_settings_for(camera_entry(obj))
     data = obj.data
     close = lambda a, b: abs(a - b) <= 1e-6 * max(1.0, abs(b))  # float32 storage
     return (
@@ -190,7 +194,7 @@ def apply_resolution(scene: bpy.types.Scene, settings: intrinsics.BlenderCameraS
 
 def apply_scene_resolution(scene: bpy.types.Scene, obj: bpy.types.Object) -> None:
     """The resolution and pixel aspect of a calibrated camera, on its scene (only if they differ)."""
-    settings = intrinsics.pinhole_to_blender(intrinsics.pinhole_part(camera_entry(obj)))
+    settings = blender_settings_for(camera_entry(obj))
     render = scene.render
     now = (render.resolution_x, render.resolution_y, render.pixel_aspect_x, render.pixel_aspect_y)
     wanted = (settings.resolution_x, settings.resolution_y, settings.pixel_aspect_x, settings.pixel_aspect_y)
@@ -207,6 +211,16 @@ def look_through(scene: bpy.types.Scene, obj: bpy.types.Object) -> None:
 
 # --------------------------------------------------------------------------------------------
 # building a rig
+
+
+def _attach_output(output: bpy.types.Object, imu: bpy.types.Object, imu_to_output, size: float, scene) -> None:
+    """Make ``output`` (an empty) the output frame of ``imu``'s rig, at ``imuToOutput``."""
+    output.empty_display_type = "ARROWS"
+    output.empty_display_size = size
+    output.calibration.data_json = json.dumps([list(row) for row in imu_to_output])
+    output.parent = imu
+    output.matrix_parent_inverse = Matrix.Identity(4)
+    output.matrix_basis = to_blender(sensor_in_imu_units(np.array(imu_to_output, dtype=np.float64), scene, flip=False))
 
 
 def _display_size(calibration: Calibration) -> float:
@@ -285,12 +299,7 @@ def build_rig(
         sensors = list(cameras)
         if calibration.imu_to_output is not None:
             output = new_object("output", None, ROLE_OUTPUT)
-            output.empty_display_type = "ARROWS"
-            output.empty_display_size = size
-            output.calibration.data_json = json.dumps([list(r) for r in calibration.imu_to_output])
-            output.parent = imu
-            output.matrix_parent_inverse = Matrix.Identity(4)
-            output.matrix_basis = to_blender(sensor_in_imu_units(calibration.imu_to_output_matrix, scene, flip=False))
+            _attach_output(output, imu, calibration.imu_to_output, size, scene)
             sensors.append(output)
 
         context.view_layer.update()
@@ -387,15 +396,10 @@ def add_output_frame(context: bpy.types.Context, imu: bpy.types.Object) -> bpy.t
     output = bpy.data.objects.new("output", None)
     for collection in imu.users_collection:
         collection.objects.link(output)
-    output.empty_display_type = "ARROWS"
-    output.empty_display_size = imu.empty_display_size * 1.3
     output.show_name = True
     output.calibration.role = ROLE_OUTPUT
     output.calibration.rig_id = imu.calibration.rig_id
-    output.parent = imu
-    output.matrix_parent_inverse = Matrix.Identity(4)
-    output.matrix_basis = Matrix.Identity(4)
-    output.calibration.data_json = json.dumps([[1.0 if i == j else 0.0 for j in range(4)] for i in range(4)])
+    _attach_output(output, imu, document.IDENTITY4, imu.empty_display_size / 0.75, scene)
     context.view_layer.update()
     _snapshot(imu, output)
     return output

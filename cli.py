@@ -111,13 +111,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "validate":
         return batch.validate(batch.expand_inputs(args.inputs), args.format)
     if args.command == "convert":
-        inputs = list(args.inputs)
-        output = args.output
-        if output is None:
-            if len(inputs) != 2:
-                raise CalibrationError("give IN OUT, or IN... -o OUT")
-            inputs, output = inputs[:1], inputs[1]
-        return batch.convert(batch.expand_inputs(inputs), output, args.to, args.format, args.camera)
+        paths, output = _inputs_and_output(args)
+        return batch.convert(paths, output, args.to, args.format, args.camera)
     if args.command == "compose":
         return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
     if args.command == "check":
@@ -125,19 +120,14 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "rectify":
         from .addon import rectification
 
-        inputs, output = list(args.inputs), args.output
-        if output is None:
-            if len(inputs) != 2:
-                raise CalibrationError("give IN OUT, or IN... -o DIR")
-            inputs, output = inputs[:1], inputs[1]
-        paths = batch.expand_inputs(inputs)
+        paths, output = _inputs_and_output(args)
         to_dir = os.path.isdir(output) or len(paths) > 1
         if to_dir:
             os.makedirs(output, exist_ok=True)
         return [
             rectification.rectify_file(
                 path,
-                batch.output_path_for(path, output, args.to or "json").replace(".json", "-rectified.json") if to_dir else output,
+                batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
                 args.left, args.right, args.alpha, args.to,
             )
             for path in paths
@@ -154,6 +144,16 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "export":
         return _export(batch.expand_inputs(args.inputs), args.output, args.rig)
     raise CalibrationError(f"unknown subcommand {args.command!r}")
+
+
+def _inputs_and_output(args) -> tuple[list[str], str]:
+    """``IN OUT`` or ``IN... -o OUT``: the expanded inputs and the output."""
+    inputs, output = list(args.inputs), args.output
+    if output is None:
+        if len(inputs) != 2:
+            raise CalibrationError("give IN OUT, or IN... -o OUT")
+        inputs, output = inputs[:1], inputs[1]
+    return batch.expand_inputs(inputs), output
 
 
 def _print(results: list[batch.FileResult], as_json: bool) -> None:

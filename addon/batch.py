@@ -244,12 +244,13 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
     return _run([output], work)[0]
 
 
-def output_path_for(path: str, output_dir: str, fmt: str) -> str:
+def output_path_for(path: str, output_dir: str, fmt: str, tag: str = "") -> str:
+    """``DIR/<input stem><tag><format suffix>``, e.g. ``out/rig-rectified.json``."""
     stem = Path(path).name
     for suffix in (".json", ".yaml", ".yml"):
         if stem.lower().endswith(suffix):
             stem = stem[: -len(suffix)]
-    return os.path.join(output_dir, stem + SUFFIXES[fmt])
+    return os.path.join(output_dir, stem + tag + SUFFIXES[fmt])
 
 
 def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str | None = None,
