@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import uuid
 from typing import Iterable
 
@@ -403,6 +404,19 @@ def add_output_frame(context: bpy.types.Context, imu: bpy.types.Object) -> bpy.t
     context.view_layer.update()
     _snapshot(imu, output)
     return output
+
+
+def open_blend(path: str) -> bpy.types.Scene:
+    """Open a .blend (headless: no UI); an unreadable one is a CalibrationError naming it."""
+    name = os.path.basename(path)
+    if not os.path.isfile(path):
+        raise CalibrationError("no such file", file=name)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+    except RuntimeError as err:  # Blender could not read it
+        raise CalibrationError(str(err).strip(), file=name) from None
+    bpy.context.view_layer.update()
+    return bpy.context.scene
 
 
 # --------------------------------------------------------------------------------------------

@@ -200,8 +200,6 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
 
 
 def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
-    import bpy
-
     from . import binding
     from .addon import document
 
@@ -212,11 +210,7 @@ def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
     for path in inputs:
         name = os.path.basename(path)
         try:
-            if not os.path.isfile(path):
-                raise CalibrationError("no such file", file=name)
-            bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
-            scene = bpy.context.scene
-            bpy.context.view_layer.update()
+            scene = binding.open_blend(path)
             imus = [binding.find_rig(scene, None, rig)] if rig else binding.rigs(scene)
             if not imus:
                 raise CalibrationError(f"scene {scene.name!r} has no calibration rig", file=name)
@@ -236,8 +230,6 @@ def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
             results.append(batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"}))
         except CalibrationError as err:
             results.append(batch.FileResult(path, False, error=err if err.file else err.with_file(name)))
-        except RuntimeError as err:  # Blender could not open the file
-            results.append(batch.FileResult(path, False, error=CalibrationError(str(err).strip(), file=name)))
     return results
 
 

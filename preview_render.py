@@ -273,14 +273,7 @@ def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str 
             raise CalibrationError(f"has no camera {camera_index} ({len(calibration.cameras)} camera(s))",
                                    "cameras", name)
         core.preview_model(calibration.cameras[camera_index].to_json(), scale, f"cameras[{camera_index}]")
-        if scene_blend:
-            if not os.path.isfile(scene_blend):
-                raise CalibrationError("no such file", file=os.path.basename(scene_blend))
-            try:
-                bpy.ops.wm.open_mainfile(filepath=os.path.abspath(scene_blend), load_ui=False)
-            except RuntimeError as err:
-                raise CalibrationError(str(err).strip(), file=os.path.basename(scene_blend)) from None
-        scene = bpy.context.scene
+        scene = binding.open_blend(scene_blend) if scene_blend else bpy.context.scene
         imu = _rig_for(scene, calibration_path, name)
         imported = imu is None
         if imported:
