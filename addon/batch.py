@@ -198,12 +198,13 @@ def _run(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[FileRe
 
 def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
     def work(path):
-        if (fmt or detect_format(path)) == "kalibr-target":
+        found = fmt or detect_format(path)
+        if found == "kalibr-target":
             from .formats import kalibr_target
 
             target = kalibr_target.load(path)
-            return FileResult(path, True, "kalibr-target", details={"summary": target_summary(target)})
-        calibration, found = load_any(path, fmt)
+            return FileResult(path, True, found, details={"summary": target_summary(target)})
+        calibration, found = load_any(path, found)
         return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
 
     return _run(paths, work)
