@@ -14,6 +14,7 @@ def run(argv) -> int:
 
 if __name__ == "__main__":
     code = run(sys.argv[1:])
+    blender_session.cleanup()  # os._exit below skips atexit
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(code)  # skip Blender's slow teardown at exit
