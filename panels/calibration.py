@@ -49,9 +49,10 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
                 matrix, untouched = binding.current_imu_to_output(imu, obj, scene)
                 _draw_matrix(layout, "imuToOutput", matrix, untouched)
             elif props.role == binding.ROLE_IMU:
-                cameras = [o for o in binding.rig_members(scene, imu) if binding.role(o) == binding.ROLE_CAMERA]
+                members = binding.rig_members(scene, imu)
+                cameras = [o for o in members if binding.role(o) == binding.ROLE_CAMERA]
                 layout.label(text=f"{len(cameras)} camera(s)")
-                if not any(binding.role(o) == binding.ROLE_OUTPUT for o in binding.rig_members(scene, imu)):
+                if not any(binding.role(o) == binding.ROLE_OUTPUT for o in members):
                     layout.operator("calibration.add_output", icon="EMPTY_ARROWS")
                 for cam in sorted(cameras, key=lambda o: o.calibration.index):
                     row = layout.row()
