@@ -94,10 +94,6 @@ def imu_to_sensor_from_scene(imu: bpy.types.Object, obj: bpy.types.Object, scene
 # what an object carries
 
 
-def props(obj: bpy.types.Object):
-    return obj.calibration
-
-
 def role(obj: bpy.types.Object | None) -> str:
     return obj.calibration.role if obj is not None and hasattr(obj, "calibration") else "NONE"
 

@@ -12,7 +12,7 @@ import math
 import os
 import struct
 from dataclasses import dataclass, field, replace
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -417,15 +417,3 @@ def same_values(a: Any, b: Any) -> bool:
     if isinstance(a, float):
         return isinstance(b, float) and struct.pack("<d", a) == struct.pack("<d", b)
     return type(a) is type(b) and a == b
-
-
-def iter_numbers(value: Any, path: str = "") -> Iterable[tuple[str, Any]]:
-    """Every number in a JSON value with its path, for bit-for-bit comparisons."""
-    if isinstance(value, dict):
-        for k, v in value.items():
-            yield from iter_numbers(v, join_path(path, k))
-    elif isinstance(value, list):
-        for i, v in enumerate(value):
-            yield from iter_numbers(v, f"{path}[{i}]")
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
-        yield path, value

@@ -22,11 +22,6 @@ def imu_to_camera_via(cam_a_to_cam_b, imu_to_cam_a) -> np.ndarray:
     return _rigid(np.asarray(cam_a_to_cam_b, dtype=np.float64) @ np.asarray(imu_to_cam_a, dtype=np.float64))
 
 
-def imu_to_output_via(camera_to_output, imu_to_camera) -> np.ndarray:
-    """``T_IMU->Out = T_Cam->Out . T_IMU->Cam`` (the manual's coordinate conversion example)."""
-    return _rigid(np.asarray(camera_to_output, dtype=np.float64) @ np.asarray(imu_to_camera, dtype=np.float64))
-
-
 def _rigid(matrix: np.ndarray) -> np.ndarray:
     """Products of rigid transforms drift from orthonormal by round-off; snap them back."""
     out = np.array(matrix, dtype=np.float64)

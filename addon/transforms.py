@@ -41,12 +41,6 @@ def rigid_part(matrix) -> np.ndarray:
     return rigid(nearest_rotation(matrix[:3, :3]), matrix[:3, 3])
 
 
-def rotation_error(matrix) -> float:
-    """``max |R^T R - I|``: how far the rotation part is from orthonormal."""
-    rotation = np.asarray(matrix, dtype=np.float64)[:3, :3]
-    return float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
-
-
 def rotation_angle(rotation) -> float:
     """The angle of a rotation matrix, in radians."""
     rotation = np.asarray(rotation, dtype=np.float64)[:3, :3]
@@ -54,11 +48,3 @@ def rotation_angle(rotation) -> float:
     sin = np.linalg.norm([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
                           rotation[1, 0] - rotation[0, 1]]) / 2.0
     return float(np.arctan2(sin, cos))
-
-
-def pose_difference(a_to_b, c_to_d) -> tuple[float, float]:
-    """(rotation angle in radians, translation distance) between two rigid transforms."""
-    a = np.asarray(a_to_b, dtype=np.float64)
-    c = np.asarray(c_to_d, dtype=np.float64)
-    angle = rotation_angle(a[:3, :3].T @ c[:3, :3])
-    return angle, float(np.linalg.norm(a[:3, 3] - c[:3, 3]))
