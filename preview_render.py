@@ -20,7 +20,7 @@ from typing import Callable
 import bpy
 import numpy as np
 
-from . import binding
+from . import binding, compat
 from .addon import batch, document
 from .addon import preview as core
 from .addon.errors import CalibrationError
@@ -63,9 +63,7 @@ def _render_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
     pairs = [(scene, "camera")]
     pairs += [(render, a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
                                     "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
-    if hasattr(image, "media_type"):  # Blender 5: the media type decides which formats are offered
-        pairs.append((image, "media_type"))
-    pairs += [(image, a) for a in ("file_format", "color_mode", "color_depth", "compression")]
+    pairs += [(image, a) for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
     return [(owner, name, getattr(owner, name)) for owner, name in pairs]
 
 
@@ -127,9 +125,7 @@ def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: co
         render.use_border = False
         render.use_multiview = False
         image = render.image_settings
-        if hasattr(image, "media_type"):
-            image.media_type = "IMAGE"
-        image.file_format = "PNG"
+        compat.set_still_image_format(image, "PNG")
         image.color_mode = "RGBA"
         image.color_depth = "16"
         image.compression = 0  # faster; the file is gone in a moment

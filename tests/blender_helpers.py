@@ -31,7 +31,8 @@ def export_file(bpy, path, **kwargs) -> dict:
 
 def data_snapshot(bpy) -> dict:
     """Every data-block name of every kind, to see that nothing was added or removed."""
-    kinds = [k for k in dir(bpy.data) if isinstance(getattr(bpy.data, k, None), bpy.types.bpy_prop_collection)]
+    # bpy.data.all_ids (Blender 5.2 and later) lists again the data-blocks of every other kind
+    kinds = [k for k in dir(bpy.data) if k != "all_ids" and isinstance(getattr(bpy.data, k, None), bpy.types.bpy_prop_collection)]
     out = {}
     for kind in kinds:
         try:

@@ -50,7 +50,8 @@ def opencv_inputs(calibration, left=0, right=1):
     ks = [camera_models.camera_model_from_json(cams[i].to_json()).camera_matrix for i in (left, right)]
     ds = [np.array(cams[i].distortion_coefficients, dtype=np.float64) for i in (left, right)]
     left_to_right = cams[right].imu_to_camera_matrix @ np.linalg.inv(cams[left].imu_to_camera_matrix)
-    return ks, ds, left_to_right[:3, :3].copy(), left_to_right[:3, 3].copy()
+    # T as a 3x1 column: OpenCV 5 reads a 1-D array as a 1x3 row
+    return ks, ds, left_to_right[:3, :3].copy(), left_to_right[:3, 3:].copy()
 
 
 def rectified_left_to_right(result):

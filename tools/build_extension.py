@@ -3,7 +3,7 @@
     python tools/build_extension.py                      # every platform of the manifest
     python tools/build_extension.py --platform linux-x64 # just one
 
-The OpenCV wheels the manifest lists are downloaded from PyPI into ./wheels when missing
+The wheels the manifest lists are downloaded from PyPI into ./wheels when missing
 (they are never committed). A build for fewer platforms than the manifest lists runs on a
 staged copy whose manifest names only those platforms and their wheels, so that it needs no
 other platform's wheel.
@@ -57,9 +57,11 @@ def download_wheel(path: Path) -> None:
     if not match:
         raise SystemExit(f"blender_manifest.toml: wheels: cannot read the wheel name {name!r}")
     path.parent.mkdir(parents=True, exist_ok=True)
+    # cp313 -> 3.13; an abi3 wheel (cp37-abi3) serves every later Python, so ask as the oldest Blender's
+    python = "3.11" if match["abi"] == "abi3" else f"{match['py'][2]}.{match['py'][3:]}"
     command = [
         sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:",
-        "--python-version", "3.11", "--implementation", "cp", "--abi", match["abi"], "-d", str(path.parent),
+        "--python-version", python, "--implementation", "cp", "--abi", match["abi"], "-d", str(path.parent),
         f"{match['dist'].replace('_', '-').lower()}=={match['version']}",
     ]
     for platform in match["plat"].split("."):
@@ -73,7 +75,7 @@ def download_wheel(path: Path) -> None:
 def stage(platforms: list[str], manifest: dict, wheels: list[str], folder: Path) -> Path:
     """A copy of the extension whose manifest lists only ``platforms``."""
     source = folder / "camera_imu_calibration"
-    ignore = shutil.ignore_patterns(".git", ".venv", "dist", "out", "wheels", "__pycache__", ".pytest_cache", "*.zip")
+    ignore = shutil.ignore_patterns(".git", ".venv", ".venv-*", "dist", "out", "wheels", "__pycache__", ".pytest_cache", "*.zip")
     shutil.copytree(ROOT, source, ignore=ignore, symlinks=False)
     (source / "wheels").mkdir()
     for wheel in wheels:
