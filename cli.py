@@ -111,8 +111,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "validate":
         return batch.validate(batch.expand_inputs(args.inputs), args.format)
     if args.command == "convert":
-        paths, output = _inputs_and_output(args)
-        return batch.convert(paths, output, args.to, args.format, args.camera)
+        paths, output, many = _inputs_and_output(args)
+        return batch.convert(paths, output, args.to, args.format, args.camera, many)
     if args.command == "compose":
         return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
     if args.command == "check":
@@ -120,10 +120,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "rectify":
         from .addon import rectification
 
-        paths, output = _inputs_and_output(args)
-        to_dir = os.path.isdir(output) or len(paths) > 1
-        if to_dir:
-            os.makedirs(output, exist_ok=True)
+        paths, output, many = _inputs_and_output(args)
+        to_dir = batch.writes_into_folder(paths, output, many)
         return [
             rectification.rectify_file(
                 path,
@@ -146,14 +144,15 @@ def _dispatch(args) -> list[batch.FileResult]:
     raise CalibrationError(f"unknown subcommand {args.command!r}")
 
 
-def _inputs_and_output(args) -> tuple[list[str], str]:
-    """``IN OUT`` or ``IN... -o OUT``: the expanded inputs and the output."""
+def _inputs_and_output(args) -> tuple[list[str], str, bool]:
+    """``IN OUT`` or ``IN... -o OUT``: the expanded inputs, the output, and whether the inputs
+    name a set of files (a folder or a glob: the output is then a folder)."""
     inputs, output = list(args.inputs), args.output
     if output is None:
         if len(inputs) != 2:
             raise CalibrationError("give IN OUT, or IN... -o OUT")
         inputs, output = inputs[:1], inputs[1]
-    return batch.expand_inputs(inputs), output
+    return batch.expand_inputs(inputs), output, batch.names_many(inputs)
 
 
 def _print(results: list[batch.FileResult], as_json: bool) -> None:

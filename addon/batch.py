@@ -254,12 +254,28 @@ def output_path_for(path: str, output_dir: str, fmt: str, tag: str = "") -> str:
     return os.path.join(output_dir, stem + tag + SUFFIXES[fmt])
 
 
+def names_many(patterns: Iterable[str]) -> bool:
+    """Whether the inputs as given name a set of files (a folder or a glob), however many it holds."""
+    return any(os.path.isdir(p) or glob.has_magic(p) for p in patterns)
+
+
+def writes_into_folder(inputs: Sequence[str], output: str, many: bool = False) -> bool:
+    """Whether ``output`` is a folder for one file per input (and then make it): it already is
+    one, ends with a separator, or the inputs are several or name a set (``many``)."""
+    if not (many or len(inputs) > 1 or os.path.isdir(output) or output.endswith(os.sep)):
+        return False
+    if os.path.exists(output) and not os.path.isdir(output):
+        raise CalibrationError(f"{output} is a file; the outputs of several inputs go into a folder", "-o")
+    os.makedirs(output, exist_ok=True)
+    return True
+
+
 def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str | None = None,
-            camera: int | None = None) -> list[FileResult]:
-    """``convert IN OUT`` (one file) or ``convert IN... -o DIR`` (each into DIR)."""
-    to_dir = os.path.isdir(output) or len(inputs) > 1 or output.endswith(os.sep)
+            camera: int | None = None, many: bool = False) -> list[FileResult]:
+    """``convert IN OUT`` (one file) or ``convert IN... -o DIR`` (each into DIR; also for one
+    file found in a folder or glob, ``many``)."""
+    to_dir = writes_into_folder(inputs, output, many)
     if to_dir:
-        os.makedirs(output, exist_ok=True)
         if not to:
             raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
 

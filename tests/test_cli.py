@@ -204,3 +204,23 @@ def test_preview_subcommand(tmp_path):
     assert image.shape[:2] == (40, 64)
     bad = run_launcher("preview", EXAMPLE, "--camera", 5, "-o", tmp_path / "x.png")
     assert bad.returncode == 1 and "calibration.json: " in bad.stdout and not (tmp_path / "x.png").exists()
+
+
+def test_a_folder_of_one_file_converts_into_a_folder(extension, tmp_path, capsys):
+    """A folder (or glob) names a set of files, so -o is a folder even when the set holds one;
+    an -o that is a file is refused, with nothing written and no traceback."""
+    folder = tmp_path / "calib"
+    folder.mkdir()
+    (folder / "rig.json").write_text(EXAMPLE.read_text())
+    out = tmp_path / "kalibr"
+    handler = extension.cli.cli_handler
+    for inputs in ([str(folder)], [str(folder / "*.json")]):
+        assert handler(["convert", *inputs, "-o", str(out), "--to", "kalibr"]) == 0
+        assert sorted(p.name for p in out.iterdir()) == ["rig-camchain.yaml"]
+    capsys.readouterr()
+    taken = tmp_path / "taken"
+    taken.write_text("mine")
+    for command in (["convert", str(folder), "-o", str(taken), "--to", "kalibr"], ["rectify", str(folder), "-o", str(taken)]):
+        assert handler(command) == 1
+        assert f"{taken} is a file" in capsys.readouterr().out
+        assert taken.read_text() == "mine"
