@@ -7,12 +7,14 @@ with ``--json``, one JSON report), goes on past a bad file and exits non-zero if
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
+import traceback
 from typing import Sequence
 
-from .addon import batch
+from .addon import batch, files
 from .addon.errors import CalibrationError
 
 COMMAND = "calibration"
@@ -20,8 +22,24 @@ COMMAND = "calibration"
 _handle = None
 
 
+class _UsageError(Exception):
+    """The command line is wrong (exit 2); ``usage`` is the subcommand's usage line."""
+
+    def __init__(self, message: str, usage: str = ""):
+        super().__init__(message)
+        self.usage = usage
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises instead of printing and exiting, so that ``--json`` can
+    report a usage error as JSON too."""
+
+    def error(self, message):
+        raise _UsageError(message, self.format_usage())
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=f"blender -b -c {COMMAND}",
         description="Validate, convert and combine camera-IMU calibrations (Spectacular AI calibration.json, "
         "Kalibr camchain, ROS camera_info, OpenCV stereo YAML); build and export Blender rigs.",
@@ -30,7 +48,10 @@ def _parser() -> argparse.ArgumentParser:
 
     def add(name, help_text):
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("--json", action="store_true", help="print one machine-readable JSON report")
+        p.add_argument("--json", action="store_true", help="print one JSON report on stdout, and nothing else there")
+        p.add_argument("--debug", action="store_true", help="print the traceback of an internal error (on stderr)")
+        p.add_argument("--max-size", type=float, default=files.MAX_INPUT_BYTES / 1e6, metavar="MB",
+                       help="refuse input files larger than this (default %(default)g MB)")
         return p
 
     p = add("validate", "check calibration files, one line per file")
@@ -71,6 +92,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="the image to write (.png)")
     p.add_argument("--samples", type=int, default=32, help="Cycles samples per pixel")
     p.add_argument("--scale", type=float, default=1.0, help="scale the calibrated resolution (0.5: half size)")
+    p.add_argument("--supersample", type=float, default=1.5,
+                   help="ideal-render pixels per preview pixel, at least, everywhere (sharpness; default 1.5)")
+    p.add_argument("--fill", type=_colour, default=(0.0, 0.0, 0.0, 1.0), metavar="R,G,B[,A]",
+                   help="colour of pixels that see nothing (beyond the lens' valid region), 0..1 (default 0,0,0,1)")
 
     p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
     p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
@@ -93,18 +118,72 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _colour(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not R,G,B or R,G,B,A") from None
+    if len(values) not in (3, 4) or not all(0.0 <= v <= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r}: give 3 or 4 values from 0 to 1")
+    return values + (1.0,) * (4 - len(values))
+
+
 def main(argv: Sequence[str]) -> int:
-    parser = _parser()
+    """Exit 0 when every file passed, 1 when any failed or any check did not pass, 2 for a usage
+    error. With ``--json``, stdout holds one JSON document and nothing else: whatever Blender or
+    the work prints goes to stderr."""
+    argv = list(argv)
+    as_json = "--json" in argv
     try:
-        args = parser.parse_args(list(argv))
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
+        args = _parser().parse_args(argv)
+    except SystemExit as exit_:  # --help
+        return int(exit_.code or 0) if not isinstance(exit_.code, str) else 2
+    except _UsageError as err:
+        if as_json:
+            print(json.dumps({"passed": False, "usage_error": str(err), "files": []}, indent=2))
+        else:
+            print(f"{err.usage}{COMMAND}: error: {err}", file=sys.stderr)
+        return 2
+    batch.DEBUG = args.debug
+    files.MAX_INPUT_BYTES = int(args.max_size * 1e6)
     try:
-        results = _dispatch(args)
+        with _stdout_to_stderr():
+            results = _dispatch(args)
+    except _UsageError as err:
+        if args.json:
+            print(json.dumps({"passed": False, "usage_error": str(err), "files": []}, indent=2))
+        else:
+            print(f"{COMMAND} {args.command}: error: {err}", file=sys.stderr)
+        return 2
     except CalibrationError as err:
         results = [batch.FileResult("", False, error=err)]
+    except Exception as err:  # noqa: BLE001  (a bug of ours: one line, not a traceback)
+        if args.debug:
+            traceback.print_exc(file=sys.stderr)
+        reason = f"internal error, please report it: {type(err).__name__}: {str(err)[:200]}"
+        results = [batch.FileResult("", False, error=CalibrationError(reason))]
     _print(results, args.json)
     return 0 if results and all(r.ok for r in results) else 1
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send everything written to stdout (Python's and, at the descriptor, Blender's own C-level
+    log lines such as "Read blend" or render progress) to stderr while the work runs."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no usable descriptors (an embedded console): Python's stream only
+        saved = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 def _dispatch(args) -> list[batch.FileResult]:
@@ -122,18 +201,14 @@ def _dispatch(args) -> list[batch.FileResult]:
 
         paths, output, many = _inputs_and_output(args)
         to_dir = batch.writes_into_folder(paths, output, many)
-        return [
-            rectification.rectify_file(
-                path,
-                batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
-                args.left, args.right, args.alpha, args.to,
-            )
-            for path in paths
-        ]
+        return batch.run_each(paths, lambda path: rectification.rectify_file(
+            path, batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
+            args.left, args.right, args.alpha, args.to))
     if args.command == "preview":
         from . import preview_render
 
-        return [preview_render.preview_file(args.input, args.camera, args.scene, args.output, args.samples, args.scale)]
+        return [preview_render.preview_file(args.input, args.camera, args.scene, args.output, args.samples, args.scale,
+                                            args.supersample, args.fill, progress=_progress_on_stderr)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
@@ -150,19 +225,20 @@ def _inputs_and_output(args) -> tuple[list[str], str, bool]:
     inputs, output = list(args.inputs), args.output
     if output is None:
         if len(inputs) != 2:
-            raise CalibrationError("give IN OUT, or IN... -o OUT")
+            raise _UsageError("give IN OUT, or IN... -o OUT")
         inputs, output = inputs[:1], inputs[1]
     return batch.expand_inputs(inputs), output, batch.names_many(inputs)
 
 
 def _print(results: list[batch.FileResult], as_json: bool) -> None:
     if as_json:
-        report = {"ok": all(r.ok for r in results), "failed": sum(not r.ok for r in results),
+        passed = bool(results) and all(r.ok for r in results)
+        report = {"passed": passed, "ok": passed, "failed": sum(not r.ok for r in results),
                   "files": [r.to_json() for r in results]}
         print(json.dumps(report, indent=2))
         return
     for result in results:
-        print(result.line() if result.path else f"FAIL {result.error}")
+        print(result.line() if result.path else batch.one_line(f"FAIL {result.error}"))
     failed = sum(not r.ok for r in results)
     if len(results) > 1 or failed:
         print(f"{len(results) - failed} ok, {failed} failed", file=sys.stderr)
@@ -172,26 +248,29 @@ def _print(results: list[batch.FileResult], as_json: bool) -> None:
 # subcommands that need Blender
 
 
+def _progress_on_stderr(fraction: float, text: str) -> None:
+    print(f"{fraction * 100:5.1f} % {text}", file=sys.stderr, flush=True)
+
+
 def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
     import bpy
 
     from . import binding
-    from .addon import document
 
     bpy.ops.wm.read_homefile(use_empty=True)
-    results = []
-    for path in inputs:
-        try:
-            calibration = document.load(path)
-            name = os.path.splitext(os.path.basename(path))[0]
-            binding.build_rig(bpy.context, calibration, name, os.path.abspath(path))
-            results.append(batch.FileResult(path, True, "json", details={"summary": batch.summary(calibration)}))
-        except CalibrationError as err:
-            results.append(batch.FileResult(path, False, error=err))
+
+    def work(path):
+        calibration, found = batch.load_any(path)
+        name = os.path.splitext(os.path.basename(path))[0]
+        binding.build_rig(bpy.context, calibration, name, os.path.abspath(path))
+        return batch.FileResult(path, True, found, details={"summary": batch.summary(calibration)})
+
+    results = batch.run_each(inputs, work)
     if any(r.ok for r in results):
-        folder = os.path.dirname(os.path.abspath(output))
-        os.makedirs(folder, exist_ok=True)
-        bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(output), check_existing=False)
+        target = os.path.abspath(output)
+        batch.make_folder(os.path.dirname(target))
+        if not bpy.ops.wm.save_as_mainfile(filepath=target, check_existing=False) == {"FINISHED"} or not os.path.isfile(target):
+            raise CalibrationError(f"could not save {output}", "-o")
         for r in results:
             if r.ok:
                 r.outputs.append(output)
@@ -202,34 +281,32 @@ def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
     from . import binding
     from .addon import document
 
-    results = []
     to_dir = os.path.isdir(output) or len(inputs) > 1 or not output.lower().endswith(".json")
     if to_dir:
-        os.makedirs(output, exist_ok=True)
-    for path in inputs:
+        batch.make_folder(output)
+
+    def work(path):
         name = os.path.basename(path)
-        try:
-            scene = binding.open_blend(path)
-            imus = [binding.find_rig(scene, None, rig)] if rig else binding.rigs(scene)
-            if not imus:
-                raise CalibrationError(f"scene {scene.name!r} has no calibration rig", file=name)
-            if not to_dir and len(imus) > 1:
-                raise CalibrationError(f"has {len(imus)} rigs: give --rig, or a folder as -o", file=name)
-            outputs = []
-            for imu in imus:
-                calibration = binding.read_rig(imu, scene)
-                if to_dir:
-                    stem = os.path.splitext(name)[0]
-                    collection = imu.users_collection[0].name if imu.users_collection else imu.name
-                    target = os.path.join(output, f"{stem}.json" if len(imus) == 1 else f"{stem}_{collection}.json")
-                else:
-                    target = output
-                document.dump(calibration, target)
-                outputs.append(target)
-            results.append(batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"}))
-        except CalibrationError as err:
-            results.append(batch.FileResult(path, False, error=err if err.file else err.with_file(name)))
-    return results
+        scene = binding.open_blend(path)
+        imus = [binding.find_rig(scene, None, rig)] if rig else binding.rigs(scene)
+        if not imus:
+            raise CalibrationError(f"scene {scene.name!r} has no calibration rig", file=name)
+        if not to_dir and len(imus) > 1:
+            raise CalibrationError(f"has {len(imus)} rigs: give --rig, or a folder as -o", file=name)
+        outputs = []
+        for imu in imus:
+            calibration = binding.read_rig(imu, scene)
+            if to_dir:
+                stem = os.path.splitext(name)[0]
+                collection = imu.users_collection[0].name if imu.users_collection else imu.name
+                target = os.path.join(output, f"{stem}.json" if len(imus) == 1 else f"{stem}_{collection}.json")
+            else:
+                target = output
+            document.dump(calibration, target)
+            outputs.append(target)
+        return batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"})
+
+    return batch.run_each(inputs, work)
 
 
 # --------------------------------------------------------------------------------------------

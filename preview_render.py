@@ -238,38 +238,41 @@ def _camera_of_rig(scene, imu, index: int, file: str) -> bpy.types.Object:
 
 
 def _rig_for(scene, calibration_path: str, file: str):
-    """The scene's rig from this file, or its only rig; None when it has none."""
-    imus = binding.rigs(scene)
-    if not imus:
-        return None
-    same = [i for i in imus if i.calibration.source_path
+    """The scene's rig imported from this file; None when it has none (then IN is imported:
+    a rig of another file is never rendered in its place)."""
+    same = [i for i in binding.rigs(scene) if i.calibration.source_path
             and os.path.abspath(bpy.path.abspath(i.calibration.source_path)) == os.path.abspath(calibration_path)]
-    if len(same) == 1:
-        return same[0]
-    if len(imus) == 1:
-        return imus[0]
-    names = ", ".join(sorted(i.name for i in imus))
-    raise CalibrationError(f"the scene has {len(imus)} rigs ({names}) and none was imported from {file}", file=file)
+    if len(same) > 1:
+        names = ", ".join(sorted(i.name for i in same))
+        raise CalibrationError(f"the scene has {len(same)} rigs imported from {file} ({names}): render one "
+                               "with the operator calibration.render_preview", file=file)
+    return same[0] if same else None
 
 
 def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str | None = None,
                  output_png: str = "preview.png", samples: int = DEFAULT_SAMPLES, scale: float = 1.0,
-                 supersample: float = 1.5) -> batch.FileResult:
-    """``preview IN --camera N --scene X.blend -o OUT.png``: open X.blend (or an empty scene),
-    use its rig (the one imported from IN, or its only one) or import IN into it, render camera
-    N's distorted view and write OUT.png. Nothing is saved into X.blend.
+                 supersample: float = 1.5, fill=(0.0, 0.0, 0.0, 1.0),
+                 progress: Progress | None = None) -> batch.FileResult:
+    """``preview IN --camera N --scene X.blend -o OUT.png``: open X.blend (without it, an empty
+    scene: no start-up cube around the camera), use the rig imported from IN or else import IN
+    into it (never another rig of the scene), render camera N's distorted view and write OUT.png.
+    Nothing is saved into X.blend.
 
     Bad input gives a failed FileResult whose CalibrationError names the file and field; it is
     found before any scene is opened.
     """
     name = os.path.basename(calibration_path)
     try:
-        calibration = document.load(calibration_path)
+        calibration, _found = batch.load_any(calibration_path)
         if not 0 <= camera_index < len(calibration.cameras):
             raise CalibrationError(f"has no camera {camera_index} ({len(calibration.cameras)} camera(s))",
                                    "cameras", name)
         core.preview_model(calibration.cameras[camera_index].to_json(), scale, f"cameras[{camera_index}]")
-        scene = binding.open_blend(scene_blend) if scene_blend else bpy.context.scene
+        if scene_blend:
+            scene = binding.open_blend(scene_blend)
+        else:
+            bpy.ops.wm.read_homefile(use_empty=True)
+            scene = bpy.context.scene
         imu = _rig_for(scene, calibration_path, name)
         imported = imu is None
         if imported:
@@ -277,7 +280,8 @@ def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str 
             imu = binding.build_rig(bpy.context, calibration, stem, os.path.abspath(calibration_path))
         bpy.context.view_layer.update()
         camera_obj = _camera_of_rig(scene, imu, camera_index, name)
-        result = render_preview(scene, camera_obj, output_png, samples=samples, scale=scale, supersample=supersample)
+        result = render_preview(scene, camera_obj, output_png, samples=samples, scale=scale, supersample=supersample,
+                                fill=fill, progress=progress)
         details = dict(result.details)
         details.update({"summary": f"{camera_obj.name}: {result.summary()}", "camera": camera_index,
                         "rig": imu.name, "imported": imported, "seconds": result.seconds})

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import glob
 import os
+import re
+import sys
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -15,6 +18,7 @@ from typing import Any, Callable, Iterable, Sequence
 from . import document, extrinsics
 from .document import Calibration
 from .errors import CalibrationError
+from .files import read_input
 
 #: format name -> (reader module attribute, default output suffix)
 FORMATS = ("json", "kalibr", "ros", "opencv")
@@ -34,26 +38,51 @@ class FileResult:
     details: dict[str, Any] = field(default_factory=dict)
 
     def line(self) -> str:
-        """One line for a person: ``OK path (…)`` or ``FAIL path: field: message``."""
+        """One line for a person: ``OK path (…)`` or ``FAIL path: field: message``; a newline or
+        another control character in a name or a message is shown escaped, so one file is one line."""
         if not self.ok:
             where = f"{self.error.path}: " if self.error and self.error.path else ""
-            return f"FAIL {self.path}: {where}{self.error.message if self.error else 'failed'}"
+            return one_line(f"FAIL {self.path}: {where}{self.error.message if self.error else 'failed'}")
         text = f"OK   {self.path}"
         summary = self.details.get("summary")
         if summary:
             text += f" ({summary})"
         if self.outputs:
             text += " -> " + ", ".join(self.outputs)
-        return text
+        return one_line(text)
 
     def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"file": self.path, "ok": self.ok, "format": self.format or None}
+        out: dict[str, Any] = {"file": _text(self.path), "ok": self.ok, "format": self.format or None}
         if self.error is not None:
-            out["error"] = {"file": self.error.file, "path": self.error.path, "message": self.error.message}
+            out["error"] = {"file": _text(self.error.file), "path": _text(self.error.path), "message": _text(self.error.message)}
         if self.outputs:
-            out["outputs"] = self.outputs
+            out["outputs"] = [_text(o) for o in self.outputs]
         out.update({k: v for k, v in self.details.items() if k != "summary"})
         return out
+
+
+def _text(value: str | None) -> str | None:
+    """Text that can be printed and encoded: a file name that is not UTF-8 (Python keeps its
+    bytes as lone surrogates) shows them escaped (``\\udcff``)."""
+    if value is None:
+        return None
+    return value.encode("utf-8", "backslashreplace").decode("utf-8") if _has_surrogate(value) else value
+
+
+def _has_surrogate(value: str) -> bool:
+    try:
+        value.encode("utf-8")
+        return False
+    except UnicodeEncodeError:
+        return True
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: control characters (newline, tab, ...) escaped, as ``repr`` would."""
+    text = _text(text)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
 
 
 # --------------------------------------------------------------------------------------------
@@ -66,11 +95,7 @@ def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
     if name.endswith(".json"):
         return "json"
     if text is None:
-        try:
-            with open(path, "r", encoding="utf-8", errors="replace") as handle:
-                text = handle.read(65536)
-        except OSError as err:
-            raise CalibrationError(f"cannot read: {err.strerror}", file=os.path.basename(os.fspath(path))) from None
+        text = read_input(path).decode("utf-8", errors="replace")
     head = text.lstrip()
     if head.startswith("{"):
         return "json"
@@ -103,14 +128,15 @@ def output_format(path: str | os.PathLike, to: str | None) -> str:
 
 def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:
     """Read and validate a calibration in any supported format."""
-    fmt = fmt or detect_format(path)
     name = os.path.basename(os.fspath(path))
+    data = read_input(path)  # once: a FIFO, a device or a huge file is refused here
+    fmt = fmt or detect_format(path, data.decode("utf-8", errors="replace"))
     if fmt == "json":
-        return document.load(path), fmt
+        return document.loads(data, file=name), fmt
     if fmt == "kalibr-target":
         raise CalibrationError("a Kalibr calibration target, not a camera calibration", file=name)
     reader = _readers()[fmt]
-    data = reader(path)
+    data = reader(data, file=name)
     try:
         return document.parse_calibration(data), fmt
     except CalibrationError as err:
@@ -134,10 +160,11 @@ def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera
         raise CalibrationError(f"unknown output format {fmt!r}")
 
 
-def _readers() -> dict[str, Callable[[str], dict]]:
+def _readers() -> dict[str, Callable[..., dict]]:
     from .formats import kalibr, opencv_stereo, ros_camera_info
 
-    return {"kalibr": kalibr.load, "ros": ros_camera_info.load, "opencv": opencv_stereo.load}
+    return {"kalibr": kalibr.read_kalibr, "ros": ros_camera_info.read_ros_camera_info,
+            "opencv": opencv_stereo.read_opencv_stereo}
 
 
 def summary(calibration: Calibration) -> str:
@@ -169,7 +196,7 @@ def expand_inputs(patterns: Iterable[str]) -> list[str]:
                     if name.lower().endswith(INPUT_EXTENSIONS) and not name.startswith("."):
                         add(os.path.join(root, name))
         elif glob.has_magic(pattern):
-            matches = sorted(glob.glob(pattern, recursive=True))
+            matches = _glob(pattern)
             for match in matches:
                 if os.path.isfile(match):
                     add(match)
@@ -180,15 +207,85 @@ def expand_inputs(patterns: Iterable[str]) -> list[str]:
     return out
 
 
-def _run(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[FileResult]:
+def _glob(pattern: str) -> list[str]:
+    """Sorted matches of a glob. ``**`` (any folders) is matched on a walk that never follows a
+    symbolic link to a folder, so a link loop cannot make it run forever; names starting with
+    a dot are skipped, as ``glob`` does."""
+    if "**" not in pattern:
+        return sorted(glob.glob(pattern))
+    parts = pattern.replace(os.sep, "/").split("/")
+    fixed = []
+    for part in parts:
+        if glob.has_magic(part):
+            break
+        fixed.append(part)
+    base = "/".join(fixed) if fixed else "."
+    if fixed == [""]:
+        base = "/"
+    matcher = re.compile(_glob_regex("/".join(parts)))
+    found = []
+    for root, dirs, files in os.walk(base, followlinks=False):
+        dirs[:] = sorted(d for d in dirs if not d.startswith("."))
+        for name in files:
+            if name.startswith("."):
+                continue
+            path = os.path.join(root, name)
+            shown = path[2:] if not fixed and path.startswith("./") else path
+            if matcher.fullmatch(shown.replace(os.sep, "/")):
+                found.append(shown)
+    return sorted(found)
+
+
+def _glob_regex(pattern: str) -> str:
+    """A regular expression for a glob with ``**``: ``**/`` is any folders (none too), ``*``
+    and ``?`` stay within one name, ``[...]`` is a set of characters."""
+    out, i = [], 0
+    while i < len(pattern):
+        if pattern.startswith("**/", i):
+            out.append("(?:[^/]*/)*")
+            i += 3
+        elif pattern.startswith("**", i):
+            out.append(".*")
+            i += 2
+        elif pattern[i] == "*":
+            out.append("[^/]*")
+            i += 1
+        elif pattern[i] == "?":
+            out.append("[^/]")
+            i += 1
+        elif pattern[i] == "[" and "]" in pattern[i + 2:]:
+            end = pattern.index("]", i + 2)
+            body = pattern[i + 1:end]
+            out.append("[" + ("^" + re.escape(body[1:]) if body.startswith("!") else re.escape(body)) + "]")
+            i = end + 1
+        else:
+            out.append(re.escape(pattern[i]))
+            i += 1
+    return "".join(out)
+
+
+#: with ``True`` (the command line's ``--debug``), an unexpected failure prints its traceback
+DEBUG = False
+
+
+def run_each(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[FileResult]:
+    """``work`` on each path; whatever goes wrong with one file is that file's error, and the
+    others go on. A failure that is not a ``CalibrationError`` is a bug of ours: it is reported
+    as an internal error in one line (its traceback on stderr with ``DEBUG``)."""
     results = []
     for path in paths:
+        name = os.path.basename(path)
         try:
             results.append(work(path))
         except CalibrationError as err:
-            results.append(FileResult(path, False, error=err if err.file else err.with_file(os.path.basename(path))))
+            results.append(FileResult(path, False, error=err if err.file else err.with_file(name)))
         except OSError as err:
-            results.append(FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror}", file=os.path.basename(path))))
+            results.append(FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror or err}", file=name)))
+        except Exception as err:  # noqa: BLE001  (one file's failure must not end the batch)
+            if DEBUG:
+                traceback.print_exc(file=sys.stderr)
+            reason = f"internal error, please report it: {type(err).__name__}: {str(err)[:200]}"
+            results.append(FileResult(path, False, error=CalibrationError(reason, file=name)))
     return results
 
 
@@ -207,7 +304,7 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
         calibration, found = load_any(path, found)
         return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
 
-    return _run(paths, work)
+    return run_each(paths, work)
 
 
 def target_summary(target) -> str:
@@ -242,7 +339,7 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
         kalibr_target.dump(target, output)
         return FileResult(output, True, "kalibr-target", outputs=[output], details={"summary": target_summary(target)})
 
-    return _run([output], work)[0]
+    return run_each([output], work)[0]
 
 
 def output_path_for(path: str, output_dir: str, fmt: str, tag: str = "") -> str:
@@ -264,10 +361,18 @@ def writes_into_folder(inputs: Sequence[str], output: str, many: bool = False) -
     one, ends with a separator, or the inputs are several or name a set (``many``)."""
     if not (many or len(inputs) > 1 or os.path.isdir(output) or output.endswith(os.sep)):
         return False
+    make_folder(output)
+    return True
+
+
+def make_folder(output: str) -> None:
+    """Make the output folder ``output`` (and its parents), or say why it cannot be made."""
     if os.path.exists(output) and not os.path.isdir(output):
         raise CalibrationError(f"{output} is a file; the outputs of several inputs go into a folder", "-o")
-    os.makedirs(output, exist_ok=True)
-    return True
+    try:
+        os.makedirs(output, exist_ok=True)
+    except OSError as err:
+        raise CalibrationError(f"cannot make the output folder {output}: {err.strerror or err}", "-o") from None
 
 
 def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str | None = None,
@@ -297,7 +402,7 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
             outputs.append(target)
         return FileResult(path, True, found, outputs=outputs, details={"summary": f"{found} -> {target_format}"})
 
-    return _run(inputs, work)
+    return run_each(inputs, work)
 
 
 def compose(stereo_path: str, designed_path: str, output: str, reference: int = 0, to: str | None = None) -> FileResult:
@@ -333,7 +438,7 @@ def compose(stereo_path: str, designed_path: str, output: str, reference: int = 
         return FileResult(stereo_path, True, "compose", outputs=[output],
                           details={"summary": f"intrinsics and T_{reference}->k from {stereo_path}, IMU extrinsics from {designed_path}"})
 
-    return _run([stereo_path], work)[0]
+    return run_each([stereo_path], work)[0]
 
 
 def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:
@@ -373,4 +478,4 @@ def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:
                                             f"cameras[{bad[0]}].imuToCamera", os.path.basename(path))
         return result
 
-    return _run([path], work)[0]
+    return run_each([path], work)[0]

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import CalibrationError, join_path
-from .files import write_text_atomic
+from .files import read_input, write_text_atomic
 
 #: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
 MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
@@ -166,28 +166,111 @@ def _python_number(value):
 # reading
 
 
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not a JSON number")
+#: a calibration needs 4 levels; deeper nesting is refused (and cannot exhaust the stack)
+MAX_DEPTH = 64
+#: a whole number with more digits is far beyond any double (10**309 already overflows)
+MAX_INTEGER_DIGITS = 400
+#: Blender's render resolution holds 4 to 65536 pixels a side (and so does every remap table here)
+MAX_IMAGE_SIZE = 65536
+
+
+class _Unreadable:
+    """What the JSON parser found where no value can be kept (a NaN, a huge number, an object
+    with a key twice); refused, with its JSON path, once the whole tree is read."""
+
+    __slots__ = ("reason",)
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+
+def _parse_constant(name: str):
+    return _Unreadable(f"{name} is not a JSON number (values must be finite numbers)")
 
 
 def _parse_int(text: str):
+    digits = len(text) - text.startswith("-")
+    if digits > MAX_INTEGER_DIGITS:
+        return _Unreadable(f"a whole number of {digits} digits is beyond the range of a double")
     # "-0" is a negative zero as a double; keep its sign
-    return -0.0 if text.strip() == "-0" else int(text)
+    return -0.0 if text == "-0" else int(text)
+
+
+def _parse_float(text: str):
+    value = float(text)
+    if not math.isfinite(value):
+        return _Unreadable(f"{text[:40]} is beyond the range of a double")
+    return value
 
 
 def _pairs_without_duplicates(pairs):
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:
-            raise _DuplicateKey(key)
+            return _Unreadable(f"field {key!r} appears twice in this object")
         out[key] = value
     return out
 
 
-class _DuplicateKey(ValueError):
-    def __init__(self, key: str):
-        super().__init__(key)
-        self.key = key
+def refuse_unwritable(data: Any, file: str | None = None) -> None:
+    """Raise ``CalibrationError`` (with the JSON path) for the first value in a parsed tree that
+    could not be written back: what the parser marked, nesting deeper than ``MAX_DEPTH``, a
+    string with a lone surrogate (not UTF-8), a number that is not finite or has too many
+    digits, a value of a type JSON has no word for. Iterative, linear in the tree's size."""
+    stack = [(data, "", 0)]
+    while stack:
+        value, path, depth = stack.pop()
+        if isinstance(value, _Unreadable):
+            raise CalibrationError(value.reason, path, file)
+        if isinstance(value, str):
+            _check_text(value, path, file)
+        elif isinstance(value, bool) or value is None:
+            continue
+        elif isinstance(value, int):
+            if value.bit_length() > 1024:  # cannot be a double (and its digits may not print)
+                raise CalibrationError("a whole number beyond the range of a double", path, file)
+        elif isinstance(value, float):
+            if not math.isfinite(value):
+                raise CalibrationError(f"must be finite, not {value!r}", path, file)
+        elif isinstance(value, (dict, list)):
+            if depth >= MAX_DEPTH:
+                raise CalibrationError(f"nested more than {MAX_DEPTH} levels deep", path, file)
+            if isinstance(value, dict):
+                for key, item in value.items():
+                    if not isinstance(key, str):
+                        raise CalibrationError(f"field name {key!r} is not text", path, file)
+                    _check_text(key, path, file)
+                    stack.append((item, join_path(path, key), depth + 1))
+            else:
+                stack.extend((item, join_path(path, i), depth + 1) for i, item in enumerate(value))
+        else:
+            raise CalibrationError(f"{type(value).__name__} is not a JSON value", path, file)
+
+
+def _check_text(text: str, path: str, file: str | None) -> None:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as err:
+        code = ord(text[err.start])
+        raise CalibrationError(f"a lone surrogate \\u{code:04x} is not a character (not writable as UTF-8)",
+                               path, file) from None
+
+
+def _nesting_position(text: str) -> tuple[int, int]:
+    """(line, column) where brackets first nest deeper than ``MAX_DEPTH``, outside strings."""
+    import re
+
+    bare = re.sub(r'"(?:[^"\\]|\\.)*"', lambda m: " " * len(m.group()), text)
+    depth = 0
+    for index, char in enumerate(bare):
+        if char in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                line = text.count("\n", 0, index) + 1
+                return line, index - (text.rfind("\n", 0, index) + 1) + 1
+        elif char in "]}":
+            depth -= 1
+    return 1, 1
 
 
 def loads(text: str | bytes, file: str | None = None) -> Calibration:
@@ -202,16 +285,19 @@ def loads(text: str | bytes, file: str | None = None) -> Calibration:
     try:
         data = json.loads(
             text,
-            parse_constant=_reject_constant,
+            parse_constant=_parse_constant,
             parse_int=_parse_int,
+            parse_float=_parse_float,
             object_pairs_hook=_pairs_without_duplicates,
         )
-    except _DuplicateKey as err:
-        raise CalibrationError(f"field {err.key!r} appears twice in one object", file=file) from None
     except json.JSONDecodeError as err:
         raise CalibrationError(
             f"invalid JSON at line {err.lineno} column {err.colno}: {err.msg}", file=file
         ) from None
+    except RecursionError:
+        line, column = _nesting_position(text)
+        raise CalibrationError(f"nested more than {MAX_DEPTH} levels deep (line {line} column {column})",
+                               file=file) from None
     except ValueError as err:
         raise CalibrationError(f"invalid JSON: {err}", file=file) from None
     try:
@@ -222,17 +308,12 @@ def loads(text: str | bytes, file: str | None = None) -> Calibration:
 
 def load(path: str | os.PathLike) -> Calibration:
     """Read and validate a ``calibration.json``; errors name the file (its base name)."""
-    name = os.path.basename(os.fspath(path))
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read()
-    except OSError as err:
-        raise CalibrationError(f"cannot read: {err.strerror}", file=name) from None
-    return loads(data, file=name)
+    return loads(read_input(path), file=os.path.basename(os.fspath(path)))
 
 
 def parse_calibration(data: Any) -> Calibration:
     """Validate a parsed JSON value as a calibration document."""
+    refuse_unwritable(data)
     if not isinstance(data, dict):
         raise CalibrationError(f"the document must be a JSON object, not {_kind(data)}")
     if "cameras" not in data:
@@ -259,8 +340,8 @@ def parse_camera(data: Any, path: str) -> Camera:
             raise CalibrationError("missing field", path=join_path(path, key))
         return data[key]
 
-    width = _positive_int(need("imageWidth"), join_path(path, "imageWidth"))
-    height = _positive_int(need("imageHeight"), join_path(path, "imageHeight"))
+    width = _image_size(need("imageWidth"), join_path(path, "imageWidth"))
+    height = _image_size(need("imageHeight"), join_path(path, "imageHeight"))
     fx = _number(need("focalLengthX"), join_path(path, "focalLengthX"), positive=True)
     fy = _number(need("focalLengthY"), join_path(path, "focalLengthY"), positive=True)
     cx = _number(need("principalPointX"), join_path(path, "principalPointX"))
@@ -339,6 +420,8 @@ def _kind(value: Any) -> str:
 def _number(value: Any, path: str, positive: bool = False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CalibrationError(f"must be a number, not {_kind(value)}", path=path)
+    if isinstance(value, int) and value.bit_length() > 1024:
+        raise CalibrationError("a whole number beyond the range of a double", path=path)
     if not math.isfinite(value):
         raise CalibrationError(f"must be finite, not {value!r}", path=path)
     if positive and not value > 0:
@@ -346,11 +429,14 @@ def _number(value: Any, path: str, positive: bool = False):
     return value
 
 
-def _positive_int(value: Any, path: str) -> int:
+def _image_size(value: Any, path: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise CalibrationError(f"must be a whole number of pixels, not {_kind(value)}", path=path)
     if value <= 0:
         raise CalibrationError(f"must be positive, not {value!r}", path=path)
+    if value > MAX_IMAGE_SIZE:
+        raise CalibrationError(f"{value} pixels is more than Blender's render resolution holds "
+                               f"(at most {MAX_IMAGE_SIZE})", path=path)
     return value
 
 

@@ -74,6 +74,9 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
         scene = context.scene
         obj = scene.objects.get(self.camera) if self.camera else context.active_object
+        if self.camera and obj is None:
+            self.report({"ERROR"}, f"no object named {self.camera!r} in scene {scene.name!r}")
+            return {"CANCELLED"}
         if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
             what = repr(self.camera) if self.camera else "the active object"
             self.report({"ERROR"}, f"{what} is not a camera of a calibration rig: select one (cam0, cam1, ...)")

@@ -172,7 +172,7 @@ def test_invalid_json(tmp_path, text, message):
 
 def test_overflowing_number_is_not_finite(tmp_path):
     text = json.dumps(example()).replace("689.9600212721717", "1e999", 1)
-    with pytest.raises(CalibrationError, match=r"cameras\[0\]\.focalLengthX: must be finite"):
+    with pytest.raises(CalibrationError, match=r"cameras\[0\]\.focalLengthX: 1e999 is beyond the range of a double"):
         document.loads(text, file="x.json")
 
 

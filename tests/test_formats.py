@@ -324,7 +324,8 @@ def test_t_cn_cnm1_written_is_the_relative_transform():
     for n in (1, 2):
         expected = np.array(cams[n]["imuToCamera"]) @ np.linalg.inv(cams[n - 1]["imuToCamera"])
         np.testing.assert_allclose(written[f"cam{n}"]["T_cn_cnm1"], expected, rtol=0, atol=1e-14)
-        assert written[f"cam{n}"]["cam_overlaps"] == [i for i in range(3) if i != n]
+    # only the stereo pair is known to overlap
+    assert [written[f"cam{n}"]["cam_overlaps"] for n in range(3)] == [[1], [0], []]
     assert "T_cn_cnm1" not in written["cam0"]
 
 
@@ -426,7 +427,7 @@ def test_kalibr_chain_structure_rejections():
         (f"cam0: {cam}\ncam2: {cam}\n", "cam1", "gaps"),
         (f"cam0: {cam}\ncam1: {no_imu}\n", "cam1.T_cn_cnm1", "T_cam_imu or T_cn_cnm1"),
         (f"cam0: {no_imu}\ncam1: {cam}\n", "cam1.T_cam_imu", "mix frames"),
-        (f"cam0: {cam}\ncam0: {cam}\n", None, "duplicate key 'cam0'"),
+        (f"cam0: {cam}\ncam0: {cam}\n", "cam0", "duplicate key 'cam0'"),
         ("cam0: [1, 2\n", None, "not valid YAML"),
         ("cam0: 3\n", "cam0", "expected a mapping"),
     ]
@@ -656,7 +657,7 @@ def test_opencv_models_and_options():
      "D1.dt", "floating-point"),
     ("   data: [ 0.999997256477881,", "   data: [ 0.9,", "R", "not a rotation"),
     ("image_size: [ 752, 480 ]", "image_size: [ 752 ]", "image_size", "[width, height]"),
-    ("image_size: [ 752, 480 ]", "image_size: [ 752, 480 ]\nM2: []", None, "duplicate key 'M2'"),
+    ("image_size: [ 752, 480 ]", "image_size: [ 752, 480 ]\nM2: []", "M2", "duplicate key 'M2'"),
     ("   dt: d\n   data: [ -0.110073808127187", "   dt: d\n   data: [ -0.110073808127187,", None, "not valid YAML"),
 ])
 def test_opencv_rejections_name_file_and_field(tmp_path, old, new, path, words):

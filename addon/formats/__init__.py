@@ -31,9 +31,10 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import yaml
 
+from .. import document
 from ..document import MODEL_COEFFICIENT_COUNTS
 from ..errors import CalibrationError, join_path
-from ..files import write_text_atomic  # noqa: F401  (re-exported for the format modules)
+from ..files import read_input, write_text_atomic  # noqa: F401  (write_text_atomic: for the format modules)
 
 
 # OpenCV order of the brown-conrady coefficients, for error messages.
@@ -49,9 +50,24 @@ ROTATION_TOLERANCE = 1e-5
 # --------------------------------------------------------------------------- reading YAML
 
 
+#: what a constructor of PyYAML raises on a tagged value it cannot make (``!!int 1.5``,
+#: ``!!bool maybe``, ``!!timestamp 2001-13-45``, ``!!binary`` that is not base64 ...)
+_CONSTRUCTOR_FAILURES = (ValueError, KeyError, AttributeError, TypeError, OverflowError, IndexError)
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # libyaml when there
-    """SafeLoader that rejects duplicate keys, reads ``1e-05`` as a float and knows
-    OpenCV's ``!!opencv-matrix``."""
+    """SafeLoader that rejects duplicate keys, reads ``1e-05`` as a float, knows OpenCV's
+    ``!!opencv-matrix``, and turns a value its tag cannot make into a marked YAML error."""
+
+    def construct_object(self, node, deep=False):
+        try:
+            return super().construct_object(node, deep=deep)
+        except _CONSTRUCTOR_FAILURES as err:
+            value = node.value if isinstance(node.value, str) else ""
+            shown = f" {value[:40]!r}" if value else ""
+            tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+            raise yaml.constructor.ConstructorError(
+                None, None, f"cannot read{shown} as {tag} ({type(err).__name__})", node.start_mark) from None
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
@@ -113,15 +129,14 @@ def read_source(source, file: str | None = None) -> tuple[str, str | None]:
     if is_path:
         path = os.fspath(source)
         name = file or os.path.basename(path)
+        if not os.path.lexists(path):
+            raise CalibrationError("file not found", file=name)
         try:
-            with open(path, "r", encoding="utf-8-sig") as handle:
-                return handle.read(), name
-        except FileNotFoundError:
-            raise CalibrationError("file not found", file=name) from None
+            return read_input(path).decode("utf-8-sig"), name
         except UnicodeDecodeError as err:
             raise CalibrationError(f"not UTF-8 text (byte {err.start})", file=name) from None
-        except OSError as err:
-            raise CalibrationError(f"cannot read the file: {err.strerror or err}", file=name) from None
+        except CalibrationError as err:
+            raise CalibrationError(err.message, err.path, name) from None
     if isinstance(source, str):
         if "\n" not in source and source.strip().lower().endswith((".yaml", ".yml")):
             # A one-line "text" naming a YAML file is a mistyped path, not a document.
@@ -140,16 +155,109 @@ def _blank_opencv_directive(text: str) -> str:
 
 
 def parse_yaml(text: str, file: str | None = None) -> Any:
-    """Parse YAML text; any syntax problem becomes a CalibrationError naming file and line."""
+    """Parse YAML text; any problem becomes a CalibrationError naming the file, the line and,
+    for a value that cannot be made, its YAML path. The values are then checked as a JSON
+    document's are (``document.refuse_unwritable``): depth, numbers, text, no aliased nodes."""
+    text = _blank_opencv_directive(text)
     try:
-        return yaml.load(_blank_opencv_directive(text), Loader=_Loader)
+        data = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as err:
         mark = err.problem_mark or err.context_mark
         problem = err.problem or err.context or "syntax error"
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        raise CalibrationError(f"not valid YAML: {problem}{where}", file=file) from None
+        path = _yaml_path(text, mark) if isinstance(err, yaml.constructor.ConstructorError) else None
+        raise CalibrationError(f"not valid YAML: {problem}{where}", path, file) from None
     except yaml.YAMLError as err:
         raise CalibrationError(f"not valid YAML: {err}", file=file) from None
+    except RecursionError:
+        raise CalibrationError(f"not valid YAML: nested more than {document.MAX_DEPTH} levels deep", file=file) from None
+    _refuse_shared_nodes(data, file)
+    document.refuse_unwritable(_plain(data), file)
+    return data
+
+
+def _plain(data):
+    """``data`` as JSON values, to be checked like a JSON document: what YAML has besides
+    (OpenCV matrices, dates, binary, sets, keys that are not text) as the nearest JSON value.
+    Only the readers' own fields are taken from a YAML file; the rest need only be harmless."""
+    if isinstance(data, OpenCVMatrix):
+        data = data.fields
+    if isinstance(data, dict):
+        return {str(k): _plain(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple, set, frozenset)):
+        return [_plain(v) for v in data]
+    if isinstance(data, (bytes, bytearray)):
+        return None
+    if hasattr(data, "isoformat"):  # !!timestamp: a date or a datetime
+        return data.isoformat()
+    return data
+
+
+#: how many values a YAML file may stand for once its aliases are expanded
+MAX_EXPANDED_VALUES = 1_000_000
+
+
+def _refuse_shared_nodes(data, file: str | None) -> None:
+    """Aliases (``*a``) of mappings and lists: a cycle is refused (it never ends), and so are
+    aliases of aliases that stand for more than ``MAX_EXPANDED_VALUES`` values once written
+    out ("billion laughs"). An iterative walk that sizes each node once."""
+    def children(value):
+        value = value.fields if isinstance(value, OpenCVMatrix) else value
+        if isinstance(value, dict):
+            return list(value.values())
+        return value if isinstance(value, list) else None
+
+    sizes: dict[int, int] = {}
+    open_nodes: set[int] = set()
+    stack = [(data, 0, False)]
+    while stack:
+        value, depth, finished = stack.pop()
+        items = children(value)
+        if items is None:
+            continue
+        key = id(value)
+        if finished:
+            open_nodes.discard(key)
+            sizes[key] = 1 + sum(sizes.get(id(item), 1) for item in items)
+            if sizes[key] > MAX_EXPANDED_VALUES:
+                raise CalibrationError(f"its aliases stand for more than {MAX_EXPANDED_VALUES} values", file=file)
+            continue
+        if key in sizes:
+            continue
+        if key in open_nodes:
+            raise CalibrationError("an alias (*name) inside the node it names: a cycle", file=file)
+        if depth > document.MAX_DEPTH:
+            raise CalibrationError(f"nested more than {document.MAX_DEPTH} levels deep", file=file)
+        open_nodes.add(key)
+        stack.append((value, depth, True))
+        stack.extend((item, depth + 1, False) for item in items)
+
+
+def _yaml_path(text: str, mark) -> str | None:
+    """The YAML path (``cam0.intrinsics[2]``) of the node at ``mark``: found in the composed
+    node tree, which needs no construction (so the failing value cannot fail again)."""
+    if mark is None:
+        return None
+    try:
+        root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except (yaml.YAMLError, RecursionError):
+        return None
+    stack = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        if node is None:
+            continue
+        if node.start_mark.index == mark.index and not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+            return path or None
+        if isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                name = key.value if isinstance(key, yaml.ScalarNode) else "?"
+                if key.start_mark.index == mark.index:
+                    return join_path(path, name) if path else name
+                stack.append((value, join_path(path, name) if path else name))
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend((value, join_path(path, i)) for i, value in enumerate(node.value))
+    return None
 
 
 def load_mapping(source, file: str | None = None) -> tuple[dict, "Fields"]:
@@ -215,7 +323,10 @@ class Fields:
     def number(self, value, path: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.error(f"expected a number, got {describe(value)}", path)
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            raise self.error("a whole number beyond the range of a double", path) from None
         if not math.isfinite(number):
             raise self.error(f"expected a finite number, got {number!r}", path)
         return number

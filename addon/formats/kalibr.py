@@ -33,7 +33,9 @@ from . import (Fields, compose, document_cameras, first_nonzero, equidistant_coe
                make_camera, relative_transform, rigid_inverse, write_text_atomic,
                yaml_floats, yaml_string, BROWN_CONRADY_NAMES)
 
-_CAMERA_KEY = re.compile(r"^cam(\d+)$")
+_CAMERA_KEY = re.compile(r"^cam(0|[1-9][0-9]*)$", re.ASCII)
+#: what looks like a camera key but is not one (``cam01``, ``cam\u0661`` in Arabic-Indic digits)
+_LIKE_A_CAMERA_KEY = re.compile(r"^cam\s*\d+\s*$")
 
 _NO_EQUIVALENT_CAMERA = {
     "ds": "double sphere",
@@ -45,6 +47,9 @@ _RADTAN_ZEROS = [0.0, 0.0, 0.0, 0.0]
 def read_kalibr(source, *, file: str | None = None) -> dict:
     """A calibration document from Kalibr camchain YAML (text or path)."""
     data, fields = load_mapping(source, file)
+    for key in data:
+        if isinstance(key, str) and _LIKE_A_CAMERA_KEY.match(key) and not _CAMERA_KEY.match(key):
+            raise fields.error("not a camera key: cameras are cam0, cam1, ... (ASCII digits, no leading zero)", key)
     indices = sorted(int(m.group(1)) for key in data if isinstance(key, str)
                      for m in [_CAMERA_KEY.match(key)] if m)
     if not indices:
@@ -150,7 +155,8 @@ def write_kalibr(document, *, imu: bool = True) -> str:
     ``imu=True`` writes ``camchain-imucam.yaml`` (``T_cam_imu`` on every camera);
     ``imu=False`` writes ``camchain.yaml`` (cameras only, ``T_cn_cnm1`` chain). Every camera
     n > 0 gets ``T_cn_cnm1 = imuToCamera[n] @ inv(imuToCamera[n-1])``. ``cam_overlaps``
-    lists all other cameras and ``rostopic`` is ``/camN/image_raw``: placeholders to edit.
+    pairs cam0 and cam1 (the stereo pair: nothing else is known to overlap) and ``rostopic``
+    is ``/camN/image_raw``: placeholders to edit.
     ``imuToOutput`` has no Kalibr field and is not written. Raises CalibrationError for
     what Kalibr cannot express (see ``_kalibr_camera``).
     """
@@ -174,7 +180,8 @@ def write_kalibr(document, *, imu: bool = True) -> str:
             previous = cameras[n - 1].require_imu_to_camera()
             lines.append("  T_cn_cnm1:")
             lines.extend(_matrix_lines(relative_transform(imu_to_camera, previous), f"{camera.path}.imuToCamera"))
-        overlaps = ", ".join(str(other.index) for other in cameras if other.index != n)
+        # what is known to overlap: the stereo pair, the first two cameras (as the SDK assumes)
+        overlaps = str(1 - n) if n < 2 and len(cameras) > 1 else ""
         lines.append(f"  cam_overlaps: [{overlaps}]")
         lines.append(f"  rostopic: {yaml_string(f'/cam{n}/image_raw')}")
     return "\n".join(lines) + "\n"

@@ -172,6 +172,8 @@ def write_opencv_stereo(document, *, cameras: tuple[int, int] = (0, 1)) -> str:
     """
     all_cameras = document_cameras(document)
     first, second = cameras
+    if len(all_cameras) < 2:
+        raise CalibrationError(f"OpenCV stereo needs 2 cameras, the file has {len(all_cameras)}", "cameras")
     for index in cameras:
         if not 0 <= index < len(all_cameras):
             raise CalibrationError(f"no camera {index}: the document has {len(all_cameras)}", "cameras")
