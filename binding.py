@@ -240,8 +240,10 @@ def build_rig(
 ) -> bpy.types.Object:
     """Create the rig of ``calibration`` in the scene; returns its IMU empty.
 
-    All or nothing: if anything fails half way, what was created is removed again.
+    All or nothing: what a Blender rig cannot hold is refused before anything is made
+    (``CalibrationError``), and if anything fails half way, what was created is removed again.
     """
+    intrinsics.check_blender_rig(calibration)
     scene = context.scene
     created_objects: list[bpy.types.Object] = []
     created_data = []

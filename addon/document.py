@@ -137,12 +137,15 @@ def _ordered(values: dict, extra: dict, key_order: Sequence[str], canonical: Seq
     """Known ``values`` and ``extra`` fields in the source order; new fields after, canonically."""
     merged = {**extra, **values}
     order = [key for key in key_order if key in merged]
-    for position, key in enumerate(canonical):
-        if key in merged and key not in order:
-            # after the closest earlier canonical field that is there, else first
-            before = [k for k in canonical[:position] if k in order]
+    placed = set(order)
+    missing = [key for key in canonical if key in merged and key not in placed]
+    if missing:  # a few known fields at most: place each after its closest earlier canonical field
+        for key in missing:
+            position = canonical.index(key)
+            before = [k for k in canonical[:position] if k in placed]
             order.insert(order.index(before[-1]) + 1 if before else 0, key)
-    order += [key for key in extra if key not in order]
+            placed.add(key)
+    order += [key for key in extra if key not in placed]
     return {key: merged[key] for key in order}
 
 
@@ -390,13 +393,14 @@ def parse_rigid_matrix(value: Any, path: str, tolerance: float = ROTATION_TOLERA
     if tuple(rows[3]) != (0, 0, 0, 1):
         raise CalibrationError("row 4 must be [0, 0, 0, 1]", path=path)
     rotation = np.array([r[:3] for r in rows[:3]], dtype=np.float64)
-    error = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
-    if error > tolerance:
+    with np.errstate(all="ignore"):  # huge entries overflow to inf or nan: refused just below
+        error = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+    if not error <= tolerance:
         raise CalibrationError(
             f"the rotation part is not orthonormal (off by {error:.3g}, tolerance {tolerance:g})", path=path
         )
     det = float(np.linalg.det(rotation))
-    if det < 0:
+    if not det > 0:
         raise CalibrationError(f"the rotation part is a reflection (determinant {det:.6g})", path=path)
     return tuple(rows)
 
@@ -435,7 +439,8 @@ def _image_size(value: Any, path: str) -> int:
     if value <= 0:
         raise CalibrationError(f"must be positive, not {value!r}", path=path)
     if value > MAX_IMAGE_SIZE:
-        raise CalibrationError(f"{value} pixels is more than Blender's render resolution holds "
+        shown = str(value) if value < 10**20 else f"a whole number of {len(str(value))} digits:"
+        raise CalibrationError(f"{shown} pixels is more than Blender's render resolution holds "
                                f"(at most {MAX_IMAGE_SIZE})", path=path)
     return value
 

@@ -11,14 +11,22 @@ No bpy here: the scene binding copies a :class:`BlenderCameraSettings` onto a ca
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from .document import Camera
+from .document import Calibration, Camera
+from .errors import CalibrationError
 
 #: the sensor width used for new cameras, a 35 mm full frame
 DEFAULT_SENSOR_WIDTH_MM = 36.0
 #: Blender's lower bounds for lens and sensor width
 _MIN_MM = 1.0
+#: what a Blender camera and render can hold: pixel aspect 1 to 200 (so fx / fy within
+#: 1/200 .. 200), lens shift within +-10 image widths
+BLENDER_MAX_PIXEL_ASPECT = 200.0
+BLENDER_MAX_SHIFT = 10.0
+#: translations beyond this (metres) are no rig: Blender's float32 transforms lose them
+MAX_TRANSLATION_M = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,46 @@ def pinhole_part(camera: Camera) -> Pinhole:
         float(camera.principal_point_y),
         skew,
     )
+
+
+def check_blender_camera(camera: Camera, path: str) -> BlenderCameraSettings:
+    """The Blender settings of ``camera``, or a ``CalibrationError`` naming the field (under
+    ``path``, e.g. ``cameras[1]``) that a Blender camera cannot show: a pixel aspect beyond
+    200, a principal point more than 10 image widths off, a focal length whose lens or sensor
+    is not finite, an omnidir ``xi`` of -1 or less, a translation beyond float32 precision."""
+    if camera.model == "omnidir" and not float(camera.distortion_coefficients[3]) > -1.0:
+        raise CalibrationError("omnidir xi must be above -1 for a Blender camera (fx / (1 + xi))",
+                               f"{path}.distortionCoefficients[3]")
+    translation = max(abs(float(row[3])) for row in camera.imu_to_camera[:3])
+    if translation > MAX_TRANSLATION_M:
+        raise CalibrationError(f"a translation of {translation:.3g} m is beyond what a Blender scene holds "
+                               f"(at most {MAX_TRANSLATION_M:g} m)", f"{path}.imuToCamera")
+    pinhole = pinhole_part(camera)
+    ratio = pinhole.fx / pinhole.fy
+    if not 1.0 / BLENDER_MAX_PIXEL_ASPECT <= ratio <= BLENDER_MAX_PIXEL_ASPECT:
+        raise CalibrationError(f"fx / fy = {ratio:.3g}: Blender's pixel aspect holds 1/{BLENDER_MAX_PIXEL_ASPECT:g} "
+                               f"to {BLENDER_MAX_PIXEL_ASPECT:g}", f"{path}.focalLengthY")
+    settings = pinhole_to_blender(pinhole)
+    if not (math.isfinite(settings.lens) and math.isfinite(settings.sensor_width) and settings.sensor_width >= _MIN_MM):
+        raise CalibrationError(f"focal length {pinhole.fx:.6g} px for {pinhole.width} px is beyond a Blender "
+                               "camera's lens and sensor", f"{path}.focalLengthX")
+    for axis, shift in (("X", settings.shift_x), ("Y", settings.shift_y)):
+        if not abs(shift) <= BLENDER_MAX_SHIFT:
+            raise CalibrationError(f"the principal point is {abs(shift):.3g} image widths off centre; Blender's lens "
+                                   f"shift holds at most {BLENDER_MAX_SHIFT:g}", f"{path}.principalPoint{axis}")
+    return settings
+
+
+def check_blender_rig(calibration: Calibration) -> None:
+    """Raise ``CalibrationError`` for the first thing of ``calibration`` a Blender rig cannot
+    hold (see ``check_blender_camera``); before anything is built."""
+    for index, camera in enumerate(calibration.cameras):
+        check_blender_camera(camera, f"cameras[{index}]")
+    if calibration.imu_to_output is not None:
+        translation = max(abs(float(row[3])) for row in calibration.imu_to_output[:3])
+        if translation > MAX_TRANSLATION_M:
+            raise CalibrationError(f"a translation of {translation:.3g} m is beyond what a Blender scene holds "
+                                   f"(at most {MAX_TRANSLATION_M:g} m)", "imuToOutput")
 
 
 def pinhole_to_blender(pinhole: Pinhole, sensor_width: float = DEFAULT_SENSOR_WIDTH_MM) -> BlenderCameraSettings:

@@ -10,7 +10,7 @@ from bpy.types import OperatorFileListElement
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from .. import binding, preferences
-from ..addon import document
+from ..addon import document, intrinsics
 from ..addon.errors import CalibrationError
 
 
@@ -53,8 +53,11 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         calibrations = []
         for path in paths:
             try:
-                calibrations.append((path, document.load(path)))
+                calibration = document.load(path)
+                intrinsics.check_blender_rig(calibration)  # what a Blender rig cannot hold
+                calibrations.append((path, calibration))
             except CalibrationError as err:
+                err = err.with_file(os.path.basename(path))
                 self.report({"ERROR"}, f"{err} (nothing imported)")
                 return {"CANCELLED"}
         prefs = preferences.get(context)

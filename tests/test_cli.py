@@ -224,3 +224,121 @@ def test_a_folder_of_one_file_converts_into_a_folder(extension, tmp_path, capsys
         assert handler(command) == 1
         assert f"{taken} is a file" in capsys.readouterr().out
         assert taken.read_text() == "mine"
+
+
+def _json_run(handler, capfd, *args):
+    code = handler([*map(str, args), "--json"])
+    out, err = capfd.readouterr()
+    report = json.loads(out)  # one JSON document, nothing else on stdout
+    return code, report, err
+
+
+def test_every_subcommand_prints_one_json_document(extension, tmp_path, capfd):
+    """--json: stdout is exactly one JSON document for every subcommand, Blender's own log
+    lines ("Read blend", "Saved", render progress) go to stderr; `passed` says how it went."""
+    handler = extension.cli.cli_handler
+    rig_blend = tmp_path / "rig.blend"
+    runs = [
+        (0, ["validate", EXAMPLE]),
+        (0, ["convert", EXAMPLE, tmp_path / "rig-camchain.yaml"]),
+        (0, ["compose", ROOT / "examples" / "device.json", ROOT / "examples" / "as-designed.json", "-o", tmp_path / "merged.json"]),
+        (0, ["check", ROOT / "examples" / "as-designed.json", "--reference", ROOT / "examples" / "device.json", "--indoor"]),
+        (1, ["check", ROOT / "examples" / "as-designed.json", "--reference", ROOT / "examples" / "device.json"]),
+        (0, ["rectify", EXAMPLE, tmp_path / "rectified.json"]),
+        (0, ["target", "aprilgrid", "--cols", "6", "--rows", "6", "--tag-size", "0.088", "-o", tmp_path / "grid.yaml"]),
+        (0, ["import", EXAMPLE, "-o", rig_blend]),
+        (0, ["export", rig_blend, "-o", tmp_path / "exported.json"]),
+        (0, ["preview", EXAMPLE, "--scene", rig_blend, "--scale", "0.04", "--samples", "1", "-o", tmp_path / "p.png"]),
+        (2, ["convert", EXAMPLE]),  # usage: IN OUT
+        (2, ["rectify", EXAMPLE, "--alpha", "lots", tmp_path / "r.json"]),
+    ]
+    for expected, args in runs:
+        code, report, err = _json_run(handler, capfd, *args)
+        assert code == expected, (args, report, err)
+        assert report["passed"] is (code == 0), args
+        if code == 2:
+            assert report["usage_error"] and report["files"] == []
+        else:
+            assert report["files"], args
+    assert same_bits(json.loads((tmp_path / "exported.json").read_text()), example())
+
+
+def test_usage_errors_exit_2_and_explain(extension, capfd):
+    handler = extension.cli.cli_handler
+    assert handler(["convert", str(EXAMPLE)]) == 2
+    out, err = capfd.readouterr()
+    assert out == "" and "give IN OUT" in err
+    assert handler(["frobnicate"]) == 2
+    assert "invalid choice: 'frobnicate'" in capfd.readouterr().err
+
+
+def test_a_batch_of_hostile_files_converts_the_good_ones(extension, tmp_path, capfd):
+    """FIFOs, devices, huge and deeply nested files, names with a newline or bytes that are not
+    UTF-8: each is one file's one-line error, the good files are converted, exit 1."""
+    folder = tmp_path / "batch"
+    folder.mkdir()
+    (folder / "good.json").write_text(EXAMPLE.read_text())
+    (folder / "also good-camchain.yaml").write_text((ROOT / "tests" / "data" / "formats" / "euroc_kalibr_imucam_chain_openvins.yaml").read_text())
+    os.mkfifo(folder / "fifo.json")
+    (folder / "zero.json").symlink_to("/dev/zero")
+    (folder / "deep.json").write_text("[" * 100000 + "]" * 100000)
+    (folder / "huge.json").write_text(EXAMPLE.read_text().replace("1280", "9" * 5000, 1))
+    (folder / "new\nline.json").write_text("{")
+    (folder / os.fsdecode(b"bad-\xff.json")).write_text("{")
+    (folder / "big.yaml").write_bytes(b"#" * 3_000_000)
+    out = tmp_path / "out"
+    handler = extension.cli.cli_handler
+    assert handler(["convert", str(folder), "-o", str(out), "--to", "kalibr", "--max-size", "2"]) == 1
+    stdout, _ = capfd.readouterr()
+    lines = stdout.splitlines()
+    assert len(lines) == 9, lines  # one line per file, the newline in a name escaped
+    by_start = sorted(line.split(" ", 1)[0] for line in lines)
+    assert by_start == ["FAIL"] * 7 + ["OK"] * 2
+    assert sorted(p.name for p in out.iterdir()) == ["also good-camchain.yaml".replace(".yaml", "") + "-camchain.yaml", "good-camchain.yaml"]
+    text = "\n".join(lines)
+    assert "new\\nline.json" in text and "bad-\\udcff.json" in text
+    assert "not a regular file (a FIFO)" in text and "not a regular file (a character device)" in text
+    assert "nested more than 64 levels" in text and "5000 digits" in text and "over the input limit of 2000000 bytes" in text
+    assert "Traceback" not in text
+    code, report, _ = _json_run(handler, capfd, "validate", folder, "--max-size", "2")
+    assert code == 1 and report["failed"] == 7 and not report["passed"]
+
+
+def test_glob_does_not_follow_symlink_loops_and_bad_output_folders_are_refused(extension, tmp_path, capfd):
+    folder = tmp_path / "calib"
+    (folder / "a" / "b").mkdir(parents=True)
+    (folder / "a" / "b" / "rig.json").write_text(EXAMPLE.read_text())
+    (folder / "a" / "b" / "loop").symlink_to(folder, target_is_directory=True)
+    handler = extension.cli.cli_handler
+    assert handler(["validate", str(folder / "**" / "*.json")]) == 0
+    assert capfd.readouterr().out.count("OK") == 1
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert handler(["convert", str(folder), "-o", str(blocker / "sub"), "--to", "kalibr"]) == 1
+    out = capfd.readouterr().out
+    assert "cannot make the output folder" in out and "Traceback" not in out
+
+
+def test_an_internal_error_is_one_files_error_and_the_batch_goes_on(extension, tmp_path, capfd, monkeypatch):
+    """A bug of ours in one file (here a reader made to fail) is that file's one-line error,
+    the others go on; --debug adds the traceback on stderr."""
+    import importlib
+
+    batch = importlib.import_module(extension.__name__ + ".addon.batch")
+    real = batch.load_any
+
+    def flaky(path, fmt=None):
+        if "bad" in os.path.basename(path):
+            raise TypeError("simulated bug")
+        return real(path, fmt)
+
+    monkeypatch.setattr(batch, "load_any", flaky)
+    for name in ("a.json", "bad.json", "c.json"):
+        (tmp_path / name).write_text(EXAMPLE.read_text())
+    handler = extension.cli.cli_handler
+    assert handler(["convert", str(tmp_path / "*.json"), "-o", str(tmp_path / "out"), "--to", "json"]) == 1
+    out, err = capfd.readouterr()
+    assert "FAIL" in out and "internal error, please report it: TypeError: simulated bug" in out
+    assert out.count("OK") == 2 and "Traceback" not in out + err
+    assert handler(["validate", str(tmp_path / "bad.json"), "--debug"]) == 1
+    assert "Traceback" in capfd.readouterr().err

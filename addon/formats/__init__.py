@@ -125,7 +125,7 @@ def read_source(source, file: str | None = None) -> tuple[str, str | None]:
             raise CalibrationError(f"not UTF-8 text (byte {err.start})", file=file) from None
     is_path = isinstance(source, os.PathLike) or (
         isinstance(source, str) and "\n" not in source and source.strip() != ""
-        and os.path.isfile(source))
+        and os.path.lexists(source))
     if is_path:
         path = os.fspath(source)
         name = file or os.path.basename(path)
@@ -338,6 +338,15 @@ class Fields:
             raise self.error(f"must be at least {minimum}, got {value}", path)
         return int(value)
 
+    def image_size(self, value, path: str) -> int:
+        """An image width or height: what Blender's render resolution holds."""
+        size = self.integer(value, path, 1)
+        if size > document.MAX_IMAGE_SIZE:
+            shown = str(size) if size < 10**20 else f"a whole number of {len(str(size))} digits:"
+            raise self.error(f"{shown} pixels is more than Blender's render resolution holds "
+                             f"(at most {document.MAX_IMAGE_SIZE})", path)
+        return size
+
     def numbers(self, value, path: str, counts: Iterable[int] | None = None) -> list[float]:
         if not isinstance(value, list):
             raise self.error(f"expected a list of numbers, got {describe(value)}", path)
@@ -382,8 +391,9 @@ def check_rigid(matrix, path: str | None, file: str | None = None) -> None:
     if [float(x) for x in matrix[3]] != [0.0, 0.0, 0.0, 1.0]:
         raise CalibrationError(f"row 4 must be [0, 0, 0, 1], got {list(matrix[3])}", path, file)
     rotation = np.asarray([row[:3] for row in matrix[:3]], dtype=np.float64)
-    error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
-    if error > ROTATION_TOLERANCE or np.linalg.det(rotation) <= 0.0:
+    with np.errstate(all="ignore"):  # huge entries overflow to inf or nan: refused just below
+        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
+    if not error <= ROTATION_TOLERANCE or not np.linalg.det(rotation) > 0.0:
         raise CalibrationError(
             f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = "
             f"{np.linalg.det(rotation):.6g})", path, file)
@@ -491,8 +501,8 @@ def document_cameras(document) -> list[Camera]:
     for index, camera in enumerate(cameras):
         path = join_path("cameras", index)
         fields.mapping(camera, path)
-        width = fields.integer(fields.get(camera, "imageWidth", path), join_path(path, "imageWidth"), 1)
-        height = fields.integer(fields.get(camera, "imageHeight", path), join_path(path, "imageHeight"), 1)
+        width = fields.image_size(fields.get(camera, "imageWidth", path), join_path(path, "imageWidth"))
+        height = fields.image_size(fields.get(camera, "imageHeight", path), join_path(path, "imageHeight"))
         numbers = [fields.number(fields.get(camera, key, path), join_path(path, key))
                    for key in ("focalLengthX", "focalLengthY", "principalPointX", "principalPointY")]
         model = fields.string(fields.get(camera, "model", path), join_path(path, "model"))

@@ -134,8 +134,8 @@ def _resolution(fields: Fields, node: dict, path: str):
     resolution = fields.get(node, "resolution", path)
     if not isinstance(resolution, list) or len(resolution) != 2:
         raise fields.error("expected [width, height]", key_path)
-    return (fields.integer(resolution[0], join_path(key_path, 0), 1),
-            fields.integer(resolution[1], join_path(key_path, 1), 1))
+    return (fields.image_size(resolution[0], join_path(key_path, 0)),
+            fields.image_size(resolution[1], join_path(key_path, 1)))
 
 
 def _imu_to_camera(fields: Fields, node: dict, path: str):

@@ -135,8 +135,8 @@ def _check_camera_matrix(fields: Fields, k, key: str) -> None:
 def _image_size(fields: Fields, data: dict, image_size):
     for w_key, h_key in (("width", "height"), ("image_width", "image_height")):
         if data.get(w_key) is not None or data.get(h_key) is not None:
-            return (fields.integer(fields.get(data, w_key, ""), w_key, 1),
-                    fields.integer(fields.get(data, h_key, ""), h_key, 1))
+            return (fields.image_size(fields.get(data, w_key, ""), w_key),
+                    fields.image_size(fields.get(data, h_key, ""), h_key))
     for key in ("image_size", "imageSize"):
         value = data.get(key)
         if value is None:
@@ -153,11 +153,11 @@ def _image_size(fields: Fields, data: dict, image_size):
         for i, item in enumerate(value):
             if isinstance(item, float) and item.is_integer():
                 item = int(item)
-            size.append(fields.integer(item, join_path(path, i), 1))
+            size.append(fields.image_size(item, join_path(path, i)))
         return size[0], size[1]
     if image_size is not None:
         width, height = image_size
-        return (fields.integer(width, "image_size[0]", 1), fields.integer(height, "image_size[1]", 1))
+        return (fields.image_size(width, "image_size[0]"), fields.image_size(height, "image_size[1]"))
     raise fields.error("missing image size: give width/height in the file, or image_size=(w, h)", "width")
 
 

@@ -41,8 +41,8 @@ _DISTORTION_COUNTS = {
 def read_ros_camera_info(source, *, file: str | None = None) -> dict:
     """A one-camera calibration document from ROS camera_info YAML (text or path)."""
     data, fields = load_mapping(source, file)
-    width = fields.integer(fields.get(data, "image_width", ""), "image_width", 1)
-    height = fields.integer(fields.get(data, "image_height", ""), "image_height", 1)
+    width = fields.image_size(fields.get(data, "image_width", ""), "image_width")
+    height = fields.image_size(fields.get(data, "image_height", ""), "image_height")
     if "camera_name" in data and data["camera_name"] is not None:
         fields.string(data["camera_name"], "camera_name")
     k = _matrix(fields, data, "camera_matrix", 3, 3)

@@ -1,0 +1,194 @@
+"""No input makes a reader crash, hang or grow quadratically: each is refused with a
+``CalibrationError`` naming the file and the field, or accepted and round-trips.
+
+A seeded fuzz run (tests/fuzzing.py) over mutated calibration.json and YAML files, and the
+hostile inputs found so far as fixed cases."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import pytest
+
+import fuzzing
+from addon import document, files
+from addon.errors import CalibrationError
+from addon.formats import kalibr, opencv_stereo, ros_camera_info
+from samples import EXAMPLE, example
+
+DATA = fuzzing.DATA
+
+
+def test_seeded_fuzz_run_finds_no_crash_hang_or_mismatch():
+    report = fuzzing.run(json_count=2500, yaml_count=800, seed=20261213, time_limit=5.0)
+    assert report.inputs >= 3300
+    assert report.crashes == [], report.crashes[:5]
+    assert report.slow == [], report.slow[:5]
+    assert report.mismatches == [], report.mismatches[:5]
+    assert report.unexpected_messages == []
+    # the mutations reach both outcomes
+    assert report.accepted > 100 and report.refused > 2000
+
+
+def _with(path, value):
+    doc = example()
+    target = doc
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return json.dumps(doc)
+
+
+def _text_with(old, new):
+    text = EXAMPLE.read_text()
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+JSON_CASES = [
+    # (text, JSON path, message)
+    (_text_with("689.9600212721717", "1" + "0" * 309), "cameras[0].focalLengthX", "beyond the range of a double"),
+    (_text_with("1280", "1" + "0" * 308), "cameras[0].imageWidth", "a whole number of 309 digits: pixels is more than Blender"),
+    (_text_with("1280", "9" * 5000), "cameras[0].imageWidth", "5000 digits"),
+    (_text_with("689.9600212721717", "NaN"), "cameras[0].focalLengthX", "NaN is not a JSON number"),
+    (_text_with("689.9600212721717", "-Infinity"), "cameras[0].focalLengthX", "-Infinity is not a JSON number"),
+    (_text_with("689.9600212721717", "1e400"), "cameras[0].focalLengthX", "beyond the range of a double"),
+    (_text_with('"model": "kannala-brandt4",', '"model": "kannala-brandt4", "model": "omnidir",'), "cameras[0]", "'model' appears twice"),
+    (_with(["note"], "\ud800"), "note", "lone surrogate \\ud800"),
+    (_with(["cameras", 1, "serial"], {"\udfff": 1}), "cameras[1].serial", "lone surrogate \\udfff"),
+    (_with(["deep"], json.loads("[" * 200 + "]" * 200)), "deep" + "[0]" * 63, "nested more than 64 levels"),
+    ("[" * 100000 + "]" * 100000, None, "nested more than 64 levels deep (line 1 column 65)"),
+    ('{"cameras": ' + '{"a": ' * 5000 + "1" + "}" * 5001, None, "nested more than 64 levels"),
+    (_with(["cameras", 0, "imageWidth"], 2**31), "cameras[0].imageWidth", "at most 65536"),
+    (_with(["cameras", 0, "imageHeight"], 65537), "cameras[0].imageHeight", "at most 65536"),
+]
+
+
+@pytest.mark.parametrize("text, path, message", JSON_CASES, ids=[f"json{i}" for i in range(len(JSON_CASES))])
+def test_hostile_json_is_refused_with_file_and_field(text, path, message, tmp_path):
+    source = tmp_path / "hostile.json"
+    source.write_text(text, encoding="utf-8", errors="surrogatepass")
+    with pytest.raises(CalibrationError) as caught:
+        document.load(source)
+    err = caught.value
+    assert err.file == "hostile.json"
+    assert message in err.message
+    if path is not None:
+        assert err.path == path
+
+
+KALIBR = (DATA / "euroc_kalibr_imucam_chain_openvins.yaml").read_text()
+
+YAML_CASES = [
+    (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [!!int 1.5, 480]", 1), "cam0.resolution[0]", "cannot read '1.5' as !!int"),
+    (kalibr.read_kalibr, KALIBR.replace("cam1:", "flag: !!bool maybe\ncam1:", 1), "flag", "cannot read 'maybe' as !!bool"),
+    (kalibr.read_kalibr, KALIBR.replace("cam1:", "when: !!timestamp 2001-13-45\ncam1:", 1), "when", "as !!timestamp"),
+    (kalibr.read_kalibr, KALIBR.replace("cam1:", "blob: !!binary 'a'\ncam1:", 1), "blob", "failed to decode base64"),
+    (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [" + "7" * 5000 + ", 480]", 1), "cam0.resolution[0]", None),
+    (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [" + "7" * 400 + ", 480]", 1), "cam0.resolution[0]", "beyond the range"),
+    (kalibr.read_kalibr, KALIBR.replace("cam1:", "cam01:", 1), "cam01", "not a camera key"),
+    (kalibr.read_kalibr, KALIBR.replace("cam1:", "cam\u0661:", 1), "cam\u0661", "ASCII digits"),
+    (kalibr.read_kalibr, KALIBR + "loop: &a [*a]\n", None, "a cycle"),
+    (kalibr.read_kalibr, KALIBR + "deep: " + "[" * 60000 + "]" * 60000 + "\n", None, "nest"),
+    (kalibr.read_kalibr, KALIBR + "".join(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]\n" if i else "l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n" for i in range(7)), None, "more than 1000000 values"),
+    (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [2147483648, 480]", 1), "cam0.resolution[0]", "at most 65536"),
+    (ros_camera_info.read_ros_camera_info, (DATA / "euroc_cam0_camera_info.yaml").read_text().replace("image_width: 752", "image_width: .nan"), "image_width", None),
+    (opencv_stereo.read_opencv_stereo, (DATA / "euroc_stereo_opencv.yaml").read_text() + "extra: \"\\ud800\"\n", None, "invalid Unicode"),
+]
+
+
+@pytest.mark.parametrize("reader, text, path, message", YAML_CASES, ids=[f"yaml{i}" for i in range(len(YAML_CASES))])
+def test_hostile_yaml_is_refused_with_file_and_field(reader, text, path, message, tmp_path):
+    source = tmp_path / "hostile.yaml"
+    source.write_text(text)
+    started = time.perf_counter()
+    with pytest.raises(CalibrationError) as caught:
+        reader(source)
+    assert time.perf_counter() - started < 5
+    err = caught.value
+    assert err.file == "hostile.yaml", str(err)
+    if message is not None:
+        assert message in err.message, str(err)
+    if path is not None:
+        assert err.path == path, str(err)
+
+
+@pytest.mark.parametrize("reader", [document.load, kalibr.load, ros_camera_info.load, opencv_stereo.load])
+def test_files_that_are_not_regular_or_too_big_are_refused_unread(reader, tmp_path, monkeypatch):
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)  # reading it would block forever
+    for path, kind in ((fifo, "a FIFO"), ("/dev/zero", "a character device"), (tmp_path, "a folder")):
+        with pytest.raises(CalibrationError, match=f"not a regular file \\({kind}\\)"):
+            reader(path)
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b" " * 2000)
+    monkeypatch.setattr(files, "MAX_INPUT_BYTES", 1000)
+    with pytest.raises(CalibrationError, match="2000 bytes, over the input limit of 1000 bytes") as caught:
+        reader(big)
+    assert caught.value.file == "big.yaml"
+
+
+def test_many_unknown_fields_and_cameras_stay_linear():
+    doc = example()
+    for i in range(100_000):
+        doc[f"unknown{i}"] = i
+    started = time.perf_counter()
+    text = document.dumps(document.loads(json.dumps(doc)))
+    assert time.perf_counter() - started < 10  # was 52 s (quadratic key ordering)
+    assert document.same_values(json.loads(text), doc)
+    many = example()
+    many["cameras"] = many["cameras"] * 1500
+    written = kalibr.write_kalibr(many)
+    assert len(written) < 4_000_000  # cam_overlaps only for the stereo pair: 54 MB before
+    assert "cam_overlaps: [1]" in written and "cam_overlaps: [0]" in written and "cam_overlaps: []" in written
+
+
+EXTREME = [1e308, -1e308, 5e-324, 1e-300, 1e300, -0.0, 0.0, 1e20, 4, 65536, 3, 1, 2**53, -1e20, 0.5, 1e-3]
+INTRINSIC_FIELDS = ["imageWidth", "imageHeight", "focalLengthX", "focalLengthY", "principalPointX", "principalPointY"]
+
+
+def test_extreme_values_import_and_export_exactly_or_are_refused_unchanged(bpy_scene, tmp_path):
+    """Values the document accepts but a Blender camera or transform cannot hold (a pixel
+    aspect of 1e300, a principal point far off the image, a translation of 1e20 m) are refused
+    by the import with the field named and the scene unchanged; the others round-trip."""
+    import random
+
+    from blender_helpers import data_snapshot
+
+    rng = random.Random(11)
+    imported = refused = 0
+    for i in range(150):
+        doc = example()
+        for _ in range(rng.randint(1, 3)):
+            camera = doc["cameras"][rng.randrange(2)]
+            key = rng.choice(INTRINSIC_FIELDS + ["distortionCoefficients", "imuToCamera"])
+            if key == "distortionCoefficients":
+                camera[key] = [rng.choice(EXTREME) for _ in camera[key]]
+            elif key == "imuToCamera":
+                camera[key][rng.randrange(3)][3] = rng.choice(EXTREME)
+            else:
+                camera[key] = rng.choice(EXTREME)
+        try:
+            document.loads(json.dumps(doc))
+        except CalibrationError:
+            continue
+        source = tmp_path / f"extreme{i}.json"
+        source.write_text(json.dumps(doc))
+        bpy_scene.ops.wm.read_homefile(use_empty=True)
+        before = data_snapshot(bpy_scene)
+        try:
+            result = bpy_scene.ops.import_scene.calibration_json(filepath=str(source))
+        except RuntimeError as err:  # the operator reported an error
+            assert "(nothing imported)" in str(err) and f"extreme{i}.json: cameras[" in str(err), str(err)
+            assert "Traceback" not in str(err)
+            assert data_snapshot(bpy_scene) == before
+            refused += 1
+            continue
+        assert result == {"FINISHED"}
+        out = tmp_path / f"out{i}.json"
+        assert bpy_scene.ops.export_scene.calibration_json(filepath=str(out)) == {"FINISHED"}
+        assert document.same_values(json.loads(out.read_text()), doc)
+        imported += 1
+    assert imported > 20 and refused > 20, (imported, refused)
