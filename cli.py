@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
     p = add("convert", "convert calibration files between formats (by extension or --to)")
     p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
     p.add_argument("-o", "--output", help="output file, or folder for many inputs")
-    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+    p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
     p.add_argument("--format", choices=batch.FORMATS, help="input format (default: by name and content)")
     p.add_argument("--camera", type=int, help="for ROS camera_info output: which camera (default: one file each)")
 
@@ -70,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("designed", metavar="DESIGNED", help="as-designed calibration (e.g. exported from CAD): reference camera's imuToCamera and imuToOutput")
     p.add_argument("-o", "--output", required=True, help="output file")
     p.add_argument("--reference", type=int, default=0, help="the camera whose imuToCamera comes from DESIGNED (default 0)")
-    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+    p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
     p = add("check", "compare IMU-to-camera extrinsics with a reference against the manual's accuracy requirements")
     p.add_argument("inputs", nargs="+", metavar="FILE", help="calibrations to check")
@@ -83,7 +83,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--left", type=int, default=0, help="the left camera (default 0)")
     p.add_argument("--right", type=int, default=1, help="the right camera (default 1)")
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
-    p.add_argument("--to", choices=batch.FORMATS, help="output format (default: from the output name)")
+    p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
     p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, CPU)")
     p.add_argument("input", metavar="IN", help="the calibration")

@@ -24,6 +24,9 @@ from .files import read_input
 FORMATS = ("json", "kalibr", "ros", "opencv")
 SUFFIXES = {"json": ".json", "kalibr": "-camchain.yaml", "ros": ".yaml", "opencv": "-stereo.yaml"}
 INPUT_EXTENSIONS = (".json", ".yaml", ".yml")
+#: how an output's name tells its format (inputs are told by their content)
+OUTPUT_NAME_RULE = ("*.json is calibration.json, *camchain*.yaml Kalibr, *camera_info*.yaml ROS, "
+                    "*-stereo.yaml OpenCV stereo")
 
 
 @dataclass
@@ -118,12 +121,19 @@ def output_format(path: str | os.PathLike, to: str | None) -> str:
         if to not in FORMATS:
             raise CalibrationError(f"unknown output format {to!r} (known: {', '.join(FORMATS)})")
         return to
-    name = os.fspath(path).lower()
+    name = os.path.basename(os.fspath(path)).lower()
     if name.endswith(".json"):
         return "json"
-    if name.endswith(("camchain.yaml", "camchain-imucam.yaml", "camchain.yml")):
-        return "kalibr"
-    raise CalibrationError(f"cannot tell the output format from {os.path.basename(os.fspath(path))!r}: give --to ({', '.join(FORMATS)})")
+    if name.endswith((".yaml", ".yml")):
+        stem = name.rsplit(".", 1)[0]
+        if "camchain" in stem:
+            return "kalibr"
+        if "camera_info" in stem:
+            return "ros"
+        if stem.endswith("-stereo") or stem == "stereo":
+            return "opencv"
+    raise CalibrationError(f"cannot tell the output format from the name {os.path.basename(os.fspath(path))!r}: "
+                           f"{OUTPUT_NAME_RULE}; or give --to ({', '.join(FORMATS)})")
 
 
 def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 
 from .errors import CalibrationError, join_path
+from .transforms import rotate_rows
 
 __all__ = [
     "CameraModel",
@@ -1430,7 +1431,7 @@ def remap_table(source: CameraModel, target: CameraModel, rotation=None, fill: f
                 pix.reshape(r1 - r0, w, 2)[:, :, 1] = np.arange(r0, r1, dtype=np.float64)[:, None]
                 rays = target.unproject(pix)
                 if rotation is not None:
-                    rays = rays @ rot
+                    rays = rotate_rows(rays, rot)
                 X, Y, Z = rays[:, 0], rays[:, 1], rays[:, 2]
             blk = buf[:n]
             source._project_block(X, Y, Z, blk)

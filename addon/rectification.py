@@ -29,7 +29,7 @@ from . import camera_models
 from .document import Calibration
 from .errors import CalibrationError, join_path
 from .extrinsics import camera_to_camera
-from .transforms import rigid
+from .transforms import rigid, rotate_rows
 
 __all__ = [
     "StereoRectification",
@@ -186,12 +186,12 @@ class StereoRectification:
         """The manual's ``h_k``: rectified pixels ``p'`` -> pixels ``p`` of the original image of
         camera k (0 left, 1 right); NaN where camera k has no pixel for that ray."""
         rays = self.target_model.unproject(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
-        return self.source_models[k].project(rays @ self.rotations[k])  # rows R_k^T r'
+        return self.source_models[k].project(rotate_rows(rays, self.rotations[k]))  # rows R_k^T r'
 
     def source_to_rectified(self, k: int, pixels) -> np.ndarray:
         """Original pixels of camera k -> rectified pixels ``f_pin(R_k f_k^-1(p))``; NaN behind."""
         rays = self.source_models[k].unproject(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
-        return self.target_model.project(rays @ self.rotations[k].T)
+        return self.target_model.project(rotate_rows(rays, self.rotations[k].T))
 
     @property
     def maps(self) -> "_Maps":
@@ -361,7 +361,7 @@ class _Fit:
 def _fit_pinhole(models, rotations, width, height, alpha, focal, max_angle, paths):
     half = np.array([(width - 1) / 2.0, (height - 1) / 2.0])
     boundaries = [_valid_boundary(m, p) for m, p in zip(models, paths)]
-    planes = [_plane_points(m.unproject(b) @ r.T, max_angle) for m, b, r in zip(models, boundaries, rotations)]
+    planes = [_plane_points(rotate_rows(m.unproject(b), r.T), max_angle) for m, b, r in zip(models, boundaries, rotations)]
     points = np.concatenate(planes)
     if not np.isfinite(points).all():
         raise CalibrationError("a valid border pixel has no ray (camera model inconsistent)", paths[0])
@@ -384,17 +384,22 @@ def _fit_pinhole(models, rotations, width, height, alpha, focal, max_angle, path
     if not inner_scale > 0.0:
         raise CalibrationError("the two cameras share no image region to rectify", paths[1])
 
-    centre = (1.0 - alpha) * inner_centre + alpha * outer_centre
+    # numpy's SIMD sin, atan2 ... differ in the last bit with the memory alignment of their
+    # arrays, so the fit may too: a grid far finer than any use (1e-9 of the normalised plane,
+    # 1e-6 px of focal length) gives the same bits call after call
+    centre = np.round((1.0 - alpha) * inner_centre + alpha * outer_centre, 9)
     if focal is not None:
         return _Fit(float(focal), centre)
-    fit = _Fit((1.0 - alpha) / inner_scale + alpha / outer_scale, centre)
+    # alpha 0 rounds up (a narrower view keeps no black border), alpha 1 down (a wider one keeps every pixel)
+    rounding = math.ceil if alpha == 0.0 else math.floor if alpha == 1.0 else round
+    fit = _Fit(rounding(((1.0 - alpha) / inner_scale + alpha / outer_scale) * 1e6) / 1e6, centre)
     # the border is sampled: make the promises of alpha = 0 and 1 exact by a tiny adjustment
     if alpha == 0.0:
         edge = _border_pixels(width, height)
         for _ in range(200):
             target = fit.pinhole(width, height)
             rays = target.unproject(edge)
-            if all(_all_inside(m.project(rays @ r), m.width, m.height) for m, r in zip(models, rotations)):
+            if all(_all_inside(m.project(rotate_rows(rays, r)), m.width, m.height) for m, r in zip(models, rotations)):
                 break
             fit = _Fit(fit.focal * 1.0001, centre)
         else:
@@ -404,7 +409,7 @@ def _fit_pinhole(models, rotations, width, height, alpha, focal, max_angle, path
             target = fit.pinhole(width, height)
             ok = True
             for m, b, r in zip(models, boundaries, rotations):
-                rays = m.unproject(b) @ r.T
+                rays = rotate_rows(m.unproject(b), r.T)
                 keep = np.arctan2(np.hypot(rays[:, 0], rays[:, 1]), rays[:, 2]) <= max_angle
                 ok &= _all_inside(target.project(rays[keep]), width, height)
             if ok:

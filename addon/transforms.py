@@ -48,3 +48,12 @@ def rotation_angle(rotation) -> float:
     sin = np.linalg.norm([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
                           rotation[1, 0] - rotation[0, 1]]) / 2.0
     return float(np.arctan2(sin, cos))
+
+
+def rotate_rows(rows, matrix) -> np.ndarray:
+    """``rows @ matrix`` for (N, 3) rows and a 3x3 matrix, by elementwise products in a fixed
+    order: the same bits call after call. (A BLAS matrix product may pick its kernel by memory
+    alignment and thread count, and so change the last digit between calls.)"""
+    rows = np.asarray(rows, dtype=np.float64)
+    matrix = np.asarray(matrix, dtype=np.float64)
+    return rows[..., 0:1] * matrix[0] + rows[..., 1:2] * matrix[1] + rows[..., 2:3] * matrix[2]

@@ -380,3 +380,30 @@ def test_rectify_images_rows_match():
     left, right = rectification.rectify_images(result, *images)
     assert left.shape == right.shape == (result.height, result.width)
     assert (left > 0).all() and (right > 0).all()  # alpha = 0: no black border
+
+
+def test_rectify_is_bit_reproducible(tmp_path):
+    """The same input gives the same bytes: call after call, after other work in between
+    (remap tables, another pair), and in a fresh process."""
+    import subprocess
+    import sys
+
+    from addon import batch
+
+    root = EXAMPLE.parents[1]
+    texts = set()
+    for path in ("examples/calibration.json", "tests/data/formats/kalibr_wiki_chain.yaml"):
+        calibration, _ = batch.load_any(root / path)
+        outputs = set()
+        for alpha in (0.0, 0.5, 0.0, 1.0, 0.0):
+            result = rectification.stereo_rectify(calibration, 0, 1, alpha)
+            result.maps[0]
+            if alpha == 0.0:
+                outputs.add(document.dumps(result.rectified))
+        assert len(outputs) == 1, path
+        texts |= outputs
+    script = ("import sys; sys.path.insert(0, '.'); from addon import batch, document, rectification; "
+              "c, _ = batch.load_any('examples/calibration.json'); "
+              "print(document.dumps(rectification.stereo_rectify(c, 0, 1, 0.0).rectified), end='')")
+    fresh = subprocess.run([sys.executable, "-c", script], cwd=root, capture_output=True, text=True, check=True).stdout
+    assert fresh in texts
