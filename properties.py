@@ -13,6 +13,7 @@ from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
 from . import binding
 from .addon.document import MODEL_COEFFICIENT_COUNTS
 from .addon.errors import CalibrationError
+from .addon.model_conversion import convert_coefficients
 
 _ROLES = (
     ("NONE", "None", "Not part of a calibration rig"),
@@ -110,12 +111,8 @@ def _set_model(self, value):
     camera = binding.camera_entry(_owner(self))
     if model == camera.model:
         return
-    coefficients = list(camera.distortion_coefficients)
-    counts = MODEL_COEFFICIENT_COUNTS[model]
-    if len(coefficients) not in counts:
-        # keep what carries over (a radial k1, k2 ...), zero the rest
-        count = min(counts, key=lambda n: (abs(n - len(coefficients)), n))
-        coefficients = (coefficients + [0.0] * count)[:count]
+    # what carries over by meaning (k1, k2 stay k1, k2; p1, p2 stay p1, p2), the rest zeroed
+    coefficients = convert_coefficients(camera.model, camera.distortion_coefficients, model)
     _edit(self, model=model, distortion_coefficients=coefficients)
 
 

@@ -200,11 +200,40 @@ def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
     props.distortion_coefficients = "0.1, 0.2, 0.3, 0.4"
     props.image_width = "1281.5"
     assert "not a whole number" in props.edit_error
-    props.model = "brown-conrady"
+    props.model = "brown-conrady"  # fisheye terms are not Brown-Conrady's: zeroed
     out = export_file(bpy, tmp_path / "out.json")
     source["cameras"][0]["model"] = "brown-conrady"
-    source["cameras"][0]["distortionCoefficients"] = [0.1, 0.2, 0.3, 0.4]
+    source["cameras"][0]["distortionCoefficients"] = [0.0, 0.0, 0.0, 0.0]
     assert same_bits(out, source)
+
+
+@pytest.mark.parametrize("start,count,steps", [
+    ("kannala-brandt4", 4, [("omnidir", lambda c: [0.0] * 6)]),
+    ("brown-conrady", 5, [("omnidir", lambda c: [c[0], c[1], 0.0, 0.0, c[2], c[3]]),
+                          ("brown-conrady", lambda c: c[:4])]),
+    ("omnidir", 6, [("brown-conrady", lambda c: [c[0], c[1], c[4], c[5]])]),
+    ("kannala-brandt4", 4, [("kannala-brandt18", lambda c: c + [0.0] * 14), ("kannala-brandt4", lambda c: c)]),
+    ("kannala-brandt18", 18, [("kannala-brandt4", lambda c: c[:4])]),
+    ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2]])]),
+])
+def test_changing_the_model_in_the_sidebar_keeps_coefficients_by_meaning(bpy_scene, tmp_path, start, count, steps):
+    bpy = bpy_scene
+    source = model_document(start, count)
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    props = objects["cam0"].calibration
+    original = list(source["cameras"][0]["distortionCoefficients"])
+    for model, expected in steps:
+        props.model = model  # what the sidebar's Model menu sets
+        assert props.edit_error == ""
+        assert props.model == model
+        out = export_file(bpy, tmp_path / "out.json")
+        wanted = expected(original)
+        assert same_bits(out["cameras"][0]["distortionCoefficients"], wanted), (model, out["cameras"][0]["distortionCoefficients"])
+        assert out["cameras"][0]["model"] == model
+        assert same_bits(out["cameras"][1], source["cameras"][1])  # the other camera is left alone
+        if model == "omnidir":  # xi is 0: the Blender camera is the pinhole of fx, fy
+            assert pixel_errors(bpy, objects["cam0"], objects["imu"], out["cameras"][0]).max() < 1e-3
 
 
 def test_multi_file_import_and_choosing_the_rig_to_export(bpy_scene, tmp_path):
