@@ -12,6 +12,7 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 from .. import binding, preferences
 from ..addon import document
 from ..addon.errors import CalibrationError
+from . import polls
 
 
 def _selected_paths(op) -> list[str]:
@@ -38,6 +39,10 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin",
         default=True,
     )
+
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.object_mode(context))
 
     def invoke(self, context, event):
         if self.files and self.directory:  # dropped on the viewport: no file browser
@@ -90,6 +95,10 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
         description="Name of an object of the rig to export (default: the active object's rig, or the only rig)",
         default="",
     )
+
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.rig(context))
 
     def invoke(self, context, event):
         try:

@@ -7,6 +7,7 @@ from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringPro
 
 from .. import binding, preferences
 from ..addon.errors import CalibrationError
+from . import polls
 
 
 class CALIBRATION_OT_render_preview(bpy.types.Operator):
@@ -60,7 +61,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None
+        return polls.answer(cls, polls.rig_camera(context))
 
     def execute(self, context):
         from .. import preview_render  # heavy (OpenCV): only when used

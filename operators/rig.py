@@ -7,6 +7,7 @@ from bpy.props import StringProperty
 
 from .. import binding
 from ..addon.errors import CalibrationError
+from . import polls
 
 
 class CALIBRATION_OT_look_through(bpy.types.Operator):
@@ -20,12 +21,12 @@ class CALIBRATION_OT_look_through(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None
+        return polls.answer(cls, polls.camera(context))
 
     def execute(self, context):
         obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
         if obj is None or obj.type != "CAMERA":
-            self.report({"ERROR"}, f"{self.camera or 'the active object'} is not a camera")
+            self.report({"ERROR"}, f"{repr(self.camera) if self.camera else 'the active object'} is not a camera")
             return {"CANCELLED"}
         binding.look_through(context.scene, obj)
         for area in context.screen.areas if context.screen else ():
@@ -45,10 +46,15 @@ class CALIBRATION_OT_reset_camera(bpy.types.Operator):
 
     camera: StringProperty(name="Camera", description="Camera object (default: the active object)", default="")
 
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.rig_camera(context))
+
     def execute(self, context):
         obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
         if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
-            self.report({"ERROR"}, f"{self.camera or 'the active object'} is not a calibrated camera")
+            what = repr(self.camera) if self.camera else "the active object"
+            self.report({"ERROR"}, f"{what} is not a camera of a calibration rig")
             return {"CANCELLED"}
         binding.apply_intrinsics(obj, scene=context.scene if context.scene.camera == obj else None)
         self.report({"INFO"}, f"{obj.name}: Blender camera set from its calibration")
@@ -67,15 +73,12 @@ become cam0, cam1, ... (by name) with their as-designed extrinsics and the pinho
 
     @classmethod
     def poll(cls, context):
-        return context.scene is not None
+        return polls.answer(cls, polls.new_rig(context))
 
     def execute(self, context):
         imu = context.active_object
         cameras = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
         output = context.scene.objects.get(self.output) if self.output else None
-        if imu is None or imu.type != "EMPTY":
-            self.report({"ERROR"}, "Make the IMU's empty the active object, with the cameras selected")
-            return {"CANCELLED"}
         try:
             binding.make_rig(context, imu, cameras, output)
         except CalibrationError as err:
@@ -92,11 +95,12 @@ class CALIBRATION_OT_add_output(bpy.types.Operator):
     bl_label = "Add Output Frame"
     bl_options = {"REGISTER", "UNDO"}
 
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.imu_without_output(context))
+
     def execute(self, context):
-        imu = binding.imu_of(context.active_object, context.scene)
-        if imu is None:
-            self.report({"ERROR"}, "Select an object of a calibration rig")
-            return {"CANCELLED"}
+        imu = context.active_object
         try:
             output = binding.add_output_frame(context, imu)
         except CalibrationError as err:

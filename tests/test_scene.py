@@ -520,7 +520,7 @@ def test_make_rig_refusals_change_nothing(bpy_scene, tmp_path):
     assert data_snapshot(bpy) == before
     assert all(o.calibration.role == "NONE" for o in bpy.context.scene.objects)
     bpy.context.view_layer.objects.active = cameras[0]
-    with pytest.raises(RuntimeError, match="Make the IMU's empty the active object"):
+    with pytest.raises(RuntimeError, match="the active object is not an empty: make the IMU's empty active"):
         bpy.ops.calibration.make_rig()
 
 
@@ -562,3 +562,64 @@ def test_preferences_are_keyed_by_the_package_and_give_defaults(bpy_scene, tmp_p
         assert sorted(tuple(o.matrix_world.translation) for o in imus) == [(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)]
     finally:
         prefs.import_at_cursor = True
+
+
+def _refused(bpy, operator, message, **kwargs):
+    """``operator`` is unavailable, and says ``message`` (its poll message) when called."""
+    assert not operator.poll()
+    with pytest.raises(RuntimeError) as caught:
+        operator(**kwargs)
+    assert f"{operator.idname_py()}.poll() {message}" in str(caught.value), str(caught.value)
+
+
+def test_each_operator_says_why_it_is_unavailable(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    ops = bpy.ops
+    scene = bpy.context.scene
+    # an empty scene: nothing to export, look through, reset, preview or add an output to
+    _refused(bpy, ops.export_scene.calibration_json, "no calibration rig in the scene", filepath=str(tmp_path / "x.json"))
+    _refused(bpy, ops.calibration.look_through, "no camera in the scene")
+    _refused(bpy, ops.calibration.reset_camera, "no camera of a calibration rig in the scene")
+    _refused(bpy, ops.calibration.render_preview, "no camera of a calibration rig in the scene")
+    _refused(bpy, ops.calibration.add_output, "no calibration rig in the scene")
+    _refused(bpy, ops.calibration.make_rig, "no active object: make the IMU's empty active, with the cameras selected")
+    # import makes the new IMU active: not while a mesh is being edited
+    bpy.ops.mesh.primitive_cube_add()
+    bpy.ops.object.mode_set(mode="EDIT")
+    _refused(bpy, ops.import_scene.calibration_json, "switch to Object Mode to import a calibration", filepath=str(EXAMPLE))
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert ops.import_scene.calibration_json.poll()
+    # Make Rig from Selection: an empty outside a rig, with cameras selected
+    mount = bpy.data.objects.new("mount", None)
+    scene.collection.objects.link(mount)
+    bpy.context.view_layer.objects.active = mount
+    _refused(bpy, ops.calibration.make_rig, "no camera is selected: select the rig's cameras, with the IMU's empty active")
+    # a plain camera can be looked through, but not reset or previewed
+    plain = bpy.data.objects.new("plain", bpy.data.cameras.new("plain"))
+    scene.collection.objects.link(plain)
+    assert ops.calibration.look_through.poll()
+    _refused(bpy, ops.calibration.reset_camera, "no camera of a calibration rig in the scene")
+    plain.select_set(True)
+    assert ops.calibration.make_rig.poll()
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    for operator in (ops.export_scene.calibration_json, ops.calibration.look_through, ops.calibration.reset_camera,
+                     ops.calibration.render_preview):
+        assert operator.poll(), operator.idname_py()
+    # the rig's IMU active: it has an output frame already, and is no IMU to be
+    bpy.context.view_layer.objects.active = objects["imu"]
+    _refused(bpy, ops.calibration.add_output, "rig 'imu' has an output frame already")
+    _refused(bpy, ops.calibration.make_rig, "the active object is part of a calibration rig already")
+    bpy.context.view_layer.objects.active = objects["cam0"]
+    _refused(bpy, ops.calibration.add_output, "the active object is not the IMU of a rig")
+    _refused(bpy, ops.calibration.make_rig, "the active object is not an empty: make the IMU's empty active, with the cameras selected")
+    bpy.data.objects.remove(objects["output"])
+    bpy.context.view_layer.objects.active = objects["imu"]
+    assert ops.calibration.add_output.poll()
+    # available, but the options (or the active object) name no rig camera: execute says so
+    with pytest.raises(RuntimeError, match="the active object is not a camera of a calibration rig"):
+        ops.calibration.reset_camera()
+    with pytest.raises(RuntimeError, match="'plain' is not a camera of a calibration rig"):
+        ops.calibration.render_preview(camera="plain")
+    with pytest.raises(RuntimeError, match="the active object is not a camera"):
+        ops.calibration.look_through()

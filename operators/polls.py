@@ -1,0 +1,78 @@
+"""Why an operator is unavailable: what its ``poll()`` says (a greyed-out button's tooltip, the
+error of a script's call).
+
+Each check returns the reason, or ``""`` when the operator can run. Operators that take an
+object's name (``camera=``) can only check what every call needs (a rig camera in the scene):
+``poll()`` does not see the operator's options, so the active object is checked in ``execute``.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from .. import binding
+from ..addon.errors import CalibrationError
+
+NO_RIG = "no calibration rig in the scene"
+NO_RIG_CAMERA = "no camera of a calibration rig in the scene"
+NO_CAMERA = "no camera in the scene"
+NOT_IMU = "the active object is not the IMU of a rig"
+
+
+def answer(cls, reason: str) -> bool:
+    """``poll()``'s result: ``True`` without a reason, else ``False`` with the reason shown."""
+    if reason:
+        cls.poll_message_set(reason)
+        return False
+    return True
+
+
+def object_mode(context: bpy.types.Context) -> str:
+    """Import selects the new rig and makes its IMU active: only in Object Mode."""
+    return "" if context.mode == "OBJECT" else "switch to Object Mode to import a calibration"
+
+
+def rig(context: bpy.types.Context) -> str:
+    return "" if context.scene is not None and binding.rigs(context.scene) else NO_RIG
+
+
+def rig_camera(context: bpy.types.Context) -> str:
+    if context.scene is None or not any(binding.role(o) == binding.ROLE_CAMERA for o in context.scene.objects):
+        return NO_RIG_CAMERA
+    return ""
+
+
+def camera(context: bpy.types.Context) -> str:
+    if context.scene is None or not any(o.type == "CAMERA" for o in context.scene.objects):
+        return NO_CAMERA
+    return ""
+
+
+def new_rig(context: bpy.types.Context) -> str:
+    """Make Rig from Selection: an empty outside a rig active, cameras outside a rig selected."""
+    active = context.active_object
+    if active is None:
+        return "no active object: make the IMU's empty active, with the cameras selected"
+    if active.type != "EMPTY":
+        return "the active object is not an empty: make the IMU's empty active, with the cameras selected"
+    if binding.role(active) != "NONE":
+        return "the active object is part of a calibration rig already"
+    if not any(o.type == "CAMERA" for o in context.selected_objects):
+        return "no camera is selected: select the rig's cameras, with the IMU's empty active"
+    return ""
+
+
+def imu_without_output(context: bpy.types.Context) -> str:
+    """Add Output Frame: the active object is the IMU of a rig with no output frame."""
+    reason = rig(context)
+    if reason:
+        return reason
+    imu = context.active_object
+    if binding.role(imu) != binding.ROLE_IMU:
+        return NOT_IMU
+    try:
+        if any(binding.role(o) == binding.ROLE_OUTPUT for o in binding.rig_members(context.scene, imu)):
+            return f"rig {imu.name!r} has an output frame already"
+    except CalibrationError as err:
+        return str(err)
+    return ""
