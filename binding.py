@@ -469,14 +469,18 @@ def imu_of(obj: bpy.types.Object | None, scene: bpy.types.Scene) -> bpy.types.Ob
     return None
 
 
-def find_rig(scene: bpy.types.Scene, active: bpy.types.Object | None = None, name: str = "") -> bpy.types.Object:
-    """The rig to work on: the one named, else the active object's, else the only one."""
+def find_rig(scene: bpy.types.Scene, active: bpy.types.Object | None = None, name: str = "",
+             collection: str = "") -> bpy.types.Object:
+    """The rig to work on: the one named, else the one in ``collection``, else the active
+    object's, else the only one."""
     if name:
         obj = scene.objects.get(name)
         imu = imu_of(obj, scene)
         if imu is None:
             raise CalibrationError(f"no calibration rig named {name!r} in scene {scene.name!r}")
         return imu
+    if collection:
+        return _rig_in_collection(scene, collection, active)
     imu = imu_of(active, scene)
     if imu is not None:
         return imu
@@ -486,6 +490,28 @@ def find_rig(scene: bpy.types.Scene, active: bpy.types.Object | None = None, nam
     if len(found) > 1:
         names = ", ".join(sorted(o.name for o in found))
         raise CalibrationError(f"scene {scene.name!r} has {len(found)} rigs ({names}): select an object of the one to export")
+    return found[0]
+
+
+def rigs_in_collection(scene: bpy.types.Scene, collection: bpy.types.Collection) -> list[bpy.types.Object]:
+    """The IMUs of the rigs that have objects in ``collection`` (or its children) in ``scene``."""
+    imus = {imu_of(obj, scene) for obj in collection.all_objects if role(obj) != "NONE" and obj.name in scene.objects}
+    return sorted((imu for imu in imus if imu is not None), key=lambda imu: imu.name)
+
+
+def _rig_in_collection(scene: bpy.types.Scene, name: str, active: bpy.types.Object | None) -> bpy.types.Object:
+    collection = bpy.data.collections.get(name)
+    if collection is None:
+        raise CalibrationError(f"no collection named {name!r}")
+    found = rigs_in_collection(scene, collection)
+    if not found:
+        raise CalibrationError(f"collection {name!r} holds no calibration rig in scene {scene.name!r}")
+    if len(found) > 1:
+        imu = imu_of(active, scene)
+        if imu in found:
+            return imu
+        names = ", ".join(o.name for o in found)
+        raise CalibrationError(f"collection {name!r} holds {len(found)} rigs ({names}): select an object of the one to export")
     return found[0]
 
 

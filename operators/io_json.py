@@ -82,7 +82,7 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
 
 
 class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
-    """Export the calibration rig of the active object (or the only rig) as calibration.json"""
+    """Export the calibration rig of the active object (or the only rig, or a collection's) as calibration.json"""
 
     bl_idname = "export_scene.calibration_json"
     bl_label = "Export Camera-IMU Calibration"
@@ -95,6 +95,12 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
         description="Name of an object of the rig to export (default: the active object's rig, or the only rig)",
         default="",
     )
+    collection: StringProperty(
+        name="Source Collection",
+        description="Export the rig in this collection (Blender's collection exporters set it); the Rig option, when given, wins",
+        default="",
+        options={"HIDDEN", "SKIP_SAVE"},
+    )
 
     @classmethod
     def poll(cls, context):
@@ -102,7 +108,7 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
 
     def invoke(self, context, event):
         try:
-            imu = binding.find_rig(context.scene, context.active_object, self.rig)
+            imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
         except CalibrationError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
@@ -115,9 +121,9 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
     def execute(self, context):
         try:
             context.view_layer.update()
-            imu = binding.find_rig(context.scene, context.active_object, self.rig)
+            imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
             calibration = binding.read_rig(imu, context.scene)
-            document.dump(calibration, self.filepath)
+            document.dump(calibration, bpy.path.abspath(self.filepath))
         except CalibrationError as err:
             self.report({"ERROR"}, f"{err} ({os.path.basename(self.filepath)} not written)")
             return {"CANCELLED"}

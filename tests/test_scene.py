@@ -623,3 +623,70 @@ def test_each_operator_says_why_it_is_unavailable(bpy_scene, tmp_path):
         ops.calibration.render_preview(camera="plain")
     with pytest.raises(RuntimeError, match="the active object is not a camera"):
         ops.calibration.look_through()
+
+
+def _two_rigs(bpy, tmp_path):
+    """Rigs ``left`` (the example) and ``right`` (brown-conrady 8); a camera of ``left`` active."""
+    other = model_document("brown-conrady", 8)
+    write(tmp_path, example(), "left.json")
+    write(tmp_path, other, "right.json")
+    assert bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "left.json"}, {"name": "right.json"}]) == {"FINISHED"}
+    left_camera = next(o for o in bpy.data.collections["left"].objects if o.calibration.role == "CAMERA")
+    bpy.context.view_layer.objects.active = left_camera
+    return other
+
+
+def test_export_takes_the_collection_blender_passes(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    other = _two_rigs(bpy, tmp_path)
+    # the collection decides, not the active object (a camera of the other rig)
+    assert same_bits(export_file(bpy, tmp_path / "r.json", collection="right"), other)
+    assert same_bits(export_file(bpy, tmp_path / "l.json", collection="left"), example())
+    assert same_bits(export_file(bpy, tmp_path / "a.json"), example())  # no collection: the active rig
+    # a rig whose IMU was moved to another collection still belongs to the collection of its sensors
+    right_imu = next(o for o in bpy.data.collections["right"].objects if o.calibration.role == "IMU")
+    cad = bpy.data.collections.new("cad")
+    bpy.context.scene.collection.children.link(cad)
+    cad.objects.link(right_imu)
+    bpy.data.collections["right"].objects.unlink(right_imu)
+    assert same_bits(export_file(bpy, tmp_path / "r2.json", collection="right"), other)
+    assert same_bits(export_file(bpy, tmp_path / "r3.json", collection="cad"), other)
+    empty = bpy.data.collections.new("empty")
+    bpy.context.scene.collection.children.link(empty)
+    with pytest.raises(RuntimeError, match="collection 'empty' holds no calibration rig"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="empty")
+    with pytest.raises(RuntimeError, match="no collection named 'nothing'"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="nothing")
+    # a collection holding both rigs: the active object's, else refused
+    both = bpy.data.collections.new("both")
+    bpy.context.scene.collection.children.link(both)
+    both.children.link(bpy.data.collections["left"])
+    both.children.link(bpy.data.collections["right"])
+    assert same_bits(export_file(bpy, tmp_path / "b.json", collection="both"), example())
+    bpy.context.view_layer.objects.active = None
+    with pytest.raises(RuntimeError, match="collection 'both' holds 2 rigs"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="both")
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    handler = bpy.types.FileHandler.bl_rna_get_subclass_py("CALIBRATION_FH_json")
+    assert handler.bl_export_operator == "export_scene.calibration_json"
+    other = _two_rigs(bpy, tmp_path)
+    view_layer = bpy.context.view_layer
+    for name in ("right", "left"):  # an exporter on each rig's collection, as the Properties editor adds
+        view_layer.active_layer_collection = view_layer.layer_collection.children[name]
+        assert bpy.context.collection.name == name
+        assert bpy.ops.collection.exporter_add(name="CALIBRATION_FH_json") == {"FINISHED"}
+        exporters = bpy.data.collections[name].exporters
+        assert len(exporters) == 1
+        exporters[0].export_properties.filepath = str(tmp_path / f"{name}_exported.json")
+    bpy.context.view_layer.objects.active = next(o for o in bpy.data.collections["left"].objects if o.calibration.role == "CAMERA")
+    view_layer.active_layer_collection = view_layer.layer_collection.children["right"]
+    assert bpy.ops.collection.export_all() == {"FINISHED"}  # the active collection's exporters
+    assert same_bits(json.loads((tmp_path / "right_exported.json").read_text()), other)
+    assert not (tmp_path / "left_exported.json").exists()
+    view_layer.active_layer_collection = view_layer.layer_collection.children["left"]
+    assert bpy.ops.collection.export_all() == {"FINISHED"}
+    assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
