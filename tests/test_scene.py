@@ -690,3 +690,9 @@ def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
     view_layer.active_layer_collection = view_layer.layer_collection.children["left"]
     assert bpy.ops.collection.export_all() == {"FINISHED"}
     assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
+    # File > Export All Collections: every exporter, each its collection's rig
+    for name in ("left", "right"):
+        (tmp_path / f"{name}_exported.json").unlink()
+    assert bpy.ops.wm.collection_export_all() == {"FINISHED"}
+    assert same_bits(json.loads((tmp_path / "right_exported.json").read_text()), other)
+    assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
