@@ -1,4 +1,5 @@
-"""File > Import / Export of calibration.json, and drag-and-drop onto the 3D viewport."""
+"""File > Import / Export of calibration.json (import also reads Kalibr, ROS and OpenCV YAML),
+drag-and-drop onto the 3D viewport or the Outliner, and collection exporters."""
 
 from __future__ import annotations
 
@@ -7,12 +8,15 @@ import os
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, StringProperty
 from bpy.types import OperatorFileListElement
-from bpy_extras.io_utils import ExportHelper, ImportHelper
+from bpy_extras.io_utils import ExportHelper, ImportHelper, poll_file_object_drop
 
 from .. import binding, preferences
-from ..addon import document
+from ..addon import batch, document
 from ..addon.errors import CalibrationError
 from . import polls
+
+
+_FORMAT_NAMES = {"kalibr": "Kalibr camchain", "ros": "ROS camera_info", "opencv": "OpenCV stereo YAML"}
 
 
 def _selected_paths(op) -> list[str]:
@@ -24,14 +28,15 @@ def _selected_paths(op) -> list[str]:
 
 
 class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
-    """Import a Spectacular AI calibration.json as an IMU, its cameras and the output frame"""
+    """Import a Spectacular AI calibration.json (or a Kalibr camchain, ROS camera_info or OpenCV stereo YAML) \
+as an IMU, its cameras and the output frame"""
 
     bl_idname = "import_scene.calibration_json"
     bl_label = "Import Camera-IMU Calibration"
     bl_options = {"REGISTER", "UNDO", "PRESET"}
 
     filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+    filter_glob: StringProperty(default="*.json;*.yaml;*.yml", options={"HIDDEN"})
     files: CollectionProperty(type=OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
     directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
     at_cursor: BoolProperty(
@@ -45,7 +50,7 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         return polls.answer(cls, polls.object_mode(context))
 
     def invoke(self, context, event):
-        if self.files and self.directory:  # dropped on the viewport: no file browser
+        if self.files and self.directory:  # dropped on the viewport or the Outliner: no file browser
             return self.execute(context)
         return ImportHelper.invoke(self, context, event)
 
@@ -58,7 +63,7 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         calibrations = []
         for path in paths:
             try:
-                calibrations.append((path, document.load(path)))
+                calibrations.append((path, *batch.load_any(path)))
             except CalibrationError as err:
                 self.report({"ERROR"}, f"{err} (nothing imported)")
                 return {"CANCELLED"}
@@ -67,7 +72,7 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
             self.at_cursor = prefs.import_at_cursor  # the user's default, unless the caller chose
         location = context.scene.cursor.location.copy() if self.at_cursor else None
         built = []
-        for path, calibration in calibrations:
+        for path, calibration, _format in calibrations:
             name = os.path.splitext(os.path.basename(path))[0]
             built.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
         for obj in context.selected_objects:
@@ -75,8 +80,10 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         for imu in built:
             imu.select_set(True)
         context.view_layer.objects.active = built[-1]
-        cameras = sum(len(c.cameras) for _, c in calibrations)
+        cameras = sum(len(c.cameras) for _, c, _ in calibrations)
         what = os.path.basename(paths[0]) if len(paths) == 1 else f"{len(paths)} files"
+        if len(paths) == 1 and calibrations[0][2] != "json":
+            what += f" ({_FORMAT_NAMES.get(calibrations[0][2], calibrations[0][2])})"
         self.report({"INFO"}, f"Imported {what}: {cameras} camera(s)")
         return {"FINISHED"}
 
@@ -139,15 +146,15 @@ class CALIBRATION_FH_json(bpy.types.FileHandler):
     bl_label = "Camera-IMU Calibration"
     bl_import_operator = "import_scene.calibration_json"
     bl_export_operator = "export_scene.calibration_json"
-    bl_file_extensions = ".json"
+    bl_file_extensions = ".json;.yaml;.yml"
 
     @classmethod
     def poll_drop(cls, context):
-        return context.area is not None and context.area.type == "VIEW_3D"
+        return poll_file_object_drop(context)  # the 3D viewport, or the Outliner's view layer
 
 
 def _menu_import(self, context):
-    self.layout.operator(CALIBRATION_OT_import_json.bl_idname, text="Camera-IMU Calibration (.json)")
+    self.layout.operator(CALIBRATION_OT_import_json.bl_idname, text="Camera-IMU Calibration (.json, .yaml)")
 
 
 def _menu_export(self, context):

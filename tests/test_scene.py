@@ -696,3 +696,76 @@ def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
     assert bpy.ops.wm.collection_export_all() == {"FINISHED"}
     assert same_bits(json.loads((tmp_path / "right_exported.json").read_text()), other)
     assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
+
+
+FORMATS_DATA = __import__("pathlib").Path(__file__).parent / "data" / "formats"
+
+
+@pytest.mark.parametrize("name,fmt", [("euroc_kalibr_imucam_chain_openvins.yaml", "kalibr"),
+                                      ("euroc_cam0_camera_info.yaml", "ros"),
+                                      ("euroc_stereo_opencv.yaml", "opencv")])
+def test_import_reads_kalibr_ros_and_opencv_yaml(bpy_scene, tmp_path, name, fmt):
+    bpy = bpy_scene
+    batch = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration.addon.batch"]
+    path = FORMATS_DATA / name
+    calibration, found = batch.load_any(str(path))
+    assert found == fmt
+    import_file(bpy, path)
+    stem = path.stem
+    assert stem in bpy.data.collections
+    objects = {o.name: o for o in bpy.data.collections[stem].objects}
+    imu = objects["imu"]
+    cameras = sorted((o for o in objects.values() if o.calibration.role == "CAMERA"), key=lambda o: o.calibration.index)
+    assert len(cameras) == len(calibration.cameras) >= 1
+    for obj, camera in zip(cameras, calibration.cameras):
+        expected = camera.to_json()
+        assert same_bits(json.loads(obj.calibration.data_json), expected)
+        pose = matrix(imu.matrix_world) @ np.linalg.inv(np.array(expected["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(obj.matrix_world) - pose).max() < 1e-6
+        bpy.context.scene.camera = obj
+        bpy.context.view_layer.update()
+        assert pixel_errors(bpy, obj, imu, expected).max() < 1e-3
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), calibration.to_json())
+
+
+def test_bad_yaml_is_refused_naming_the_file_and_field(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    before = data_snapshot(bpy)
+    text = (FORMATS_DATA / "euroc_kalibr_imucam_chain_openvins.yaml").read_text()
+    bad = tmp_path / "rig-camchain.yaml"
+    bad.write_text(text.replace("intrinsics: [458.654,", "intrinsics: [1.0, 458.654,", 1))
+    with pytest.raises(RuntimeError, match=r"rig-camchain\.yaml: cam0\.intrinsics: expected 4 numbers, got 5 \(nothing imported\)"):
+        bpy.ops.import_scene.calibration_json(filepath=str(bad))
+    assert data_snapshot(bpy) == before
+    unknown = tmp_path / "notes.yml"
+    unknown.write_text("what: [1, 2]\n")
+    with pytest.raises(RuntimeError, match=r"notes\.yml: cannot tell the format"):
+        bpy.ops.import_scene.calibration_json(filepath=str(unknown))
+    # one bad file among several: nothing is imported
+    good = tmp_path / "euroc_cam0_camera_info.yaml"
+    good.write_text((FORMATS_DATA / good.name).read_text())
+    with pytest.raises(RuntimeError, match="rig-camchain.yaml: cam0.intrinsics"):
+        bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": good.name}, {"name": bad.name}])
+    assert data_snapshot(bpy) == before
+
+
+def test_drop_on_the_viewport_or_the_outliner(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    handler = bpy.types.FileHandler.bl_rna_get_subclass_py("CALIBRATION_FH_json")
+    assert handler.bl_file_extensions == ".json;.yaml;.yml"
+    assert bpy.ops.import_scene.calibration_json.get_rna_type().properties["filter_glob"].default == "*.json;*.yaml;*.yml"
+    areas = {area.type: area for area in bpy.context.screen.areas}
+    assert {"VIEW_3D", "OUTLINER", "PROPERTIES"} <= set(areas)
+    accepted = {}
+    for kind, area in areas.items():
+        with bpy.context.temp_override(area=area):
+            accepted[kind] = handler.poll_drop(bpy.context)
+    assert accepted["VIEW_3D"] and accepted["OUTLINER"] and not accepted["PROPERTIES"]
+    # what a drop runs: the operator invoked with the dropped files, no file browser
+    for kind in ("OUTLINER", "VIEW_3D"):
+        with bpy.context.temp_override(area=areas[kind]):
+            assert bpy.ops.import_scene.calibration_json(
+                "INVOKE_DEFAULT", directory=str(FORMATS_DATA), files=[{"name": "euroc_stereo_opencv.yaml"}]) == {"FINISHED"}
+    imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+    assert len(imus) == 2
