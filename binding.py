@@ -231,6 +231,49 @@ def _display_size(calibration: Calibration) -> float:
     return min(max(0.4 * extent, 0.01), 0.2)
 
 
+def _new_member(collection, name: str, data, obj_role: str, rig_id: str, created: list) -> bpy.types.Object:
+    obj = bpy.data.objects.new(name, data)
+    created.append(obj)
+    collection.objects.link(obj)
+    obj.calibration.role = obj_role
+    obj.calibration.rig_id = rig_id
+    obj.show_name = obj_role != ROLE_AXES
+    return obj
+
+
+def _header_json(calibration: Calibration) -> str:
+    header = calibration.to_json()
+    header["cameras"] = len(calibration.cameras)  # the cameras live on their objects
+    return json.dumps(header)
+
+
+def _add_camera(collection, imu: bpy.types.Object, index: int, camera: Camera, size: float, scene,
+                created_objects: list, created_data: list) -> bpy.types.Object:
+    """A new camera object ``camN`` of ``imu``'s rig, with its ``camN_axes``."""
+    rig_id = imu.calibration.rig_id
+    unit = 1.0 / metres_per_unit(scene)
+    data = bpy.data.cameras.new(f"cam{index}")
+    created_data.append(data)
+    obj = _new_member(collection, f"cam{index}", data, ROLE_CAMERA, rig_id, created_objects)
+    obj.calibration.index = index
+    obj.calibration.data_json = json.dumps(camera.to_json())
+    data.display_size = size
+    data.clip_start = 0.01 * unit
+    data.clip_end = 1000.0 * unit
+    data.passepartout_alpha = 0.9
+    apply_intrinsics(obj, camera)
+    obj.parent = imu
+    obj.matrix_parent_inverse = Matrix.Identity(4)
+    obj.matrix_basis = to_blender(sensor_in_imu_units(camera.imu_to_camera_matrix, scene, flip=True))
+    axes = _new_member(collection, f"cam{index}_axes", None, ROLE_AXES, rig_id, created_objects)
+    axes.empty_display_type = "ARROWS"
+    axes.empty_display_size = size * 0.5
+    axes.parent = obj
+    axes.matrix_basis = to_blender(OPENCV_TO_BLENDER_CAMERA)  # OpenCV X right, Y down, Z forward
+    axes.hide_select = True
+    return obj
+
+
 def build_rig(
     context: bpy.types.Context,
     calibration: Calibration,
@@ -249,53 +292,20 @@ def build_rig(
     try:
         scene.collection.children.link(collection)
         rig_id = uuid.uuid4().hex
-        unit = 1.0 / metres_per_unit(scene)
-        size = _display_size(calibration) * unit
+        size = _display_size(calibration) / metres_per_unit(scene)
 
-        def new_object(obj_name, data, obj_role):
-            obj = bpy.data.objects.new(obj_name, data)
-            created_objects.append(obj)
-            collection.objects.link(obj)
-            obj.calibration.role = obj_role
-            obj.calibration.rig_id = rig_id
-            obj.show_name = obj_role != ROLE_AXES
-            return obj
-
-        imu = new_object("imu", None, ROLE_IMU)
+        imu = _new_member(collection, "imu", None, ROLE_IMU, rig_id, created_objects)
         imu.empty_display_type = "ARROWS"
         imu.empty_display_size = size * 0.75
-        header = calibration.to_json()
-        header["cameras"] = len(calibration.cameras)  # the cameras live on their objects
-        imu.calibration.data_json = json.dumps(header)
+        imu.calibration.data_json = _header_json(calibration)
         imu.calibration.source_path = source_path
         imu.matrix_world = Matrix.Translation(location if location is not None else (0.0, 0.0, 0.0))
 
-        cameras = []
-        for index, camera in enumerate(calibration.cameras):
-            data = bpy.data.cameras.new(f"cam{index}")
-            created_data.append(data)
-            obj = new_object(f"cam{index}", data, ROLE_CAMERA)
-            obj.calibration.index = index
-            obj.calibration.data_json = json.dumps(camera.to_json())
-            data.display_size = size
-            data.clip_start = 0.01 * unit
-            data.clip_end = 1000.0 * unit
-            data.passepartout_alpha = 0.9
-            apply_intrinsics(obj, camera)
-            obj.parent = imu
-            obj.matrix_parent_inverse = Matrix.Identity(4)
-            obj.matrix_basis = to_blender(sensor_in_imu_units(camera.imu_to_camera_matrix, scene, flip=True))
-            axes = new_object(f"cam{index}_axes", None, ROLE_AXES)
-            axes.empty_display_type = "ARROWS"
-            axes.empty_display_size = size * 0.5
-            axes.parent = obj
-            axes.matrix_basis = to_blender(OPENCV_TO_BLENDER_CAMERA)  # OpenCV X right, Y down, Z forward
-            axes.hide_select = True
-            cameras.append(obj)
-
+        cameras = [_add_camera(collection, imu, index, camera, size, scene, created_objects, created_data)
+                   for index, camera in enumerate(calibration.cameras)]
         sensors = list(cameras)
         if calibration.imu_to_output is not None:
-            output = new_object("output", None, ROLE_OUTPUT)
+            output = _new_member(collection, "output", None, ROLE_OUTPUT, rig_id, created_objects)
             _attach_output(output, imu, calibration.imu_to_output, size, scene)
             sensors.append(output)
 
@@ -312,6 +322,114 @@ def build_rig(
             bpy.data.cameras.remove(data)
         bpy.data.collections.remove(collection)
         raise
+
+
+# --------------------------------------------------------------------------------------------
+# updating a rig in place (a re-import)
+
+
+def rig_to_update(scene: bpy.types.Scene, name: str) -> bpy.types.Object | None:
+    """The rig an import of a file named ``name`` (its stem) updates: the one in the collection
+    of that name, if the scene has it; ``None`` when there is none."""
+    collection = bpy.data.collections.get(name)
+    if collection is None:
+        return None
+    found = rigs_in_collection(scene, collection)
+    if len(found) > 1:
+        names = ", ".join(o.name for o in found)
+        raise CalibrationError(
+            f"collection {name!r} holds {len(found)} rigs ({names}): keep one, or turn off Update Existing Rig"
+        )
+    return found[0] if found else None
+
+
+def _place(imu: bpy.types.Object, obj: bpy.types.Object, sensor_in_imu: np.ndarray) -> None:
+    """Put a sensor at its pose in the IMU frame (Blender units). One parented to the IMU gets it
+    as its local matrix; one re-parented to a CAD part keeps that parent and is moved in the world."""
+    if obj.parent == imu:
+        obj.matrix_parent_inverse = Matrix.Identity(4)
+        obj.matrix_basis = to_blender(sensor_in_imu)
+    else:
+        obj.matrix_world = to_blender(rigid_part(to_numpy(imu.matrix_world)) @ sensor_in_imu)
+
+
+def _remove_sensor(obj: bpy.types.Object) -> None:
+    """Remove a camera (with its axes) or an output frame; other objects hanging under it (a CAD
+    part) stay where they are in the world, under its parent."""
+    for child in list(obj.children):
+        if role(child) == ROLE_AXES:
+            bpy.data.objects.remove(child)
+        else:
+            world = child.matrix_world.copy()
+            child.parent = obj.parent
+            child.matrix_world = world
+    data = obj.data
+    bpy.data.objects.remove(obj)
+    if data is not None and data.users == 0:
+        bpy.data.cameras.remove(data)
+
+
+def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: Calibration,
+               source_path: str = "") -> bpy.types.Object:
+    """Give ``imu``'s rig the values and poses of ``calibration``, in place, as a re-import.
+
+    The IMU is not moved and keeps its parent (a CAD part); each camera gets its entry's
+    intrinsics, coefficients and ``imuToCamera`` (its Blender camera follows), the output frame
+    its ``imuToOutput``; sensors re-parented to CAD parts keep their parents. Cameras are matched
+    by index: missing ones are added, those beyond the file's cameras removed (with their axes),
+    and so is the output frame when the file has none. Other objects are left alone.
+    """
+    scene = context.scene
+    members = rig_members(scene, imu)
+    cameras: dict[int, bpy.types.Object] = {}
+    for obj in _sorted_cameras(members):
+        index = obj.calibration.index
+        if index in cameras:
+            raise CalibrationError(
+                f"rig {imu.name!r} has two cameras with index {index} ({cameras[index].name}, {obj.name}): "
+                "delete one, or turn off Update Existing Rig"
+            )
+        cameras[index] = obj
+    outputs = [o for o in members if role(o) == ROLE_OUTPUT]
+    if len(outputs) > 1:
+        raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames; keep one")
+
+    context.view_layer.update()  # current world matrices for the sensors under CAD parts
+    collection = next(iter(imu.users_collection), scene.collection)
+    size = next((o.data.display_size for o in cameras.values()), _display_size(calibration) / metres_per_unit(scene))
+    imu.calibration.data_json = _header_json(calibration)
+    if source_path:
+        imu.calibration.source_path = source_path
+    sensors = []
+    for index, camera in enumerate(calibration.cameras):
+        obj = cameras.pop(index, None)
+        if obj is None:
+            obj = _add_camera(collection, imu, index, camera, size, scene, [], [])
+        else:
+            obj.calibration.data_json = json.dumps(camera.to_json())
+            _place(imu, obj, sensor_in_imu_units(camera.imu_to_camera_matrix, scene, flip=True))
+        apply_intrinsics(obj, camera, scene if scene.camera == obj else None)
+        sensors.append(obj)
+    for obj in cameras.values():
+        _remove_sensor(obj)
+    if calibration.imu_to_output is not None:
+        if outputs:
+            output = outputs[0]
+            output.calibration.data_json = json.dumps([list(row) for row in calibration.imu_to_output])
+            _place(imu, output, sensor_in_imu_units(calibration.imu_to_output_matrix, scene, flip=False))
+        else:
+            output = _new_member(collection, "output", None, ROLE_OUTPUT, imu.calibration.rig_id, [])
+            _attach_output(output, imu, calibration.imu_to_output, size, scene)
+        sensors.append(output)
+    elif outputs:
+        _remove_sensor(outputs[0])
+
+    context.view_layer.update()
+    for obj in sensors:
+        _snapshot(imu, obj)
+    if scene.camera is None:
+        look_through(scene, sensors[0])
+    return imu
 
 
 def blender_camera_settings(obj: bpy.types.Object, scene: bpy.types.Scene) -> intrinsics.BlenderCameraSettings:

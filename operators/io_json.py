@@ -44,6 +44,12 @@ as an IMU, its cameras and the output frame"""
         description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin",
         default=True,
     )
+    update_existing: BoolProperty(
+        name="Update Existing Rig",
+        description="When a collection named like the file already holds a rig, update its values and poses "
+        "in place (it stays where it is, with its parenting to CAD parts); otherwise import a new rig",
+        default=True,
+    )
 
     @classmethod
     def poll(cls, context):
@@ -59,31 +65,42 @@ as an IMU, its cameras and the output frame"""
         if not paths:
             self.report({"ERROR"}, "No file given")
             return {"CANCELLED"}
-        # parse everything first: a bad file leaves the scene as it was
-        calibrations = []
+        # parse everything and find the rigs to update first: a bad file leaves the scene as it was
+        work = []
         for path in paths:
+            name = os.path.splitext(os.path.basename(path))[0]
             try:
-                calibrations.append((path, *batch.load_any(path)))
+                calibration, found = batch.load_any(path)
+                existing = binding.rig_to_update(context.scene, name) if self.update_existing else None
             except CalibrationError as err:
-                self.report({"ERROR"}, f"{err} (nothing imported)")
+                self.report({"ERROR"}, f"{err if err.file else err.with_file(os.path.basename(path))} (nothing imported)")
                 return {"CANCELLED"}
+            work.append((path, name, calibration, found, existing))
         prefs = preferences.get(context)
         if prefs is not None and not self.properties.is_property_set("at_cursor"):
             self.at_cursor = prefs.import_at_cursor  # the user's default, unless the caller chose
         location = context.scene.cursor.location.copy() if self.at_cursor else None
-        built = []
-        for path, calibration, _format in calibrations:
-            name = os.path.splitext(os.path.basename(path))[0]
-            built.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
+        imus = []
+        for path, name, calibration, _found, existing in work:
+            if existing is not None:
+                imus.append(binding.update_rig(context, existing, calibration, os.path.abspath(path)))
+            else:
+                imus.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
         for obj in context.selected_objects:
             obj.select_set(False)
-        for imu in built:
+        for imu in imus:
             imu.select_set(True)
-        context.view_layer.objects.active = built[-1]
-        cameras = sum(len(c.cameras) for _, c, _ in calibrations)
-        what = os.path.basename(paths[0]) if len(paths) == 1 else f"{len(paths)} files"
-        if len(paths) == 1 and calibrations[0][2] != "json":
-            what += f" ({_FORMAT_NAMES.get(calibrations[0][2], calibrations[0][2])})"
+        context.view_layer.objects.active = imus[-1]
+        cameras = sum(len(calibration.cameras) for _, _, calibration, _, _ in work)
+        updated = sum(existing is not None for *_, existing in work)
+        if len(paths) == 1:
+            what = os.path.basename(paths[0])
+            if work[0][3] != "json":
+                what += f" ({_FORMAT_NAMES.get(work[0][3], work[0][3])})"
+            if updated:
+                what += f", updating rig {imus[0].name!r} in place"
+        else:
+            what = f"{len(paths)} files" + (f" ({updated} rig(s) updated in place)" if updated else "")
         self.report({"INFO"}, f"Imported {what}: {cameras} camera(s)")
         return {"FINISHED"}
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -557,7 +558,8 @@ def test_preferences_are_keyed_by_the_package_and_give_defaults(bpy_scene, tmp_p
         bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}])
         imu = next(o for o in bpy.context.scene.objects if o.calibration.role == "IMU")
         assert tuple(imu.matrix_world.translation) == (0.0, 0.0, 0.0)
-        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}], at_cursor=True)
+        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}], at_cursor=True,
+                                              update_existing=False)
         imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
         assert sorted(tuple(o.matrix_world.translation) for o in imus) == [(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)]
     finally:
@@ -698,7 +700,7 @@ def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
     assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
 
 
-FORMATS_DATA = __import__("pathlib").Path(__file__).parent / "data" / "formats"
+FORMATS_DATA = Path(__file__).parent / "data" / "formats"
 
 
 @pytest.mark.parametrize("name,fmt", [("euroc_kalibr_imucam_chain_openvins.yaml", "kalibr"),
@@ -763,9 +765,147 @@ def test_drop_on_the_viewport_or_the_outliner(bpy_scene, tmp_path):
             accepted[kind] = handler.poll_drop(bpy.context)
     assert accepted["VIEW_3D"] and accepted["OUTLINER"] and not accepted["PROPERTIES"]
     # what a drop runs: the operator invoked with the dropped files, no file browser
-    for kind in ("OUTLINER", "VIEW_3D"):
+    for kind, name in (("OUTLINER", "euroc_stereo_opencv.yaml"), ("VIEW_3D", "euroc_cam0_camera_info.yaml")):
         with bpy.context.temp_override(area=areas[kind]):
-            assert bpy.ops.import_scene.calibration_json(
-                "INVOKE_DEFAULT", directory=str(FORMATS_DATA), files=[{"name": "euroc_stereo_opencv.yaml"}]) == {"FINISHED"}
+            assert bpy.ops.import_scene.calibration_json("INVOKE_DEFAULT", directory=str(FORMATS_DATA), files=[{"name": name}]) == {"FINISHED"}
+        assert Path(name).stem in bpy.data.collections
     imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
     assert len(imus) == 2
+
+
+def _modified_example() -> dict:
+    """The example with cam0's fx and cam1's imuToCamera changed, and a new unknown field."""
+    doc = example()
+    doc["cameras"][0]["focalLengthX"] = 702.1234567890123
+    doc["cameras"][1]["imuToCamera"] = rigid_list(0.02, -0.01, 0.03, [-0.131, 0.0021, -0.0049])
+    doc["deviceSerial"] = "re-calibrated"
+    return doc
+
+
+def _cad_base(bpy, name="cad_base", location=(0.5, -0.2, 0.1)):
+    base = bpy.data.objects.new(name, None)
+    bpy.context.scene.collection.objects.link(base)
+    base.location = location
+    base.rotation_euler = (0.2, -0.1, 0.7)
+    bpy.context.view_layer.update()
+    return base
+
+
+def _parent_keeping_world(bpy, child, parent):
+    world = child.matrix_world.copy()
+    child.parent = parent
+    child.matrix_world = world
+    bpy.context.view_layer.update()
+
+
+def _imus(bpy):
+    return [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+
+
+def test_reimport_updates_the_rig_in_place(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu = objects["imu"]
+    # the rig mounted on a CAD part, which is then moved; another object stands by
+    base = _cad_base(bpy)
+    _parent_keeping_world(bpy, imu, base)
+    base.location = (1.5, 0.3, -0.4)
+    bystander = _cad_base(bpy, "bystander", (3.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    imu_world = matrix(imu.matrix_world)
+    bystander_world = matrix(bystander.matrix_world)
+    before = data_snapshot(bpy)
+    modified = _modified_example()
+    folder = tmp_path / "recalibrated"
+    folder.mkdir()
+    path = write(folder, modified, "calibration.json")  # the same name: the same rig
+    import_file(bpy, path)
+    bpy.context.view_layer.update()
+    assert data_snapshot(bpy) == before  # one rig: nothing added, nothing removed
+    assert _imus(bpy) == [imu] and bpy.context.view_layer.objects.active == imu
+    assert imu.parent == base and np.array_equal(matrix(imu.matrix_world), imu_world)
+    assert np.array_equal(matrix(bystander.matrix_world), bystander_world) and bystander.parent is None
+    assert imu.calibration.source_path == str(path)
+    for i, name in enumerate(("cam0", "cam1")):
+        camera = modified["cameras"][i]
+        obj = objects[name]
+        assert obj.parent == imu
+        assert same_bits(json.loads(obj.calibration.data_json), camera)
+        pose = imu_world @ np.linalg.inv(np.array(camera["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(obj.matrix_world) - pose).max() < 1e-6
+        bpy.ops.calibration.look_through(camera=name)
+        assert pixel_errors(bpy, obj, imu, camera).max() < 1e-3
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), modified)
+    # and back again: the first file's numbers, bit for bit
+    import_file(bpy, EXAMPLE)
+    assert _imus(bpy) == [imu] and imu.parent == base
+    assert same_bits(export_file(bpy, tmp_path / "again.json"), example())
+
+
+def test_reimport_keeps_sensors_on_cad_parts_and_adds_or_removes_cameras(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu = objects["imu"]
+    bracket = _cad_base(bpy, "bracket", (0.1, 0.05, 0.0))
+    _parent_keeping_world(bpy, objects["cam0"], bracket)
+    # three cameras: cam0 moves on its bracket, cam2 is added
+    three = _modified_example()
+    three["cameras"].append(dict(three["cameras"][1], imuToCamera=rigid_list(0.1, 0.2, -0.3, [0.05, -0.02, 0.01]),
+                                 model="brown-conrady", distortionCoefficients=[0.1, -0.02, 0.001, 0.0005]))
+    three["cameras"][0]["imuToCamera"] = rigid_list(0.01, 0.0, 0.0, [0.02, 0.001, -0.003])
+    folder = tmp_path / "three"
+    folder.mkdir()
+    import_file(bpy, write(folder, three, "calibration.json"))
+    bpy.context.view_layer.update()
+    objects = _objects(bpy)
+    assert set(objects) == {"imu", "cam0", "cam1", "cam2", "output", "cam0_axes", "cam1_axes", "cam2_axes", "bracket"}
+    assert objects["cam0"].parent == bracket and objects["cam2"].parent == imu
+    assert objects["cam2_axes"].parent == objects["cam2"] and objects["cam2"].calibration.index == 2
+    assert set(bpy.data.collections["calibration"].objects) >= {objects["cam2"], objects["cam2_axes"]}
+    for i in range(3):
+        pose = matrix(imu.matrix_world) @ np.linalg.inv(np.array(three["cameras"][i]["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(objects[f"cam{i}"].matrix_world) - pose).max() < 1e-6
+    assert same_bits(export_file(bpy, tmp_path / "three.json"), three)
+    # one camera and no output frame: cam1, cam2 and output go; a part mounted on cam1 stays put
+    lens_cap = _cad_base(bpy, "lens_cap", (0.0, 0.0, 0.0))
+    _parent_keeping_world(bpy, lens_cap, objects["cam1"])
+    lens_cap_world = matrix(lens_cap.matrix_world)
+    one = example()
+    del one["cameras"][1]
+    del one["imuToOutput"]
+    folder = tmp_path / "one"
+    folder.mkdir()
+    bpy.ops.calibration.look_through(camera="cam2")  # the scene camera goes: cam0 takes over
+    import_file(bpy, write(folder, one, "calibration.json"))
+    bpy.context.view_layer.update()
+    assert set(_objects(bpy)) == {"imu", "cam0", "cam0_axes", "bracket", "lens_cap"}
+    assert "cam1" not in bpy.data.cameras and "cam2" not in bpy.data.cameras
+    assert lens_cap.parent == imu and np.abs(matrix(lens_cap.matrix_world) - lens_cap_world).max() < 1e-6
+    assert bpy.context.scene.camera == _objects(bpy)["cam0"]
+    assert (bpy.context.scene.render.resolution_x, bpy.context.scene.render.resolution_y) == (1280, 800)
+    assert same_bits(export_file(bpy, tmp_path / "one.json"), one)
+    # the output frame comes back with a file that has one
+    import_file(bpy, EXAMPLE)
+    assert same_bits(export_file(bpy, tmp_path / "back.json"), example())
+    assert _objects(bpy)["output"].parent == imu
+
+
+def test_update_existing_off_imports_a_second_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    modified = _modified_example()
+    path = write(tmp_path, modified, "calibration.json")
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path), update_existing=False) == {"FINISHED"}
+    assert len(_imus(bpy)) == 2 and "calibration.001" in bpy.data.collections
+    # both rigs as they came
+    assert same_bits(export_file(bpy, tmp_path / "a.json", collection="calibration"), example())
+    assert same_bits(export_file(bpy, tmp_path / "b.json", collection="calibration.001"), modified)
+    # a collection holding two rigs is not guessed at: refused, nothing changes
+    bpy.data.collections["calibration"].children.link(bpy.data.collections["calibration.001"])
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match=r"calibration\.json: collection 'calibration' holds 2 rigs \(imu, imu\.001\): keep one, or turn off Update Existing Rig"):
+        bpy.ops.import_scene.calibration_json(filepath=str(path))
+    assert data_snapshot(bpy) == before
+    assert same_bits(export_file(bpy, tmp_path / "c.json", collection="calibration.001"), modified)
