@@ -15,6 +15,13 @@ class CalibrationPreferences(bpy.types.AddonPreferences):
         description="Place an imported rig's IMU at the 3D cursor (otherwise at the world origin)",
         default=True,
     )
+    preview_scale: FloatProperty(
+        name="Preview Scale",
+        description="Size of distortion previews started from the sidebar, relative to the calibrated resolution",
+        default=0.5,
+        min=0.01,
+        max=4.0,
+    )
     preview_samples: IntProperty(
         name="Preview Samples",
         description="Cycles samples per pixel for distortion previews started from the sidebar",
@@ -34,6 +41,7 @@ class CalibrationPreferences(bpy.types.AddonPreferences):
         layout = self.layout
         layout.prop(self, "import_at_cursor")
         row = layout.row()
+        row.prop(self, "preview_scale")
         row.prop(self, "preview_samples")
         row.prop(self, "preview_supersample")
 

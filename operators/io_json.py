@@ -36,9 +36,12 @@ as an IMU, its cameras and the output frame"""
     bl_options = {"REGISTER", "UNDO", "PRESET"}
 
     filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json;*.yaml;*.yml", options={"HIDDEN"})
-    files: CollectionProperty(type=OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
-    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
+    filter_glob: StringProperty(default="*.json;*.yaml;*.yml", options={"HIDDEN"},
+                                description="The files the file browser lists")
+    files: CollectionProperty(type=OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"},
+                              description="The files to import, in the directory (several files, or dropped ones)")
+    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
+                              description="The folder of the files to import")
     at_cursor: BoolProperty(
         name="Place at 3D Cursor",
         description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin",
@@ -113,7 +116,7 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
     bl_options = {"REGISTER", "PRESET"}
 
     filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"}, description="The files the file browser lists")
     rig: StringProperty(
         name="Rig",
         description="Name of an object of the rig to export (default: the active object's rig, or the only rig)",

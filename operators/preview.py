@@ -15,18 +15,21 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
     bl_idname = "calibration.render_preview"
     bl_label = "Render Distortion Preview"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}  # it adds the preview image
 
     camera: StringProperty(
         name="Camera",
         description="Calibration camera object to preview (default: the active object)",
         default="",
+        options={"HIDDEN"},
     )
-    filepath: StringProperty(
-        name="File",
-        description="Also save the preview here (PNG and TIFF in 16 bits); empty: only the image data-block",
-        default="",
-        subtype="FILE_PATH",
+    # the dialog shows these, in this order
+    scale: FloatProperty(
+        name="Scale",
+        description="Preview size relative to the calibrated resolution (e.g. 0.5 for a quick look)",
+        default=1.0,
+        min=0.01,
+        max=4.0,
     )
     samples: IntProperty(
         name="Samples",
@@ -34,13 +37,6 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         default=32,
         min=1,
         soft_max=1024,
-    )
-    scale: FloatProperty(
-        name="Scale",
-        description="Preview size relative to the calibrated resolution (e.g. 0.5 for a quick look)",
-        default=1.0,
-        min=0.01,
-        max=4.0,
     )
     supersample: FloatProperty(
         name="Supersample",
@@ -58,20 +54,35 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         max=1.0,
         default=(0.0, 0.0, 0.0, 1.0),
     )
+    filepath: StringProperty(
+        name="File",
+        description="Also save the preview here (PNG and TIFF in 16 bits); empty: only the image data-block",
+        default="",
+        subtype="FILE_PATH",
+    )
 
     @classmethod
     def poll(cls, context):
         return polls.answer(cls, polls.rig_camera(context))
 
+    def _user_defaults(self, context, names: tuple[str, ...]) -> None:
+        """The add-on preferences' values of the options the caller did not choose."""
+        prefs = preferences.get(context)
+        if prefs is None:
+            return
+        for name in names:
+            if not self.properties.is_property_set(name):
+                setattr(self, name, getattr(prefs, f"preview_{name}"))
+
+    def invoke(self, context, event):
+        # from the sidebar: a dialog, with a quick preview's scale by default
+        self._user_defaults(context, ("scale", "samples", "supersample"))
+        return context.window_manager.invoke_props_dialog(self, confirm_text="Render")
+
     def execute(self, context):
         from .. import preview_render  # heavy (OpenCV): only when used
 
-        prefs = preferences.get(context)
-        if prefs is not None:  # the user's defaults, unless the caller chose
-            if not self.properties.is_property_set("samples"):
-                self.samples = prefs.preview_samples
-            if not self.properties.is_property_set("supersample"):
-                self.supersample = prefs.preview_supersample
+        self._user_defaults(context, ("samples", "supersample"))  # a script's scale is its own: 1 unless given
 
         scene = context.scene
         obj = scene.objects.get(self.camera) if self.camera else context.active_object

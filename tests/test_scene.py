@@ -909,3 +909,35 @@ def test_update_existing_off_imports_a_second_rig(bpy_scene, tmp_path):
         bpy.ops.import_scene.calibration_json(filepath=str(path))
     assert data_snapshot(bpy) == before
     assert same_bits(export_file(bpy, tmp_path / "c.json", collection="calibration.001"), modified)
+
+
+def test_preview_dialog_options_and_the_preference_scale(bpy_scene):
+    bpy = bpy_scene
+    prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
+    assert prefs.bl_rna.properties["preview_scale"].default == 0.5 and prefs.preview_scale == 0.5
+    properties = bpy.ops.calibration.render_preview.get_rna_type().properties
+    # what the dialog shows (its non-hidden options), in order; the camera comes from the button
+    shown = [p.name for p in properties if p.identifier != "rna_type" and not p.is_hidden]
+    assert shown == ["Scale", "Samples", "Supersample", "Outside Colour", "File"]
+    assert properties["camera"].is_hidden
+    assert properties["scale"].default == 1.0  # a script's preview is full size unless it says otherwise
+
+
+def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scene):
+    bpy = bpy_scene
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    operators = [cls for module in package.operators.modules for cls in module.classes if issubclass(cls, bpy.types.Operator)]
+    assert len(operators) == 7
+    structs = [getattr(getattr(bpy.ops, cls.bl_idname.split(".")[0]), cls.bl_idname.split(".")[1]).get_rna_type()
+               for cls in operators]
+    prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
+    structs += [bpy.types.Object.bl_rna.properties["calibration"].fixed_type,
+                prefs.bl_rna]
+    for struct in structs:
+        for prop in struct.properties:
+            if prop.identifier not in ("rna_type", "bl_idname"):  # Blender's own
+                assert prop.description, f"{struct.identifier}.{prop.identifier} has no tooltip"
+    for cls in operators:
+        assert cls.__doc__, cls.bl_idname
+        if cls.bl_idname != "export_scene.calibration_json":  # export writes a file, not the scene
+            assert {"REGISTER", "UNDO"} <= cls.bl_options, cls.bl_idname
