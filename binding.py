@@ -340,7 +340,28 @@ def rig_to_update(scene: bpy.types.Scene, name: str) -> bpy.types.Object | None:
         raise CalibrationError(
             f"collection {name!r} holds {len(found)} rigs ({names}): keep one, or turn off Update Existing Rig"
         )
-    return found[0] if found else None
+    if not found:
+        return None
+    _sensors_to_update(scene, found[0])  # a rig that cannot be updated is refused before anything changes
+    return found[0]
+
+
+def _sensors_to_update(scene: bpy.types.Scene, imu: bpy.types.Object):
+    """The rig's cameras by index and its output frame (or None); refused when ambiguous."""
+    members = rig_members(scene, imu)
+    cameras: dict[int, bpy.types.Object] = {}
+    for obj in _sorted_cameras(members):
+        index = obj.calibration.index
+        if index in cameras:
+            raise CalibrationError(
+                f"rig {imu.name!r} has two cameras with index {index} ({cameras[index].name}, {obj.name}): "
+                "delete one, or turn off Update Existing Rig"
+            )
+        cameras[index] = obj
+    outputs = [o for o in members if role(o) == ROLE_OUTPUT]
+    if len(outputs) > 1:
+        raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames: keep one, or turn off Update Existing Rig")
+    return cameras, outputs[0] if outputs else None
 
 
 def _place(imu: bpy.types.Object, obj: bpy.types.Object, sensor_in_imu: np.ndarray) -> None:
@@ -380,22 +401,11 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     and so is the output frame when the file has none. Other objects are left alone.
     """
     scene = context.scene
-    members = rig_members(scene, imu)
-    cameras: dict[int, bpy.types.Object] = {}
-    for obj in _sorted_cameras(members):
-        index = obj.calibration.index
-        if index in cameras:
-            raise CalibrationError(
-                f"rig {imu.name!r} has two cameras with index {index} ({cameras[index].name}, {obj.name}): "
-                "delete one, or turn off Update Existing Rig"
-            )
-        cameras[index] = obj
-    outputs = [o for o in members if role(o) == ROLE_OUTPUT]
-    if len(outputs) > 1:
-        raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames; keep one")
-
+    cameras, output = _sensors_to_update(scene, imu)
     context.view_layer.update()  # current world matrices for the sensors under CAD parts
-    collection = next(iter(imu.users_collection), scene.collection)
+    # new cameras go where the rig's cameras are (the file's collection), else with the IMU
+    collection = next((c for o in cameras.values() for c in o.users_collection), None)
+    collection = collection or next(iter(imu.users_collection), scene.collection)
     size = next((o.data.display_size for o in cameras.values()), _display_size(calibration) / metres_per_unit(scene))
     imu.calibration.data_json = _header_json(calibration)
     if source_path:
@@ -413,16 +423,15 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     for obj in cameras.values():
         _remove_sensor(obj)
     if calibration.imu_to_output is not None:
-        if outputs:
-            output = outputs[0]
+        if output is not None:
             output.calibration.data_json = json.dumps([list(row) for row in calibration.imu_to_output])
             _place(imu, output, sensor_in_imu_units(calibration.imu_to_output_matrix, scene, flip=False))
         else:
             output = _new_member(collection, "output", None, ROLE_OUTPUT, imu.calibration.rig_id, [])
             _attach_output(output, imu, calibration.imu_to_output, size, scene)
         sensors.append(output)
-    elif outputs:
-        _remove_sensor(outputs[0])
+    elif output is not None:
+        _remove_sensor(output)
 
     context.view_layer.update()
     for obj in sensors:

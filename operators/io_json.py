@@ -44,7 +44,8 @@ as an IMU, its cameras and the output frame"""
                               description="The folder of the files to import")
     at_cursor: BoolProperty(
         name="Place at 3D Cursor",
-        description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin",
+        description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin "
+        "(a rig updated in place stays where it is)",
         default=True,
     )
     update_existing: BoolProperty(

@@ -941,3 +941,18 @@ def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scen
         assert cls.__doc__, cls.bl_idname
         if cls.bl_idname != "export_scene.calibration_json":  # export writes a file, not the scene
             assert {"REGISTER", "UNDO"} <= cls.bl_options, cls.bl_idname
+
+
+def test_a_rig_that_cannot_be_updated_is_refused_before_anything_changes(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    objects["cam1"].calibration.index = 0  # two cameras claim cameras[0]
+    write(tmp_path, example(), "other.json")
+    write(tmp_path, _modified_example(), "calibration.json")
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match=r"calibration\.json: rig 'imu' has two cameras with index 0 \(cam0, cam1\)"):
+        bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "other.json"}, {"name": "calibration.json"}])
+    assert data_snapshot(bpy) == before  # other.json was not imported either
+    assert bpy.ops.import_scene.calibration_json(filepath=str(tmp_path / "calibration.json"), update_existing=False) == {"FINISHED"}
+    assert len(_imus(bpy)) == 2
