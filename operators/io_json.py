@@ -1,4 +1,5 @@
-"""File > Import / Export of calibration.json, and drag-and-drop onto the 3D viewport."""
+"""File > Import / Export of calibration.json (import also reads Kalibr, ROS and OpenCV YAML),
+drag-and-drop onto the 3D viewport or the Outliner, and collection exporters."""
 
 from __future__ import annotations
 
@@ -7,11 +8,15 @@ import os
 import bpy
 from bpy.props import BoolProperty, CollectionProperty, StringProperty
 from bpy.types import OperatorFileListElement
-from bpy_extras.io_utils import ExportHelper, ImportHelper
+from bpy_extras.io_utils import ExportHelper, ImportHelper, poll_file_object_drop
 
 from .. import binding, preferences
-from ..addon import document, intrinsics
+from ..addon import batch, document, intrinsics
 from ..addon.errors import CalibrationError
+from . import polls
+
+
+_FORMAT_NAMES = {"kalibr": "Kalibr camchain", "ros": "ROS camera_info", "opencv": "OpenCV stereo YAML"}
 
 
 def _selected_paths(op) -> list[str]:
@@ -23,24 +28,39 @@ def _selected_paths(op) -> list[str]:
 
 
 class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
-    """Import a Spectacular AI calibration.json as an IMU, its cameras and the output frame"""
+    """Import a Spectacular AI calibration.json (or a Kalibr camchain, ROS camera_info or OpenCV stereo YAML) \
+as an IMU, its cameras and the output frame"""
 
     bl_idname = "import_scene.calibration_json"
     bl_label = "Import Camera-IMU Calibration"
     bl_options = {"REGISTER", "UNDO", "PRESET"}
 
     filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
-    files: CollectionProperty(type=OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"})
-    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"})
+    filter_glob: StringProperty(default="*.json;*.yaml;*.yml", options={"HIDDEN"},
+                                description="The files the file browser lists")
+    files: CollectionProperty(type=OperatorFileListElement, options={"HIDDEN", "SKIP_SAVE"},
+                              description="The files to import, in the directory (several files, or dropped ones)")
+    directory: StringProperty(subtype="DIR_PATH", options={"HIDDEN", "SKIP_SAVE"},
+                              description="The folder of the files to import")
     at_cursor: BoolProperty(
         name="Place at 3D Cursor",
-        description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin",
+        description="Put the IMU (the rig's root) at the 3D cursor; otherwise at the world origin "
+        "(a rig updated in place stays where it is)",
+        default=True,
+    )
+    update_existing: BoolProperty(
+        name="Update Existing Rig",
+        description="When a collection named like the file already holds a rig, update its values and poses "
+        "in place (it stays where it is, with its parenting to CAD parts); otherwise import a new rig",
         default=True,
     )
 
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.object_mode(context))
+
     def invoke(self, context, event):
-        if self.files and self.directory:  # dropped on the viewport: no file browser
+        if self.files and self.directory:  # dropped on the viewport or the Outliner: no file browser
             return self.execute(context)
         return ImportHelper.invoke(self, context, event)
 
@@ -49,54 +69,75 @@ class CALIBRATION_OT_import_json(bpy.types.Operator, ImportHelper):
         if not paths:
             self.report({"ERROR"}, "No file given")
             return {"CANCELLED"}
-        # parse everything first: a bad file leaves the scene as it was
-        calibrations = []
+        # parse everything and find the rigs to update first: a bad file leaves the scene as it was
+        work = []
         for path in paths:
+            name = os.path.splitext(os.path.basename(path))[0]
             try:
-                calibration = document.load(path)
+                calibration, found = batch.load_any(path)
                 intrinsics.check_blender_rig(calibration)  # what a Blender rig cannot hold
-                calibrations.append((path, calibration))
+                existing = binding.rig_to_update(context.scene, name) if self.update_existing else None
             except CalibrationError as err:
-                err = err.with_file(os.path.basename(path))
-                self.report({"ERROR"}, f"{err} (nothing imported)")
+                self.report({"ERROR"}, f"{err if err.file else err.with_file(os.path.basename(path))} (nothing imported)")
                 return {"CANCELLED"}
+            work.append((path, name, calibration, found, existing))
         prefs = preferences.get(context)
         if prefs is not None and not self.properties.is_property_set("at_cursor"):
             self.at_cursor = prefs.import_at_cursor  # the user's default, unless the caller chose
         location = context.scene.cursor.location.copy() if self.at_cursor else None
-        built = []
-        for path, calibration in calibrations:
-            name = os.path.splitext(os.path.basename(path))[0]
-            built.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
+        imus = []
+        for path, name, calibration, _found, existing in work:
+            if existing is not None:
+                imus.append(binding.update_rig(context, existing, calibration, os.path.abspath(path)))
+            else:
+                imus.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
         for obj in context.selected_objects:
             obj.select_set(False)
-        for imu in built:
+        for imu in imus:
             imu.select_set(True)
-        context.view_layer.objects.active = built[-1]
-        cameras = sum(len(c.cameras) for _, c in calibrations)
-        what = os.path.basename(paths[0]) if len(paths) == 1 else f"{len(paths)} files"
+        context.view_layer.objects.active = imus[-1]
+        cameras = sum(len(calibration.cameras) for _, _, calibration, _, _ in work)
+        updated = sum(existing is not None for *_, existing in work)
+        if len(paths) == 1:
+            what = os.path.basename(paths[0])
+            if work[0][3] != "json":
+                what += f" ({_FORMAT_NAMES.get(work[0][3], work[0][3])})"
+            if updated:
+                what += f", updating rig {imus[0].name!r} in place"
+        else:
+            what = f"{len(paths)} files" + (f" ({updated} rig(s) updated in place)" if updated else "")
         self.report({"INFO"}, f"Imported {what}: {cameras} camera(s)")
         return {"FINISHED"}
 
 
 class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
-    """Export the calibration rig of the active object (or the only rig) as calibration.json"""
+    """Export the calibration rig of the active object (or the only rig, or a collection's) as calibration.json"""
 
     bl_idname = "export_scene.calibration_json"
     bl_label = "Export Camera-IMU Calibration"
     bl_options = {"REGISTER", "PRESET"}
 
     filename_ext = ".json"
-    filter_glob: StringProperty(default="*.json", options={"HIDDEN"})
+    filter_glob: StringProperty(default="*.json", options={"HIDDEN"}, description="The files the file browser lists")
     rig: StringProperty(
         name="Rig",
         description="Name of an object of the rig to export (default: the active object's rig, or the only rig)",
         default="",
     )
+    collection: StringProperty(
+        name="Source Collection",
+        description="Export the rig in this collection (Blender's collection exporters set it); the Rig option, when given, wins",
+        default="",
+        options={"HIDDEN", "SKIP_SAVE"},
+    )
+
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.rig(context))
 
     def invoke(self, context, event):
         try:
-            imu = binding.find_rig(context.scene, context.active_object, self.rig)
+            imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
         except CalibrationError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
@@ -109,9 +150,9 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
     def execute(self, context):
         try:
             context.view_layer.update()
-            imu = binding.find_rig(context.scene, context.active_object, self.rig)
+            imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
             calibration = binding.read_rig(imu, context.scene)
-            document.dump(calibration, self.filepath)
+            document.dump(calibration, bpy.path.abspath(self.filepath))
         except CalibrationError as err:
             self.report({"ERROR"}, f"{err} ({os.path.basename(self.filepath)} not written)")
             return {"CANCELLED"}
@@ -127,15 +168,15 @@ class CALIBRATION_FH_json(bpy.types.FileHandler):
     bl_label = "Camera-IMU Calibration"
     bl_import_operator = "import_scene.calibration_json"
     bl_export_operator = "export_scene.calibration_json"
-    bl_file_extensions = ".json"
+    bl_file_extensions = ".json;.yaml;.yml"
 
     @classmethod
     def poll_drop(cls, context):
-        return context.area is not None and context.area.type == "VIEW_3D"
+        return poll_file_object_drop(context)  # the 3D viewport, or the Outliner's view layer
 
 
 def _menu_import(self, context):
-    self.layout.operator(CALIBRATION_OT_import_json.bl_idname, text="Camera-IMU Calibration (.json)")
+    self.layout.operator(CALIBRATION_OT_import_json.bl_idname, text="Camera-IMU Calibration (.json, .yaml)")
 
 
 def _menu_export(self, context):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,11 +201,40 @@ def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
     props.distortion_coefficients = "0.1, 0.2, 0.3, 0.4"
     props.image_width = "1281.5"
     assert "not a whole number" in props.edit_error
-    props.model = "brown-conrady"
+    props.model = "brown-conrady"  # fisheye terms are not Brown-Conrady's: zeroed
     out = export_file(bpy, tmp_path / "out.json")
     source["cameras"][0]["model"] = "brown-conrady"
-    source["cameras"][0]["distortionCoefficients"] = [0.1, 0.2, 0.3, 0.4]
+    source["cameras"][0]["distortionCoefficients"] = [0.0, 0.0, 0.0, 0.0]
     assert same_bits(out, source)
+
+
+@pytest.mark.parametrize("start,count,steps", [
+    ("kannala-brandt4", 4, [("omnidir", lambda c: [0.0] * 6)]),
+    ("brown-conrady", 5, [("omnidir", lambda c: [c[0], c[1], 0.0, 0.0, c[2], c[3]]),
+                          ("brown-conrady", lambda c: c[:4])]),
+    ("omnidir", 6, [("brown-conrady", lambda c: [c[0], c[1], c[4], c[5]])]),
+    ("kannala-brandt4", 4, [("kannala-brandt18", lambda c: c + [0.0] * 14), ("kannala-brandt4", lambda c: c)]),
+    ("kannala-brandt18", 18, [("kannala-brandt4", lambda c: c[:4])]),
+    ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2]])]),
+])
+def test_changing_the_model_in_the_sidebar_keeps_coefficients_by_meaning(bpy_scene, tmp_path, start, count, steps):
+    bpy = bpy_scene
+    source = model_document(start, count)
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    props = objects["cam0"].calibration
+    original = list(source["cameras"][0]["distortionCoefficients"])
+    for model, expected in steps:
+        props.model = model  # what the sidebar's Model menu sets
+        assert props.edit_error == ""
+        assert props.model == model
+        out = export_file(bpy, tmp_path / "out.json")
+        wanted = expected(original)
+        assert same_bits(out["cameras"][0]["distortionCoefficients"], wanted), (model, out["cameras"][0]["distortionCoefficients"])
+        assert out["cameras"][0]["model"] == model
+        assert same_bits(out["cameras"][1], source["cameras"][1])  # the other camera is left alone
+        if model == "omnidir":  # xi is 0: the Blender camera is the pinhole of fx, fy
+            assert pixel_errors(bpy, objects["cam0"], objects["imu"], out["cameras"][0]).max() < 1e-3
 
 
 def test_multi_file_import_and_choosing_the_rig_to_export(bpy_scene, tmp_path):
@@ -491,7 +521,7 @@ def test_make_rig_refusals_change_nothing(bpy_scene, tmp_path):
     assert data_snapshot(bpy) == before
     assert all(o.calibration.role == "NONE" for o in bpy.context.scene.objects)
     bpy.context.view_layer.objects.active = cameras[0]
-    with pytest.raises(RuntimeError, match="Make the IMU's empty the active object"):
+    with pytest.raises(RuntimeError, match="the active object is not an empty: make the IMU's empty active"):
         bpy.ops.calibration.make_rig()
 
 
@@ -528,8 +558,401 @@ def test_preferences_are_keyed_by_the_package_and_give_defaults(bpy_scene, tmp_p
         bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}])
         imu = next(o for o in bpy.context.scene.objects if o.calibration.role == "IMU")
         assert tuple(imu.matrix_world.translation) == (0.0, 0.0, 0.0)
-        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}], at_cursor=True)
+        bpy.ops.import_scene.calibration_json(directory=str(EXAMPLE.parent), files=[{"name": EXAMPLE.name}], at_cursor=True,
+                                              update_existing=False)
         imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
         assert sorted(tuple(o.matrix_world.translation) for o in imus) == [(0.0, 0.0, 0.0), (5.0, 0.0, 0.0)]
     finally:
         prefs.import_at_cursor = True
+
+
+def _refused(bpy, operator, message, **kwargs):
+    """``operator`` is unavailable, and says ``message`` (its poll message) when called."""
+    assert not operator.poll()
+    with pytest.raises(RuntimeError) as caught:
+        operator(**kwargs)
+    assert f"{operator.idname_py()}.poll() {message}" in str(caught.value), str(caught.value)
+
+
+def test_each_operator_says_why_it_is_unavailable(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    ops = bpy.ops
+    scene = bpy.context.scene
+    # an empty scene: nothing to export, look through, reset, preview or add an output to
+    _refused(bpy, ops.export_scene.calibration_json, "no calibration rig in the scene", filepath=str(tmp_path / "x.json"))
+    _refused(bpy, ops.calibration.look_through, "no camera in the scene")
+    _refused(bpy, ops.calibration.reset_camera, "no camera of a calibration rig in the scene")
+    _refused(bpy, ops.calibration.render_preview, "no camera of a calibration rig in the scene")
+    _refused(bpy, ops.calibration.add_output, "no calibration rig in the scene")
+    _refused(bpy, ops.calibration.make_rig, "no active object: make the IMU's empty active, with the cameras selected")
+    # import makes the new IMU active: not while a mesh is being edited
+    bpy.ops.mesh.primitive_cube_add()
+    bpy.ops.object.mode_set(mode="EDIT")
+    _refused(bpy, ops.import_scene.calibration_json, "switch to Object Mode to import a calibration", filepath=str(EXAMPLE))
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert ops.import_scene.calibration_json.poll()
+    # Make Rig from Selection: an empty outside a rig, with cameras selected
+    mount = bpy.data.objects.new("mount", None)
+    scene.collection.objects.link(mount)
+    bpy.context.view_layer.objects.active = mount
+    _refused(bpy, ops.calibration.make_rig, "no camera is selected: select the rig's cameras, with the IMU's empty active")
+    # a plain camera can be looked through, but not reset or previewed
+    plain = bpy.data.objects.new("plain", bpy.data.cameras.new("plain"))
+    scene.collection.objects.link(plain)
+    assert ops.calibration.look_through.poll()
+    _refused(bpy, ops.calibration.reset_camera, "no camera of a calibration rig in the scene")
+    plain.select_set(True)
+    assert ops.calibration.make_rig.poll()
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    for operator in (ops.export_scene.calibration_json, ops.calibration.look_through, ops.calibration.reset_camera,
+                     ops.calibration.render_preview):
+        assert operator.poll(), operator.idname_py()
+    # the rig's IMU active: it has an output frame already, and is no IMU to be
+    bpy.context.view_layer.objects.active = objects["imu"]
+    _refused(bpy, ops.calibration.add_output, "rig 'imu' has an output frame already")
+    _refused(bpy, ops.calibration.make_rig, "the active object is part of a calibration rig already")
+    bpy.context.view_layer.objects.active = objects["cam0"]
+    _refused(bpy, ops.calibration.add_output, "the active object is not the IMU of a rig")
+    _refused(bpy, ops.calibration.make_rig, "the active object is not an empty: make the IMU's empty active, with the cameras selected")
+    bpy.data.objects.remove(objects["output"])
+    bpy.context.view_layer.objects.active = objects["imu"]
+    assert ops.calibration.add_output.poll()
+    # available, but the options (or the active object) name no rig camera: execute says so
+    with pytest.raises(RuntimeError, match="the active object is not a camera of a calibration rig"):
+        ops.calibration.reset_camera()
+    with pytest.raises(RuntimeError, match="'plain' is not a camera of a calibration rig"):
+        ops.calibration.render_preview(camera="plain")
+    with pytest.raises(RuntimeError, match="the active object is not a camera"):
+        ops.calibration.look_through()
+
+
+def _two_rigs(bpy, tmp_path):
+    """Rigs ``left`` (the example) and ``right`` (brown-conrady 8); a camera of ``left`` active."""
+    other = model_document("brown-conrady", 8)
+    write(tmp_path, example(), "left.json")
+    write(tmp_path, other, "right.json")
+    assert bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "left.json"}, {"name": "right.json"}]) == {"FINISHED"}
+    left_camera = next(o for o in bpy.data.collections["left"].objects if o.calibration.role == "CAMERA")
+    bpy.context.view_layer.objects.active = left_camera
+    return other
+
+
+def test_export_takes_the_collection_blender_passes(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    other = _two_rigs(bpy, tmp_path)
+    # the collection decides, not the active object (a camera of the other rig)
+    assert same_bits(export_file(bpy, tmp_path / "r.json", collection="right"), other)
+    assert same_bits(export_file(bpy, tmp_path / "l.json", collection="left"), example())
+    assert same_bits(export_file(bpy, tmp_path / "a.json"), example())  # no collection: the active rig
+    # a rig whose IMU was moved to another collection still belongs to the collection of its sensors
+    right_imu = next(o for o in bpy.data.collections["right"].objects if o.calibration.role == "IMU")
+    cad = bpy.data.collections.new("cad")
+    bpy.context.scene.collection.children.link(cad)
+    cad.objects.link(right_imu)
+    bpy.data.collections["right"].objects.unlink(right_imu)
+    assert same_bits(export_file(bpy, tmp_path / "r2.json", collection="right"), other)
+    assert same_bits(export_file(bpy, tmp_path / "r3.json", collection="cad"), other)
+    empty = bpy.data.collections.new("empty")
+    bpy.context.scene.collection.children.link(empty)
+    with pytest.raises(RuntimeError, match="collection 'empty' holds no calibration rig"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="empty")
+    with pytest.raises(RuntimeError, match="no collection named 'nothing'"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="nothing")
+    # a collection holding both rigs: the active object's, else refused
+    both = bpy.data.collections.new("both")
+    bpy.context.scene.collection.children.link(both)
+    both.children.link(bpy.data.collections["left"])
+    both.children.link(bpy.data.collections["right"])
+    assert same_bits(export_file(bpy, tmp_path / "b.json", collection="both"), example())
+    bpy.context.view_layer.objects.active = None
+    with pytest.raises(RuntimeError, match="collection 'both' holds 2 rigs"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "x.json"), collection="both")
+    assert not (tmp_path / "x.json").exists()
+
+
+def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    handler = bpy.types.FileHandler.bl_rna_get_subclass_py("CALIBRATION_FH_json")
+    assert handler.bl_export_operator == "export_scene.calibration_json"
+    other = _two_rigs(bpy, tmp_path)
+    view_layer = bpy.context.view_layer
+    for name in ("right", "left"):  # an exporter on each rig's collection, as the Properties editor adds
+        view_layer.active_layer_collection = view_layer.layer_collection.children[name]
+        assert bpy.context.collection.name == name
+        assert bpy.ops.collection.exporter_add(name="CALIBRATION_FH_json") == {"FINISHED"}
+        exporters = bpy.data.collections[name].exporters
+        assert len(exporters) == 1
+        exporters[0].export_properties.filepath = str(tmp_path / f"{name}_exported.json")
+    bpy.context.view_layer.objects.active = next(o for o in bpy.data.collections["left"].objects if o.calibration.role == "CAMERA")
+    view_layer.active_layer_collection = view_layer.layer_collection.children["right"]
+    assert bpy.ops.collection.export_all() == {"FINISHED"}  # the active collection's exporters
+    assert same_bits(json.loads((tmp_path / "right_exported.json").read_text()), other)
+    assert not (tmp_path / "left_exported.json").exists()
+    view_layer.active_layer_collection = view_layer.layer_collection.children["left"]
+    assert bpy.ops.collection.export_all() == {"FINISHED"}
+    assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
+    # File > Export All Collections: every exporter, each its collection's rig
+    for name in ("left", "right"):
+        (tmp_path / f"{name}_exported.json").unlink()
+    assert bpy.ops.wm.collection_export_all() == {"FINISHED"}
+    assert same_bits(json.loads((tmp_path / "right_exported.json").read_text()), other)
+    assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
+
+
+FORMATS_DATA = Path(__file__).parent / "data" / "formats"
+
+
+@pytest.mark.parametrize("name,fmt", [("euroc_kalibr_imucam_chain_openvins.yaml", "kalibr"),
+                                      ("euroc_cam0_camera_info.yaml", "ros"),
+                                      ("euroc_stereo_opencv.yaml", "opencv")])
+def test_import_reads_kalibr_ros_and_opencv_yaml(bpy_scene, tmp_path, name, fmt):
+    bpy = bpy_scene
+    batch = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration.addon.batch"]
+    path = FORMATS_DATA / name
+    calibration, found = batch.load_any(str(path))
+    assert found == fmt
+    import_file(bpy, path)
+    stem = path.stem
+    assert stem in bpy.data.collections
+    objects = {o.name: o for o in bpy.data.collections[stem].objects}
+    imu = objects["imu"]
+    cameras = sorted((o for o in objects.values() if o.calibration.role == "CAMERA"), key=lambda o: o.calibration.index)
+    assert len(cameras) == len(calibration.cameras) >= 1
+    for obj, camera in zip(cameras, calibration.cameras):
+        expected = camera.to_json()
+        assert same_bits(json.loads(obj.calibration.data_json), expected)
+        pose = matrix(imu.matrix_world) @ np.linalg.inv(np.array(expected["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(obj.matrix_world) - pose).max() < 1e-6
+        bpy.context.scene.camera = obj
+        bpy.context.view_layer.update()
+        assert pixel_errors(bpy, obj, imu, expected).max() < 1e-3
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), calibration.to_json())
+
+
+def test_bad_yaml_is_refused_naming_the_file_and_field(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    before = data_snapshot(bpy)
+    text = (FORMATS_DATA / "euroc_kalibr_imucam_chain_openvins.yaml").read_text()
+    bad = tmp_path / "rig-camchain.yaml"
+    bad.write_text(text.replace("intrinsics: [458.654,", "intrinsics: [1.0, 458.654,", 1))
+    with pytest.raises(RuntimeError, match=r"rig-camchain\.yaml: cam0\.intrinsics: expected 4 numbers, got 5 \(nothing imported\)"):
+        bpy.ops.import_scene.calibration_json(filepath=str(bad))
+    assert data_snapshot(bpy) == before
+    unknown = tmp_path / "notes.yml"
+    unknown.write_text("what: [1, 2]\n")
+    with pytest.raises(RuntimeError, match=r"notes\.yml: cannot tell the format"):
+        bpy.ops.import_scene.calibration_json(filepath=str(unknown))
+    # one bad file among several: nothing is imported
+    good = tmp_path / "euroc_cam0_camera_info.yaml"
+    good.write_text((FORMATS_DATA / good.name).read_text())
+    with pytest.raises(RuntimeError, match="rig-camchain.yaml: cam0.intrinsics"):
+        bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": good.name}, {"name": bad.name}])
+    assert data_snapshot(bpy) == before
+
+
+def test_drop_on_the_viewport_or_the_outliner(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    handler = bpy.types.FileHandler.bl_rna_get_subclass_py("CALIBRATION_FH_json")
+    assert handler.bl_file_extensions == ".json;.yaml;.yml"
+    assert bpy.ops.import_scene.calibration_json.get_rna_type().properties["filter_glob"].default == "*.json;*.yaml;*.yml"
+    areas = {area.type: area for area in bpy.context.screen.areas}
+    assert {"VIEW_3D", "OUTLINER", "PROPERTIES"} <= set(areas)
+    accepted = {}
+    for kind, area in areas.items():
+        with bpy.context.temp_override(area=area):
+            accepted[kind] = handler.poll_drop(bpy.context)
+    assert accepted["VIEW_3D"] and accepted["OUTLINER"] and not accepted["PROPERTIES"]
+    # what a drop runs: the operator invoked with the dropped files, no file browser
+    for kind, name in (("OUTLINER", "euroc_stereo_opencv.yaml"), ("VIEW_3D", "euroc_cam0_camera_info.yaml")):
+        with bpy.context.temp_override(area=areas[kind]):
+            assert bpy.ops.import_scene.calibration_json("INVOKE_DEFAULT", directory=str(FORMATS_DATA), files=[{"name": name}]) == {"FINISHED"}
+        assert Path(name).stem in bpy.data.collections
+    imus = [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+    assert len(imus) == 2
+
+
+def _modified_example() -> dict:
+    """The example with cam0's fx and cam1's imuToCamera changed, and a new unknown field."""
+    doc = example()
+    doc["cameras"][0]["focalLengthX"] = 702.1234567890123
+    doc["cameras"][1]["imuToCamera"] = rigid_list(0.02, -0.01, 0.03, [-0.131, 0.0021, -0.0049])
+    doc["deviceSerial"] = "re-calibrated"
+    return doc
+
+
+def _cad_base(bpy, name="cad_base", location=(0.5, -0.2, 0.1)):
+    base = bpy.data.objects.new(name, None)
+    bpy.context.scene.collection.objects.link(base)
+    base.location = location
+    base.rotation_euler = (0.2, -0.1, 0.7)
+    bpy.context.view_layer.update()
+    return base
+
+
+def _parent_keeping_world(bpy, child, parent):
+    world = child.matrix_world.copy()
+    child.parent = parent
+    child.matrix_world = world
+    bpy.context.view_layer.update()
+
+
+def _imus(bpy):
+    return [o for o in bpy.context.scene.objects if o.calibration.role == "IMU"]
+
+
+def test_reimport_updates_the_rig_in_place(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu = objects["imu"]
+    # the rig mounted on a CAD part, which is then moved; another object stands by
+    base = _cad_base(bpy)
+    _parent_keeping_world(bpy, imu, base)
+    base.location = (1.5, 0.3, -0.4)
+    bystander = _cad_base(bpy, "bystander", (3.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    imu_world = matrix(imu.matrix_world)
+    bystander_world = matrix(bystander.matrix_world)
+    before = data_snapshot(bpy)
+    modified = _modified_example()
+    folder = tmp_path / "recalibrated"
+    folder.mkdir()
+    path = write(folder, modified, "calibration.json")  # the same name: the same rig
+    import_file(bpy, path)
+    bpy.context.view_layer.update()
+    assert data_snapshot(bpy) == before  # one rig: nothing added, nothing removed
+    assert _imus(bpy) == [imu] and bpy.context.view_layer.objects.active == imu
+    assert imu.parent == base and np.array_equal(matrix(imu.matrix_world), imu_world)
+    assert np.array_equal(matrix(bystander.matrix_world), bystander_world) and bystander.parent is None
+    assert imu.calibration.source_path == str(path)
+    for i, name in enumerate(("cam0", "cam1")):
+        camera = modified["cameras"][i]
+        obj = objects[name]
+        assert obj.parent == imu
+        assert same_bits(json.loads(obj.calibration.data_json), camera)
+        pose = imu_world @ np.linalg.inv(np.array(camera["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(obj.matrix_world) - pose).max() < 1e-6
+        bpy.ops.calibration.look_through(camera=name)
+        assert pixel_errors(bpy, obj, imu, camera).max() < 1e-3
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), modified)
+    # and back again: the first file's numbers, bit for bit
+    import_file(bpy, EXAMPLE)
+    assert _imus(bpy) == [imu] and imu.parent == base
+    assert same_bits(export_file(bpy, tmp_path / "again.json"), example())
+
+
+def test_reimport_keeps_sensors_on_cad_parts_and_adds_or_removes_cameras(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu = objects["imu"]
+    bracket = _cad_base(bpy, "bracket", (0.1, 0.05, 0.0))
+    _parent_keeping_world(bpy, objects["cam0"], bracket)
+    # three cameras: cam0 moves on its bracket, cam2 is added
+    three = _modified_example()
+    three["cameras"].append(dict(three["cameras"][1], imuToCamera=rigid_list(0.1, 0.2, -0.3, [0.05, -0.02, 0.01]),
+                                 model="brown-conrady", distortionCoefficients=[0.1, -0.02, 0.001, 0.0005]))
+    three["cameras"][0]["imuToCamera"] = rigid_list(0.01, 0.0, 0.0, [0.02, 0.001, -0.003])
+    folder = tmp_path / "three"
+    folder.mkdir()
+    import_file(bpy, write(folder, three, "calibration.json"))
+    bpy.context.view_layer.update()
+    objects = _objects(bpy)
+    assert set(objects) == {"imu", "cam0", "cam1", "cam2", "output", "cam0_axes", "cam1_axes", "cam2_axes", "bracket"}
+    assert objects["cam0"].parent == bracket and objects["cam2"].parent == imu
+    assert objects["cam2_axes"].parent == objects["cam2"] and objects["cam2"].calibration.index == 2
+    assert set(bpy.data.collections["calibration"].objects) >= {objects["cam2"], objects["cam2_axes"]}
+    for i in range(3):
+        pose = matrix(imu.matrix_world) @ np.linalg.inv(np.array(three["cameras"][i]["imuToCamera"])) @ FLIP
+        assert np.abs(matrix(objects[f"cam{i}"].matrix_world) - pose).max() < 1e-6
+    assert same_bits(export_file(bpy, tmp_path / "three.json"), three)
+    # one camera and no output frame: cam1, cam2 and output go; a part mounted on cam1 stays put
+    lens_cap = _cad_base(bpy, "lens_cap", (0.0, 0.0, 0.0))
+    _parent_keeping_world(bpy, lens_cap, objects["cam1"])
+    lens_cap_world = matrix(lens_cap.matrix_world)
+    one = example()
+    del one["cameras"][1]
+    del one["imuToOutput"]
+    folder = tmp_path / "one"
+    folder.mkdir()
+    bpy.ops.calibration.look_through(camera="cam2")  # the scene camera goes: cam0 takes over
+    import_file(bpy, write(folder, one, "calibration.json"))
+    bpy.context.view_layer.update()
+    assert set(_objects(bpy)) == {"imu", "cam0", "cam0_axes", "bracket", "lens_cap"}
+    assert "cam1" not in bpy.data.cameras and "cam2" not in bpy.data.cameras
+    assert lens_cap.parent == imu and np.abs(matrix(lens_cap.matrix_world) - lens_cap_world).max() < 1e-6
+    assert bpy.context.scene.camera == _objects(bpy)["cam0"]
+    assert (bpy.context.scene.render.resolution_x, bpy.context.scene.render.resolution_y) == (1280, 800)
+    assert same_bits(export_file(bpy, tmp_path / "one.json"), one)
+    # the output frame comes back with a file that has one
+    import_file(bpy, EXAMPLE)
+    assert same_bits(export_file(bpy, tmp_path / "back.json"), example())
+    assert _objects(bpy)["output"].parent == imu
+
+
+def test_update_existing_off_imports_a_second_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    modified = _modified_example()
+    path = write(tmp_path, modified, "calibration.json")
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path), update_existing=False) == {"FINISHED"}
+    assert len(_imus(bpy)) == 2 and "calibration.001" in bpy.data.collections
+    # both rigs as they came
+    assert same_bits(export_file(bpy, tmp_path / "a.json", collection="calibration"), example())
+    assert same_bits(export_file(bpy, tmp_path / "b.json", collection="calibration.001"), modified)
+    # a collection holding two rigs is not guessed at: refused, nothing changes
+    bpy.data.collections["calibration"].children.link(bpy.data.collections["calibration.001"])
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match=r"calibration\.json: collection 'calibration' holds 2 rigs \(imu, imu\.001\): keep one, or turn off Update Existing Rig"):
+        bpy.ops.import_scene.calibration_json(filepath=str(path))
+    assert data_snapshot(bpy) == before
+    assert same_bits(export_file(bpy, tmp_path / "c.json", collection="calibration.001"), modified)
+
+
+def test_preview_dialog_options_and_the_preference_scale(bpy_scene):
+    bpy = bpy_scene
+    prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
+    assert prefs.bl_rna.properties["preview_scale"].default == 0.5 and prefs.preview_scale == 0.5
+    properties = bpy.ops.calibration.render_preview.get_rna_type().properties
+    # what the dialog shows (its non-hidden options), in order; the camera comes from the button
+    shown = [p.name for p in properties if p.identifier != "rna_type" and not p.is_hidden]
+    assert shown == ["Scale", "Samples", "Supersample", "Outside Colour", "File"]
+    assert properties["camera"].is_hidden
+    assert properties["scale"].default == 1.0  # a script's preview is full size unless it says otherwise
+
+
+def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scene):
+    bpy = bpy_scene
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    operators = [cls for module in package.operators.modules for cls in module.classes if issubclass(cls, bpy.types.Operator)]
+    assert len(operators) == 7
+    structs = [getattr(getattr(bpy.ops, cls.bl_idname.split(".")[0]), cls.bl_idname.split(".")[1]).get_rna_type()
+               for cls in operators]
+    prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
+    structs += [bpy.types.Object.bl_rna.properties["calibration"].fixed_type,
+                prefs.bl_rna]
+    for struct in structs:
+        for prop in struct.properties:
+            if prop.identifier not in ("rna_type", "bl_idname"):  # Blender's own
+                assert prop.description, f"{struct.identifier}.{prop.identifier} has no tooltip"
+    for cls in operators:
+        assert cls.__doc__, cls.bl_idname
+        if cls.bl_idname != "export_scene.calibration_json":  # export writes a file, not the scene
+            assert {"REGISTER", "UNDO"} <= cls.bl_options, cls.bl_idname
+
+
+def test_a_rig_that_cannot_be_updated_is_refused_before_anything_changes(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    objects["cam1"].calibration.index = 0  # two cameras claim cameras[0]
+    write(tmp_path, example(), "other.json")
+    write(tmp_path, _modified_example(), "calibration.json")
+    before = data_snapshot(bpy)
+    with pytest.raises(RuntimeError, match=r"calibration\.json: rig 'imu' has two cameras with index 0 \(cam0, cam1\)"):
+        bpy.ops.import_scene.calibration_json(directory=str(tmp_path), files=[{"name": "other.json"}, {"name": "calibration.json"}])
+    assert data_snapshot(bpy) == before  # other.json was not imported either
+    assert bpy.ops.import_scene.calibration_json(filepath=str(tmp_path / "calibration.json"), update_existing=False) == {"FINISHED"}
+    assert len(_imus(bpy)) == 2
