@@ -280,8 +280,10 @@ def build_rig(
     name: str,
     source_path: str = "",
     location=None,
+    source_text: str | None = None,
 ) -> bpy.types.Object:
-    """Create the rig of ``calibration`` in the scene; returns its IMU empty.
+    """Create the rig of ``calibration`` in the scene; returns its IMU empty. ``source_text``,
+    the calibration.json's text, is kept for exports that keep its spelling (``export_text_of``).
 
     All or nothing: what a Blender rig cannot hold is refused before anything is made
     (``CalibrationError``), and if anything fails half way, what was created is removed again.
@@ -301,6 +303,7 @@ def build_rig(
         imu.empty_display_size = size * 0.75
         imu.calibration.data_json = _header_json(calibration)
         imu.calibration.source_path = source_path
+        imu.calibration.source_text = source_text or ""
         imu.matrix_world = Matrix.Translation(location if location is not None else (0.0, 0.0, 0.0))
 
         cameras = [_add_camera(collection, imu, index, camera, size, scene, created_objects, created_data)
@@ -393,7 +396,7 @@ def _remove_sensor(obj: bpy.types.Object) -> None:
 
 
 def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: Calibration,
-               source_path: str = "") -> bpy.types.Object:
+               source_path: str = "", source_text: str | None = None) -> bpy.types.Object:
     """Give ``imu``'s rig the values and poses of ``calibration``, in place, as a re-import.
 
     The IMU is not moved and keeps its parent (a CAD part); each camera gets its entry's
@@ -414,6 +417,7 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     imu.calibration.data_json = _header_json(calibration)
     if source_path:
         imu.calibration.source_path = source_path
+    imu.calibration.source_text = source_text or ""
     sensors = []
     for index, camera in enumerate(calibration.cameras):
         obj = cameras.pop(index, None)
@@ -648,6 +652,12 @@ def _rig_in_collection(scene: bpy.types.Scene, name: str, active: bpy.types.Obje
 
 def _sorted_cameras(objects: Iterable[bpy.types.Object]) -> list[bpy.types.Object]:
     return sorted((o for o in objects if role(o) == ROLE_CAMERA), key=lambda o: (o.calibration.index, o.name))
+
+
+def export_text_of(imu: bpy.types.Object) -> str | None:
+    """The text of the calibration.json the rig was imported from, if any (for ``document.dump``'s
+    ``keep_text``)."""
+    return imu.calibration.source_text or None
 
 
 def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:

@@ -115,6 +115,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="BLEND")
     p.add_argument("-o", "--output", required=True, help="output .json (one rig), or a folder")
     p.add_argument("--rig", default="", help="the rig to export (an object of it); default: every rig")
+    p.add_argument("--reformat", action="store_true",
+                   help="write this add-on's own layout; default: every unchanged value as the imported file spelled it")
     return parser
 
 
@@ -215,7 +217,7 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "import":
         return _import(batch.expand_inputs(args.inputs), args.output)
     if args.command == "export":
-        return _export(batch.expand_inputs(args.inputs), args.output, args.rig)
+        return _export(batch.expand_inputs(args.inputs), args.output, args.rig, args.reformat)
     raise CalibrationError(f"unknown subcommand {args.command!r}")
 
 
@@ -260,9 +262,9 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
     bpy.ops.wm.read_homefile(use_empty=True)
 
     def work(path):
-        calibration, found = batch.load_any(path)
+        calibration, found, text = batch.load_any_with_text(path)
         name = os.path.splitext(os.path.basename(path))[0]
-        binding.build_rig(bpy.context, calibration, name, os.path.abspath(path))
+        binding.build_rig(bpy.context, calibration, name, os.path.abspath(path), source_text=text)
         return batch.FileResult(path, True, found, details={"summary": batch.summary(calibration)})
 
     results = batch.run_each(inputs, work)
@@ -277,7 +279,7 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
     return results
 
 
-def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
+def _export(inputs: list[str], output: str, rig: str, reformat: bool = False) -> list[batch.FileResult]:
     from . import binding
     from .addon import document
 
@@ -302,7 +304,7 @@ def _export(inputs: list[str], output: str, rig: str) -> list[batch.FileResult]:
                 target = os.path.join(output, f"{stem}.json" if len(imus) == 1 else f"{stem}_{collection}.json")
             else:
                 target = output
-            document.dump(calibration, target)
+            document.dump(calibration, target, keep_text=None if reformat else binding.export_text_of(imu))
             outputs.append(target)
         return batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"})
 

@@ -127,6 +127,10 @@ class CalibrationObjectProperties(bpy.types.PropertyGroup):
     )
     rest_pose_json: StringProperty(options={"HIDDEN"}, description="Pose given at import, to tell moved objects from untouched ones")
     source_path: StringProperty(name="Source file", subtype="FILE_PATH", description="The file this rig was imported from")
+    source_text: StringProperty(
+        options={"HIDDEN"},
+        description="The text of the calibration.json this rig was imported from: an export keeps its spelling of every unchanged value",
+    )
     edit_error: StringProperty(name="Last edit error", description="Why the last edit of a value was refused")
 
     image_width: _text_field("image_width", "imageWidth", "int")

@@ -138,17 +138,25 @@ def output_format(path: str | os.PathLike, to: str | None) -> str:
 
 def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:
     """Read and validate a calibration in any supported format."""
+    calibration, fmt, _text = load_any_with_text(path, fmt)
+    return calibration, fmt
+
+
+def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str, str | None]:
+    """``load_any``, and the file's text when it is a calibration.json (for an export that keeps
+    the spelling of unchanged values, ``document.dump(..., keep_text=)``)."""
     name = os.path.basename(os.fspath(path))
     data = read_input(path)  # once: a FIFO, a device or a huge file is refused here
     fmt = fmt or detect_format(path, data.decode("utf-8", errors="replace"))
     if fmt == "json":
-        return document.loads(data, file=name), fmt
+        calibration = document.loads(data, file=name)
+        return calibration, fmt, data.decode("utf-8-sig")
     if fmt == "kalibr-target":
         raise CalibrationError("a Kalibr calibration target, not a camera calibration", file=name)
     reader = _readers()[fmt]
     data = reader(data, file=name)
     try:
-        return document.parse_calibration(data), fmt
+        return document.parse_calibration(data), fmt, None
     except CalibrationError as err:
         raise err.with_file(name) from None
 

@@ -191,6 +191,12 @@ def _parse_constant(name: str):
     return _Unreadable(f"{name} is not a JSON number (values must be finite numbers)")
 
 
+def parse_json_int(text: str):
+    """How this module reads a JSON whole number: an ``int``, ``-0`` as the double -0.0 (so its
+    sign survives), and a number too long for any double as a value refused later."""
+    return _parse_int(text)
+
+
 def _parse_int(text: str):
     digits = len(text) - text.startswith("-")
     if digits > MAX_INTEGER_DIGITS:
@@ -487,15 +493,28 @@ def _encode(value: Any, depth: int) -> str:
     return json.dumps(value, ensure_ascii=False)
 
 
+def encode_value(value: Any, depth: int = 0) -> str:
+    """One JSON value as ``dumps`` writes it, indented for ``depth`` levels of nesting."""
+    return _encode(value, depth)
+
+
 def _is_scalar(value: Any) -> bool:
     return not isinstance(value, (dict, list, tuple))
 
 
-def dump(calibration: Calibration | dict, path: str | os.PathLike) -> None:
-    """Validate and write atomically; an existing file is only replaced by a complete new one."""
+def dump(calibration: Calibration | dict, path: str | os.PathLike, keep_text: str | None = None) -> None:
+    """Validate and write atomically; an existing file is only replaced by a complete new one.
+
+    ``keep_text``: the text of the file the calibration came from; every value that did not
+    change is then written as it was spelled there, with its spacing (``json_layout``)."""
     data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
     parse_calibration(data)  # never write a document we would not read back
-    text = dumps(data)
+    if keep_text:
+        from .json_layout import dumps_keeping
+
+        text = dumps_keeping(keep_text, data)
+    else:
+        text = dumps(data)
     write_text_atomic(path, text)
 
 

@@ -74,30 +74,30 @@ as an IMU, its cameras and the output frame"""
         for path in paths:
             name = os.path.splitext(os.path.basename(path))[0]
             try:
-                calibration, found = batch.load_any(path)
+                calibration, found, text = batch.load_any_with_text(path)
                 intrinsics.check_blender_rig(calibration)  # what a Blender rig cannot hold
                 existing = binding.rig_to_update(context.scene, name) if self.update_existing else None
             except CalibrationError as err:
                 self.report({"ERROR"}, f"{err if err.file else err.with_file(os.path.basename(path))} (nothing imported)")
                 return {"CANCELLED"}
-            work.append((path, name, calibration, found, existing))
+            work.append((path, name, calibration, found, existing, text))
         prefs = preferences.get(context)
         if prefs is not None and not self.properties.is_property_set("at_cursor"):
             self.at_cursor = prefs.import_at_cursor  # the user's default, unless the caller chose
         location = context.scene.cursor.location.copy() if self.at_cursor else None
         imus = []
-        for path, name, calibration, _found, existing in work:
+        for path, name, calibration, _found, existing, text in work:
             if existing is not None:
-                imus.append(binding.update_rig(context, existing, calibration, os.path.abspath(path)))
+                imus.append(binding.update_rig(context, existing, calibration, os.path.abspath(path), text))
             else:
-                imus.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location))
+                imus.append(binding.build_rig(context, calibration, name, os.path.abspath(path), location, text))
         for obj in context.selected_objects:
             obj.select_set(False)
         for imu in imus:
             imu.select_set(True)
         context.view_layer.objects.active = imus[-1]
-        cameras = sum(len(calibration.cameras) for _, _, calibration, _, _ in work)
-        updated = sum(existing is not None for *_, existing in work)
+        cameras = sum(len(calibration.cameras) for _, _, calibration, *_ in work)
+        updated = sum(existing is not None for *_, existing, _text in work)
         if len(paths) == 1:
             what = os.path.basename(paths[0])
             if work[0][3] != "json":
@@ -123,6 +123,12 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
         name="Rig",
         description="Name of an object of the rig to export (default: the active object's rig, or the only rig)",
         default="",
+    )
+    keep_text: BoolProperty(
+        name="Keep Unchanged Text",
+        description="Write every value that did not change as the imported calibration.json spelled it, with its "
+        "spacing, so that a file kept in git shows a diff only where something changed (off: this add-on's own layout)",
+        default=True,
     )
     collection: StringProperty(
         name="Source Collection",
@@ -152,7 +158,8 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
             context.view_layer.update()
             imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
             calibration = binding.read_rig(imu, context.scene)
-            document.dump(calibration, bpy.path.abspath(self.filepath))
+            keep = binding.export_text_of(imu) if self.keep_text else None
+            document.dump(calibration, bpy.path.abspath(self.filepath), keep_text=keep)
         except CalibrationError as err:
             self.report({"ERROR"}, f"{err} ({os.path.basename(self.filepath)} not written)")
             return {"CANCELLED"}

@@ -260,7 +260,11 @@ def test_every_subcommand_prints_one_json_document(extension, tmp_path, capfd):
             assert report["usage_error"] and report["files"] == []
         else:
             assert report["files"], args
-    assert same_bits(json.loads((tmp_path / "exported.json").read_text()), example())
+    # the imported file's own text, byte for byte; --reformat writes the add-on's layout
+    assert (tmp_path / "exported.json").read_text() == EXAMPLE.read_text()
+    code, _report, _err = _json_run(handler, capfd, "export", rig_blend, "-o", tmp_path / "reformatted.json", "--reformat")
+    assert code == 0 and (tmp_path / "reformatted.json").read_text() != EXAMPLE.read_text()
+    assert same_bits(json.loads((tmp_path / "reformatted.json").read_text()), example())
 
 
 def test_usage_errors_exit_2_and_explain(extension, capfd):

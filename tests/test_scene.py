@@ -956,3 +956,36 @@ def test_a_rig_that_cannot_be_updated_is_refused_before_anything_changes(bpy_sce
     assert data_snapshot(bpy) == before  # other.json was not imported either
     assert bpy.ops.import_scene.calibration_json(filepath=str(tmp_path / "calibration.json"), update_existing=False) == {"FINISHED"}
     assert len(_imus(bpy)) == 2
+
+
+def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_path):
+    """File > Export writes an untouched rig byte for byte as the file it came from (spacing,
+    number spelling), and a moved camera changes only that camera's imuToCamera lines; with
+    Keep Unchanged Text off (or `export --reformat`) it writes this add-on's own layout."""
+    import difflib
+
+    from addon import document
+    from test_json_layout import ODD
+
+    bpy = bpy_scene
+    source = tmp_path / "odd.json"
+    source.write_text(ODD)
+    import_file(bpy, source)
+    out = tmp_path / "out.json"
+    assert bpy.ops.export_scene.calibration_json(filepath=str(out)) == {"FINISHED"}
+    assert out.read_text() == ODD
+    assert bpy.ops.export_scene.calibration_json(filepath=str(out), keep_text=False) == {"FINISHED"}
+    assert out.read_text() == document.dumps(document.loads(ODD))
+
+    example_copy = tmp_path / "calibration.json"
+    example_copy.write_text(EXAMPLE.read_text())
+    bpy.ops.wm.read_homefile(use_empty=True)
+    import_file(bpy, example_copy)
+    cam1 = bpy.data.objects["cam1"]
+    cam1.location.x += 0.01
+    bpy.context.view_layer.update()
+    assert bpy.ops.export_scene.calibration_json(filepath=str(out)) == {"FINISHED"}
+    changed = [line for line in difflib.unified_diff(EXAMPLE.read_text().splitlines(), out.read_text().splitlines(), n=0, lineterm="")
+               if line[:1] in "+-" and not line.startswith(("+++", "---"))]
+    assert 2 <= len(changed) <= 6 and all("," in line and line.strip("+- ").startswith("[") for line in changed), changed
+    assert same_bits(json.loads(out.read_text())["cameras"][0], example()["cameras"][0])
