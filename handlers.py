@@ -1,4 +1,5 @@
-"""Scene handlers: the render resolution and pixel aspect follow the scene camera.
+"""Scene handlers: the render resolution and pixel aspect follow the scene camera, and the
+index of rig objects (binding) hears of new objects, undo and new files.
 
 They are per scene in Blender, so when the scene camera becomes another calibrated camera
 (Look Through, Ctrl+Numpad0, a script), its resolution is applied once. Changes the user makes
@@ -32,18 +33,35 @@ def follow_scene_camera(scene, _depsgraph=None):
 
 
 @persistent
+def notice_new_objects(_scene, depsgraph=None):
+    if depsgraph is not None:
+        binding.notice_new_objects(depsgraph)
+
+
+@persistent
 def forget_cameras(*_args):
     _last_camera.clear()
+    binding.forget_rig_indexes()
+
+
+@persistent
+def forget_rig_indexes(*_args):
+    binding.forget_rig_indexes()
+
+
+_HANDLERS = (("depsgraph_update_post", follow_scene_camera), ("depsgraph_update_post", notice_new_objects),
+             ("load_post", forget_cameras), ("undo_post", forget_rig_indexes), ("redo_post", forget_rig_indexes))
 
 
 def register():
-    bpy.app.handlers.depsgraph_update_post.append(follow_scene_camera)
-    bpy.app.handlers.load_post.append(forget_cameras)
+    for name, function in _HANDLERS:
+        getattr(bpy.app.handlers, name).append(function)
 
 
 def unregister():
-    for handlers, function in ((bpy.app.handlers.depsgraph_update_post, follow_scene_camera),
-                               (bpy.app.handlers.load_post, forget_cameras)):
+    for name, function in _HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
         if function in handlers:
             handlers.remove(function)
     _last_camera.clear()
+    binding.forget_rig_indexes()

@@ -37,7 +37,7 @@ def rig(context: bpy.types.Context) -> str:
 
 
 def rig_camera(context: bpy.types.Context) -> str:
-    if context.scene is None or not any(binding.role(o) == binding.ROLE_CAMERA for o in context.scene.objects):
+    if context.scene is None or not any(binding.role(o) == binding.ROLE_CAMERA for o in binding.rig_objects(context.scene)):
         return NO_RIG_CAMERA
     return ""
 

@@ -85,9 +85,9 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         self._user_defaults(context, ("samples", "supersample"))  # a script's scale is its own: 1 unless given
 
         scene = context.scene
-        obj = scene.objects.get(self.camera) if self.camera else context.active_object
+        obj = bpy.data.objects.get(self.camera) if self.camera else context.active_object
         if self.camera and obj is None:
-            self.report({"ERROR"}, f"no object named {self.camera!r} in scene {scene.name!r}")
+            self.report({"ERROR"}, f"no object named {self.camera!r}")
             return {"CANCELLED"}
         if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
             what = repr(self.camera) if self.camera else "the active object"

@@ -24,7 +24,7 @@ class CALIBRATION_OT_look_through(bpy.types.Operator):
         return polls.answer(cls, polls.camera(context))
 
     def execute(self, context):
-        obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
+        obj = bpy.data.objects.get(self.camera) if self.camera else context.active_object
         if obj is None or obj.type != "CAMERA":
             self.report({"ERROR"}, f"{repr(self.camera) if self.camera else 'the active object'} is not a camera")
             return {"CANCELLED"}
@@ -51,7 +51,7 @@ class CALIBRATION_OT_reset_camera(bpy.types.Operator):
         return polls.answer(cls, polls.rig_camera(context))
 
     def execute(self, context):
-        obj = context.scene.objects.get(self.camera) if self.camera else context.active_object
+        obj = binding.object_in_scene(context.scene, self.camera) if self.camera else context.active_object
         if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
             what = repr(self.camera) if self.camera else "the active object"
             self.report({"ERROR"}, f"{what} is not a camera of a calibration rig")
@@ -78,7 +78,7 @@ become cam0, cam1, ... (by name) with their as-designed extrinsics and the pinho
     def execute(self, context):
         imu = context.active_object
         cameras = sorted((o for o in context.selected_objects if o.type == "CAMERA"), key=lambda o: o.name)
-        output = context.scene.objects.get(self.output) if self.output else None
+        output = bpy.data.objects.get(self.output) if self.output else None
         try:
             binding.make_rig(context, imu, cameras, output)
         except CalibrationError as err:
