@@ -16,6 +16,7 @@ empty when the file has ``imuToOutput``, all in one collection, parented to the 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -100,7 +101,13 @@ def role(obj: bpy.types.Object | None) -> str:
 
 def camera_entry(obj: bpy.types.Object) -> Camera:
     """The exact calibration of a camera object (its intrinsics and imported extrinsics)."""
-    return document.parse_camera(json.loads(obj.calibration.data_json), obj.name)
+    return _parsed_entry(obj.calibration.data_json, obj.name)
+
+
+@functools.lru_cache(maxsize=512)
+def _parsed_entry(text: str, name: str) -> Camera:
+    # a panel draw reads each entry several times: parse each text once (a Camera is immutable)
+    return document.parse_camera(json.loads(text), name)
 
 
 def set_camera_entry(obj: bpy.types.Object, camera: Camera, scene: bpy.types.Scene | None = None) -> None:

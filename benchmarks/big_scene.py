@@ -40,6 +40,7 @@ class _Layout:
 
 
 def median_ms(work, repeat: int = 7) -> float:
+    """The median of ``repeat`` runs (after one to warm up), in milliseconds."""
     work()
     times = []
     for _ in range(repeat):
@@ -64,10 +65,15 @@ def import_rig(bpy, path=EXAMPLE):
 
 
 def draw_ms(bpy, active) -> float:
+    """One draw of the sidebar panel (the median of 15 batches of 20 draws)."""
     panel = bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_sidebar")
     context = SimpleNamespace(scene=bpy.context.scene, active_object=active)
     owner = SimpleNamespace(layout=_Layout(), _draw_camera=lambda *a: panel._draw_camera(None, *a))
-    return median_ms(lambda: panel.draw(owner, context), 15)
+
+    def twenty():
+        for _ in range(20):
+            panel.draw(owner, context)
+    return median_ms(twenty, 15) / 20
 
 
 def export_ms(bpy, imu, folder) -> float:
@@ -120,7 +126,6 @@ def main(argv=None) -> int:
     members = {o.calibration.role: o for o in bpy.context.scene.objects}
     empty = {role: draw_ms(bpy, members[role]) for role in ("IMU", "CAMERA", "OUTPUT")}
     empty_export = export_ms(bpy, imu, folder)
-    empty_import = import_ms(bpy)
     imu = scene(bpy, args.objects)
     members = {o.calibration.role: o for o in bpy.context.scene.objects if o.calibration.role != "NONE"}
     for role in ("IMU", "CAMERA", "OUTPUT"):
@@ -129,8 +134,7 @@ def main(argv=None) -> int:
     rows.append(("export", empty_export, export_ms(bpy, imu, folder), "2x"))
     big_import = import_ms(bpy)
     blender_import = blender_adds_six_objects_ms(bpy)
-    rows.append(("import (against the same in an empty scene)", empty_import, big_import, "-"))
-    rows.append(("import (against Blender adding its 6 objects)", blender_import, big_import, "1.5x"))
+    rows.append(("import (against Blender adding the same 6 objects, one view-layer update)", blender_import, big_import, "1.5x"))
     with_addon = depsgraph_update_ms(bpy, members["CAMERA"])
     bpy.ops.preferences.addon_disable(module=package.__name__)
     without = depsgraph_update_ms(bpy, members["CAMERA"])
