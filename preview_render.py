@@ -56,28 +56,41 @@ def preview_image_name(camera_obj: bpy.types.Object) -> str:
 # scene state
 
 
-def _render_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
-    """(owner, attribute, value) of everything a preview render changes, in restore order."""
-    render = scene.render
-    image = render.image_settings
-    pairs = [(scene, "camera")]
-    pairs += [(render, a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
-                                    "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
-    pairs += [(image, a) for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
-    return [(owner, name, getattr(owner, name)) for owner, name in pairs]
+def _render_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
+    """(owner's path from the scene, attribute, value) of everything a preview render changes, in
+    restore order. The owners are looked up again when the values go back, from the scene."""
+    image = scene.render.image_settings
+    pairs = [("", "camera")]
+    pairs += [("render", a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
+                                      "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
+    pairs += [("render.image_settings", a)
+              for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
+    return [(path, name, getattr(_owner(scene, path), name)) for path, name in pairs]
 
 
-def _cycles_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
-    cycles = scene.cycles
-    return [(cycles, a, getattr(cycles, a)) for a in ("samples", "use_denoising")]
+def _cycles_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
+    return [("cycles", a, getattr(scene.cycles, a)) for a in ("samples", "use_denoising")]
 
 
-def _restore(state) -> None:
-    for owner, name, value in state:
+def _owner(scene: bpy.types.Scene, path: str):
+    return scene.path_resolve(path) if path else scene
+
+
+def _restore(scene: bpy.types.Scene, state) -> None:
+    for path, name, value in state:
         try:
-            setattr(owner, name, value)
-        except (TypeError, AttributeError, ValueError):  # e.g. an enum item no longer offered
+            setattr(_owner(scene, path), name, value)
+        except (TypeError, AttributeError, ValueError, ReferenceError):  # e.g. an enum item no longer offered
             pass
+
+
+def _alive(data_block):
+    """The data-block, or None once Blender has freed it (a file was loaded, an undo re-read it)."""
+    try:
+        data_block.name
+    except (ReferenceError, AttributeError):
+        return None
+    return data_block
 
 
 def _apply_camera_data(data: bpy.types.Camera, settings: dict) -> None:
@@ -94,28 +107,48 @@ def _apply_camera_data(data: bpy.types.Camera, settings: dict) -> None:
 # --------------------------------------------------------------------------------------------
 # rendering
 
+RENDER_RESULT = "Render Result"
 
-def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera,
-                 samples: int = DEFAULT_SAMPLES) -> np.ndarray:
-    """Render ``ideal`` at ``camera_obj``'s pose with Cycles: RGBA float32 in [0, 1], rows top
-    to bottom, display-referred (the scene's view transform applies, as in any render)."""
-    state = _render_state(scene)
-    had_render_result = "Render Result" in bpy.data.images
-    folder = tempfile.mkdtemp(prefix="calibration-preview-")
-    data = bpy.data.cameras.new(f"{camera_obj.name} ideal (temporary)")
-    obj = None
-    try:
+
+class _IdealRender:
+    """The scene set up to render an ideal camera: a temporary camera object at the calibrated
+    camera's pose, Cycles, the ideal resolution, a 16-bit PNG into a temporary folder.
+
+    ``restore()`` puts every setting back and removes what was added (the camera, the file and a
+    Render Result the render created). It runs once, also after a set-up that failed half way;
+    after a file load (the scene is gone) it only removes the folder."""
+
+    def __init__(self, scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera, samples: int):
+        self.scene, self.ideal, self.camera_name = scene, ideal, camera_obj.name
+        self.state = _render_state(scene)
+        self.cycles_state = []
+        self.had_render_result = RENDER_RESULT in bpy.data.images
+        self.folder = tempfile.mkdtemp(prefix="calibration-preview-")
+        self.path = os.path.join(self.folder, "ideal.png")
+        self.camera_data = self.camera_object = None
+        self.object_name = self.data_name = ""  # to find the camera again if an undo re-read it
+        self._restored = False
+        try:
+            self._set_up(camera_obj, samples)
+        except BaseException:
+            self.restore()
+            raise
+
+    def _set_up(self, camera_obj: bpy.types.Object, samples: int) -> None:
+        scene, ideal = self.scene, self.ideal
+        data = self.camera_data = bpy.data.cameras.new(f"{camera_obj.name} ideal (temporary)")
+        self.data_name = data.name
         _apply_camera_data(data, ideal.blender_settings()["data"])
         if camera_obj.type == "CAMERA":
             data.clip_start = camera_obj.data.clip_start
             data.clip_end = camera_obj.data.clip_end
-        obj = bpy.data.objects.new(data.name, data)
+        obj = self.camera_object = bpy.data.objects.new(data.name, data)
+        self.object_name = obj.name
         scene.collection.objects.link(obj)
         obj.matrix_world = camera_obj.matrix_world.copy()
-        cycles_state = []
         render = scene.render
         render.engine = "CYCLES"  # panoramic cameras are Cycles only
-        cycles_state = _cycles_state(scene)
+        self.cycles_state = _cycles_state(scene)
         scene.cycles.samples = max(1, int(samples))
         scene.cycles.use_denoising = False  # a denoiser would smear the small details a preview is for
         scene.camera = obj
@@ -130,27 +163,52 @@ def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: co
         image.color_depth = "16"
         image.compression = 0  # faster; the file is gone in a moment
         render.use_file_extension = False
-        path = os.path.join(folder, "ideal.png")
-        render.filepath = path
-        try:
-            bpy.ops.render.render(write_still=True, scene=scene.name)
-        finally:
-            _restore(cycles_state)
+        render.filepath = self.path
+
+    def render(self) -> None:
+        """Render, blocking (``bpy.ops.render.render``'s EXEC: no render job, no render view)."""
+        bpy.ops.render.render(write_still=True, scene=self.scene.name)
+
+    def pixels(self) -> np.ndarray:
+        """The ideal render: RGBA float32 in [0, 1], rows top to bottom, display-referred."""
         import cv2
 
-        pixels = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        ideal = self.ideal
+        pixels = cv2.imread(self.path, cv2.IMREAD_UNCHANGED)
         if pixels is None or pixels.shape[:2] != (ideal.height, ideal.width):
-            raise CalibrationError(f"the ideal render of {camera_obj.name!r} failed (no {ideal.width}x{ideal.height} image)")
+            raise CalibrationError(f"the ideal render of {self.camera_name!r} failed (no {ideal.width}x{ideal.height} image)")
         pixels = cv2.cvtColor(pixels, cv2.COLOR_BGRA2RGBA if pixels.shape[2] == 4 else cv2.COLOR_BGR2RGBA)
         return pixels.astype(np.float32) / np.float32(65535.0 if pixels.dtype == np.uint16 else 255.0)
+
+    def restore(self) -> None:
+        if self._restored:
+            return
+        self._restored = True
+        scene = _alive(self.scene)
+        if scene is not None:  # else a file was loaded: nothing of this scene is left to restore
+            _restore(scene, self.cycles_state)
+            _restore(scene, self.state)
+            obj = _alive(self.camera_object) or (bpy.data.objects.get(self.object_name) if self.object_name else None)
+            if obj is not None:
+                bpy.data.objects.remove(obj)
+            data = _alive(self.camera_data) or (bpy.data.cameras.get(self.data_name) if self.data_name else None)
+            if data is not None:
+                bpy.data.cameras.remove(data)
+            if not self.had_render_result and RENDER_RESULT in bpy.data.images:
+                bpy.data.images.remove(bpy.data.images[RENDER_RESULT])
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera,
+                 samples: int = DEFAULT_SAMPLES) -> np.ndarray:
+    """Render ``ideal`` at ``camera_obj``'s pose with Cycles: RGBA float32 in [0, 1], rows top
+    to bottom, display-referred (the scene's view transform applies, as in any render)."""
+    setup = _IdealRender(scene, camera_obj, ideal, samples)
+    try:
+        setup.render()
+        return setup.pixels()
     finally:
-        _restore(state)
-        if obj is not None:
-            bpy.data.objects.remove(obj)
-        bpy.data.cameras.remove(data)
-        if not had_render_result and "Render Result" in bpy.data.images:
-            bpy.data.images.remove(bpy.data.images["Render Result"])
-        shutil.rmtree(folder, ignore_errors=True)
+        setup.restore()
 
 
 def _store_image(name: str, pixels: np.ndarray) -> bpy.types.Image:
@@ -192,17 +250,48 @@ def _write_file(path: str, pixels: np.ndarray) -> None:
             os.remove(partial)
 
 
-def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
-                   samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
-                   fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
-                   kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
-                   progress: Progress | None = None) -> PreviewResult:
-    """Render what calibration camera ``camera_obj`` sees, with its distortion.
+class PreviewJob:
+    """A preview between ``prepare()`` and ``cleanup()``: the ideal camera and the remap chosen,
+    the scene set up for the ideal render. Then ``render()`` (blocking), ``finish()`` makes the
+    preview image (and file), and ``cleanup()`` leaves the scene as it was, whatever happened."""
 
-    The preview is ``scale`` times the calibrated resolution; it is stored in the image
-    data-block ``"<camera> preview"`` and, when ``filepath`` is given, written there (PNG and
-    TIFF in 16 bits). Raises CalibrationError for an object that is not a calibration camera.
-    """
+    def __init__(self, setup: _IdealRender, model, table: core.RemapTable, image_name: str, filepath: str,
+                 fill, report: Progress, started: float):
+        self.setup, self.model, self.table = setup, model, table
+        self.ideal = setup.ideal
+        self.image_name, self.filepath, self.fill = image_name, filepath, tuple(fill)
+        self.report, self.started = report, started
+
+    def render(self) -> None:
+        self.setup.render()
+
+    def finish(self) -> PreviewResult:
+        """The ideal render remapped into the calibrated image: the image data-block, and the file."""
+        ideal_pixels = self.setup.pixels()
+        self.report(0.9, "distorting")
+        pixels = core.distort(ideal_pixels, self.table, self.fill)
+        image = _store_image(self.image_name, pixels)
+        if self.filepath:
+            _write_file(bpy.path.abspath(self.filepath), pixels)
+        self.report(1.0, "done")
+        ideal = self.ideal
+        return PreviewResult(pixels, image, ideal, self.model, self.filepath, time.perf_counter() - self.started,
+                             {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
+
+    def cleanup(self) -> None:
+        """Every scene setting back, the temporary camera, file and Render Result gone (once)."""
+        self.setup.restore()
+
+
+def prepare(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
+            samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
+            fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
+            kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
+            progress: Progress | None = None) -> PreviewJob:
+    """The first step of a preview (see ``render_preview``): check the camera, choose the ideal
+    camera and the remap, set the scene up for the ideal render. Raises CalibrationError, with
+    nothing changed, for an object that is not a calibration camera; otherwise the caller owns
+    the job and calls its ``cleanup()`` in every case."""
     started = time.perf_counter()
     report = progress or (lambda fraction, text: None)
     if binding.role(camera_obj) != binding.ROLE_CAMERA or camera_obj.type != "CAMERA":
@@ -214,16 +303,28 @@ def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepat
     ideal = core.choose_ideal_camera(model, supersample, max_pixels, kinds)
     table = core.remap_table(model, ideal)
     report(0.1, f"rendering an ideal {ideal.describe()}")
-    ideal_pixels = render_ideal(scene, camera_obj, ideal, samples)
-    report(0.9, "distorting")
-    pixels = core.distort(ideal_pixels, table, fill)
-    image = _store_image(preview_image_name(camera_obj), pixels)
-    if filepath:
-        _write_file(bpy.path.abspath(filepath), pixels)
-    report(1.0, "done")
-    return PreviewResult(pixels, image, ideal, model, filepath or "", time.perf_counter() - started,
-                         {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
+    setup = _IdealRender(scene, camera_obj, ideal, samples)
+    return PreviewJob(setup, model, table, preview_image_name(camera_obj), filepath or "", fill, report, started)
 
+
+def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
+                   samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
+                   fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
+                   kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
+                   progress: Progress | None = None) -> PreviewResult:
+    """Render what calibration camera ``camera_obj`` sees, with its distortion (blocking).
+
+    The preview is ``scale`` times the calibrated resolution; it is stored in the image
+    data-block ``"<camera> preview"`` and, when ``filepath`` is given, written there (PNG and
+    TIFF in 16 bits). Raises CalibrationError for an object that is not a calibration camera.
+    The steps are ``prepare``, ``PreviewJob.render``, ``finish`` and ``cleanup``.
+    """
+    job = prepare(scene, camera_obj, filepath, samples, scale, supersample, fill, max_pixels, kinds, progress)
+    try:
+        job.render()
+        return job.finish()
+    finally:
+        job.cleanup()
 
 # --------------------------------------------------------------------------------------------
 # the command line

@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -313,6 +314,85 @@ def test_scene_is_unchanged_but_for_the_preview_image(bpy_scene, extension, tmp_
     preview_render.render_preview(scene, camera_obj, samples=1, scale=0.25)
     assert tuple(bpy.data.images["cam0 preview"].size) == (40, 25)
     assert sorted(bpy.data.images.keys()) == sorted(before["images"] + ["cam0 preview"])
+
+
+def _users_settings(bpy, scene):
+    """Settings a user may have that a preview changes for its ideal render."""
+    scene.camera = scene.objects["cam0"]
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 640, 480, 50
+    scene.render.pixel_aspect_y = 1.25
+    scene.render.use_border = True
+    scene.render.filepath = "//renders/frame_"
+    scene.render.image_settings.file_format = "JPEG"
+    scene.cycles.samples = 77
+    scene.cycles.use_denoising = True
+
+
+def _settings(scene) -> dict:
+    """Every plain setting of the scene's render, output format and Cycles settings, and the
+    scene camera: all that a preview may change."""
+    out = {"camera": scene.camera.name if scene.camera else None}
+    for path in ("render", "render.image_settings", "cycles"):
+        owner = scene.path_resolve(path)
+        for prop in owner.bl_rna.properties:
+            if prop.identifier == "rna_type" or prop.type in ("POINTER", "COLLECTION"):
+                continue
+            value = getattr(owner, prop.identifier)
+            if isinstance(value, set):
+                value = tuple(sorted(value))
+            elif not isinstance(value, str) and hasattr(value, "__len__"):
+                value = tuple(value)
+            out[f"{path}.{prop.identifier}"] = value
+    return out
+
+
+def test_prepare_then_cleanup_leaves_the_scene_exactly_as_it_was(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings = data_snapshot(bpy), _settings(scene)
+    job = preview_render.prepare(scene, camera_obj, str(tmp_path / "never.png"), samples=1, scale=0.5)
+    # set up for the ideal render, nothing rendered
+    assert scene.camera.name == "cam0 ideal (temporary)" and scene.render.engine == "CYCLES"
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (job.ideal.width, job.ideal.height)
+    assert os.path.isdir(job.setup.folder) and data_snapshot(bpy) != before
+    job.cleanup()
+    assert data_snapshot(bpy) == before
+    assert _settings(scene) == settings
+    assert not os.path.exists(job.setup.folder) and not (tmp_path / "never.png").exists()
+    job.cleanup()  # once is enough; again changes nothing
+    assert data_snapshot(bpy) == before and _settings(scene) == settings
+
+
+def test_the_steps_make_the_image_of_the_one_call_path(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings = data_snapshot(bpy), _settings(scene)
+    options = dict(samples=1, scale=0.5, fill=(0.2, 0.0, 0.0, 1.0))
+    one_call = preview_render.render_preview(scene, camera_obj, **options).pixels.copy()
+    job = preview_render.prepare(scene, camera_obj, str(tmp_path / "steps.png"), **options)
+    try:
+        job.render()
+        result = job.finish()
+    finally:
+        job.cleanup()
+    assert result.pixels.shape == (50, 80, 4) and result.image.name == "cam0 preview"
+    assert np.array_equal(result.pixels, one_call)
+    assert (tmp_path / "steps.png").is_file()
+    # the same as the ideal render on its own, distorted
+    ideal = preview_render.render_ideal(scene, camera_obj, job.ideal, samples=1)
+    assert np.array_equal(core.distort(ideal, job.table, options["fill"]), one_call)
+    assert one_call[:, :, :3].max() > 0.5  # the spheres are in it: not a blank image
+    after = data_snapshot(bpy)
+    assert after["images"] == sorted(before["images"] + ["cam0 preview"])
+    after["images"] = before["images"]
+    assert after == before and _settings(scene) == settings
 
 
 def test_not_a_calibration_camera_is_refused(bpy_scene, extension):
