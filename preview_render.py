@@ -6,6 +6,9 @@ remapped into the calibrated W x H image, and the result goes into an image data
 ``"<camera> preview"`` (and optionally a file). The scene is left as it was: the temporary
 camera and files are removed, and the scene camera, resolution, render settings, engine and
 output path are restored.
+
+A preview is four steps (``prepare``, the render, ``finish``, ``cleanup``) so that a script's
+blocking call and the UI's render job (``PreviewJob.start_render``, which Esc cancels) share them.
 """
 
 from __future__ import annotations
@@ -250,10 +253,22 @@ def _write_file(path: str, pixels: np.ndarray) -> None:
             os.remove(partial)
 
 
+#: how a render started by ``PreviewJob.start_render`` stands
+RENDERING, RENDERED, STOPPED = "RENDERING", "RENDERED", "STOPPED"
+
+#: Blender's handlers that a render job's end shows in, and what each one means. Blender stops
+#: its render job before an undo or redo (the job would read freed data): a render then is no
+#: preview, even if it says "complete".
+_RENDER_EVENTS = (("render_complete", "complete"), ("render_cancel", "cancel"), ("undo_pre", "undo"),
+                  ("redo_pre", "undo"))
+
+
 class PreviewJob:
     """A preview between ``prepare()`` and ``cleanup()``: the ideal camera and the remap chosen,
-    the scene set up for the ideal render. Then ``render()`` (blocking), ``finish()`` makes the
-    preview image (and file), and ``cleanup()`` leaves the scene as it was, whatever happened."""
+    the scene set up for the ideal render. Then the ideal render, either ``render()`` (blocking)
+    or ``start_render()`` (Blender's render job, as F12; ``render_status()`` says how it stands,
+    ``request_cancel()`` gives it up), ``finish()`` makes the preview image (and file), and
+    ``cleanup()`` leaves the scene as it was, whatever happened."""
 
     def __init__(self, setup: _IdealRender, model, table: core.RemapTable, image_name: str, filepath: str,
                  fill, report: Progress, started: float):
@@ -261,9 +276,86 @@ class PreviewJob:
         self.ideal = setup.ideal
         self.image_name, self.filepath, self.fill = image_name, filepath, tuple(fill)
         self.report, self.started = report, started
+        self.events: set[str] = set()  # what Blender's handlers said (_RENDER_EVENTS)
+        self._handlers: list[tuple[str, Callable]] = []
+        self._seen_running = False
+        self.cancel_requested = False
 
     def render(self) -> None:
         self.setup.render()
+
+    # the non-blocking render ----------------------------------------------------------------
+
+    def start_render(self) -> None:
+        """Start the ideal render as Blender's render job (as F12 does) and return at once.
+        Blender's render view does not open for it: the ideal render is not the preview, which
+        opens when it is made. (In background mode Blender renders at once: then the render is
+        RENDERED on return.) Raises CalibrationError when Blender does not start it."""
+        self.watch()
+        view = bpy.context.preferences.view
+        display = view.render_display_type
+        view.render_display_type = "NONE"  # read once, when the render starts: the user's again at once
+        try:
+            started = bpy.ops.render.render("INVOKE_DEFAULT", write_still=True, scene=self.setup.scene.name)
+        except RuntimeError as err:
+            raise CalibrationError(f"Blender did not start the render: {err}") from None
+        finally:
+            view.render_display_type = display
+        if not started & {"RUNNING_MODAL", "FINISHED"}:
+            raise CalibrationError("Blender did not start the render (another render is running?)")
+        self._seen_running = bpy.app.is_job_running("RENDER")
+
+    def watch(self) -> None:
+        """Listen to Blender's handlers for the render job's end (``start_render`` does). They
+        run in the render thread, so they only take note; ``render_status`` reads the notes."""
+        for name, event in _RENDER_EVENTS:
+            def take_note(*_args, event=event):
+                self.events.add(event)
+
+            getattr(bpy.app.handlers, name).append(take_note)
+            self._handlers.append((name, take_note))
+
+    def _unwatch(self) -> None:
+        for name, function in self._handlers:
+            handlers = getattr(bpy.app.handlers, name)
+            if function in handlers:
+                handlers.remove(function)
+        self._handlers.clear()
+
+    def request_cancel(self) -> None:
+        """Give the render up (Esc, right mouse): whatever it makes is not used. Blender's
+        render job ends on its own: at once on Esc, which Blender's render stops on too; at its
+        end otherwise (Python cannot stop it). Only then may ``cleanup`` run."""
+        self.cancel_requested = True
+
+    def render_status(self) -> str:
+        """RENDERING while Blender's render job runs (or has not started yet); once it has ended,
+        RENDERED when it completed and nobody cancelled, else STOPPED. Call ``finish`` or
+        ``cleanup`` only once it is not RENDERING: the render reads the scene until its end."""
+        running = bpy.app.is_job_running("RENDER")
+        self._seen_running = self._seen_running or running
+        if running or not (self._seen_running or self.events or self.cancel_requested):
+            return RENDERING
+        if self.events == {"complete"} and not self.cancel_requested:
+            return RENDERED
+        return STOPPED
+
+    def cleanup_when_render_ended(self) -> None:
+        """``cleanup`` now, or as soon as Blender's render job has ended (when Blender ends the
+        operator while it still renders: a window closed); never while it reads the scene."""
+        if not bpy.app.is_job_running("RENDER"):
+            self.cleanup()
+            return
+
+        def when_ended():
+            if bpy.app.is_job_running("RENDER"):
+                return 0.25
+            self.cleanup()
+            return None
+
+        bpy.app.timers.register(when_ended, first_interval=0.25)
+
+    # ----------------------------------------------------------------------------------------
 
     def finish(self) -> PreviewResult:
         """The ideal render remapped into the calibrated image: the image data-block, and the file."""
@@ -279,7 +371,9 @@ class PreviewJob:
                              {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
 
     def cleanup(self) -> None:
-        """Every scene setting back, the temporary camera, file and Render Result gone (once)."""
+        """Every scene setting back, the temporary camera, file and Render Result gone, the
+        handlers removed (once)."""
+        self._unwatch()
         self.setup.restore()
 
 

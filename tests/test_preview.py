@@ -395,6 +395,81 @@ def test_the_steps_make_the_image_of_the_one_call_path(bpy_scene, extension, tmp
     assert after == before and _settings(scene) == settings
 
 
+_WATCHED = ("render_complete", "render_cancel", "undo_pre", "redo_pre")
+
+
+def _handlers(bpy) -> dict:
+    return {name: list(getattr(bpy.app.handlers, name)) for name in _WATCHED}
+
+
+def _blender_calls(bpy, name, before, scene):
+    """Blender calls the job's handler ``name`` (from the render thread, with scene and depsgraph)."""
+    added = [f for f in getattr(bpy.app.handlers, name) if f not in before[name]]
+    assert len(added) == 1, added
+    added[0](scene, None)
+
+
+@pytest.mark.parametrize("how", ["render_cancel", "esc", "esc_after_the_render", "undo"])
+def test_a_cancelled_render_leaves_the_scene_as_it_was(bpy_scene, extension, tmp_path, how):
+    """What the operator runs when Blender's render says it was cancelled (Esc in any window, the
+    status bar's stop button), when Esc or right mouse gives it up, or when an undo stopped it:
+    the scene exactly as it was, no temporary camera, image, file or handler left."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    output = tmp_path / "cancelled.png"
+    job = preview_render.prepare(scene, camera_obj, str(output), samples=1, scale=0.5)
+    if how == "esc_after_the_render":  # the render ended before the operator saw the Esc
+        job.start_render()  # in background mode Blender renders at once
+        assert job.events == {"complete"} and job.render_status() == preview_render.RENDERED
+    else:
+        job.watch()
+        assert job.render_status() == preview_render.RENDERING  # the job has not started yet
+    if how == "render_cancel":
+        _blender_calls(bpy, "render_cancel", handlers, scene)
+    elif how == "undo":
+        _blender_calls(bpy, "render_complete", handlers, scene)
+        _blender_calls(bpy, "undo_pre", handlers, scene)
+    else:
+        job.request_cancel()
+    assert job.render_status() == preview_render.STOPPED
+    job.cleanup_when_render_ended()  # no render job runs: at once
+    assert data_snapshot(bpy) == before and "cam0 preview" not in bpy.data.images
+    assert _settings(scene) == settings
+    assert not output.exists() and not os.path.exists(job.setup.folder)
+    assert _handlers(bpy) == handlers
+
+
+def test_the_non_blocking_render_makes_the_same_preview(bpy_scene, extension, tmp_path):
+    """start_render (here, in background mode, Blender renders at once), render_status, finish:
+    the one-call path's image, the scene as it was, the render view preference untouched."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    one_call = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5).pixels.copy()
+    view = bpy.context.preferences.view
+    display, view.render_display_type = view.render_display_type, "AREA"
+    job = preview_render.prepare(scene, camera_obj, samples=1, scale=0.5)
+    try:
+        job.start_render()
+        assert view.render_display_type == "AREA"
+        assert job.render_status() == preview_render.RENDERED
+        result = job.finish()
+    finally:
+        job.cleanup()
+        view.render_display_type = display
+    assert np.array_equal(result.pixels, one_call)
+    after = data_snapshot(bpy)
+    after["images"] = [n for n in after["images"] if n != "cam0 preview"]
+    assert after == before and _settings(scene) == settings and _handlers(bpy) == handlers
+
+
 def test_not_a_calibration_camera_is_refused(bpy_scene, extension):
     bpy = bpy_scene
     preview_render = _module(extension, "preview_render")
