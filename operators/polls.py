@@ -76,3 +76,8 @@ def imu_without_output(context: bpy.types.Context) -> str:
     except CalibrationError as err:
         return str(err)
     return ""
+
+
+def not_rendering(context: bpy.types.Context | None = None) -> str:
+    """A preview sets the scene up for its own render: not while another render reads it."""
+    return "Blender is rendering: wait for the render to end (Esc stops it)" if bpy.app.is_job_running("RENDER") else ""

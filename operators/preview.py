@@ -1,6 +1,14 @@
-"""Render a distortion preview: what a calibrated camera sees, with its lens distortion."""
+"""Render a distortion preview: what a calibrated camera sees, with its lens distortion.
+
+From the UI (the sidebar's button, F3) a dialog, then the ideal render runs as Blender's render
+job: the UI stays responsive, the status bar shows how it goes, Esc or right mouse cancels, and
+the preview opens in an Image Editor. A script's call, a redo and background mode render
+blocking and return when the image is made.
+"""
 
 from __future__ import annotations
+
+import time
 
 import bpy
 from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringProperty
@@ -8,6 +16,46 @@ from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringPro
 from .. import binding, preferences
 from ..addon.errors import CalibrationError
 from . import polls
+
+#: events that give a running preview up
+CANCEL_EVENTS = {"ESC", "RIGHTMOUSE"}
+#: seconds between two looks at the render job
+POLL_SECONDS = 0.25
+
+
+def show_image(context: bpy.types.Context, image: bpy.types.Image) -> str:
+    """Show ``image`` in an Image Editor and say where (for the report); "" when there is none
+    and no window can be opened (background mode).
+
+    An Image Editor that shows this image already, a Render Result or nothing comes first, then
+    any other (never a pinned one); the operator's window before the others. Without one, a new
+    window (Window > New Window) whose editor becomes an Image Editor."""
+    wm = context.window_manager
+    candidates = []
+    for order, window in enumerate(sorted(wm.windows, key=lambda w: w != context.window) if wm else ()):
+        for area in window.screen.areas if window.screen else ():
+            space = area.spaces.active
+            if area.type != "IMAGE_EDITOR" or space.use_image_pin:
+                continue
+            free = space.image is None or space.image == image or space.image.type == "RENDER_RESULT"
+            candidates.append((not free, order, len(candidates), area))
+    if candidates:
+        min(candidates)[-1].spaces.active.image = image
+        return "shown in the Image Editor"
+    if bpy.app.background or context.window is None:
+        return ""
+    known = {w.as_pointer() for w in wm.windows}
+    try:
+        bpy.ops.wm.window_new()
+    except RuntimeError:
+        return ""
+    new = [w for w in wm.windows if w.as_pointer() not in known]
+    if not new:
+        return ""
+    area = max(new[0].screen.areas, key=lambda a: a.width * a.height)
+    area.ui_type = "IMAGE_EDITOR"
+    area.spaces.active.image = image
+    return "shown in a new window"
 
 
 class CALIBRATION_OT_render_preview(bpy.types.Operator):
@@ -63,7 +111,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return polls.answer(cls, polls.rig_camera(context))
+        return polls.answer(cls, polls.rig_camera(context) or polls.not_rendering())
 
     def _user_defaults(self, context, names: tuple[str, ...]) -> None:
         """The add-on preferences' values of the options the caller did not choose."""
@@ -93,31 +141,153 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             what = repr(self.camera) if self.camera else "the active object"
             self.report({"ERROR"}, f"{what} is not a camera of a calibration rig: select one (cam0, cam1, ...)")
             return {"CANCELLED"}
+        if self._from_the_ui(context):
+            return self._start(context, obj)
         wm = context.window_manager
         progress = None
         if wm is not None and context.window is not None:
             wm.progress_begin(0, 100)
-
-            def progress(fraction, text):
-                wm.progress_update(int(round(100 * fraction)))
-
+            progress = _progress_bar(wm)
         try:
-            result = preview_render.render_preview(
-                scene, obj, self.filepath or None, samples=self.samples, scale=self.scale,
-                supersample=self.supersample, fill=tuple(self.fill), progress=progress,
-            )
-        except CalibrationError as err:
-            self.report({"ERROR"}, f"{obj.name}: no preview: {err}")
-            return {"CANCELLED"}
-        except OSError as err:
-            self.report({"ERROR"}, f"{self.filepath}: cannot write: {err.strerror}")
+            result = preview_render.render_preview(scene, obj, self.filepath or None, progress=progress, **self._options())
+        except (CalibrationError, OSError) as err:
+            self._report_failure(obj.name, err)
             return {"CANCELLED"}
         finally:
             if progress is not None:
                 wm.progress_end()
-        saved = f", saved to {bpy.path.basename(self.filepath)}" if self.filepath else ""
-        self.report({"INFO"}, f"Image {result.image.name!r}: {result.summary()}{saved}")
+        self.report({"INFO"}, self._summary(result))
         return {"FINISHED"}
+
+    def _from_the_ui(self, context) -> bool:
+        """The dialog's Render: the render runs as Blender's render job. A script's call (EXEC),
+        a redo (Adjust Last Operation) and background mode render blocking."""
+        options = self.options
+        return (options.is_invoke and not (options.is_repeat or options.is_repeat_last)
+                and context.window is not None and not bpy.app.background)
+
+    def _options(self) -> dict:
+        return dict(samples=self.samples, scale=self.scale, supersample=self.supersample, fill=tuple(self.fill))
+
+    def _report_failure(self, name: str, err: Exception) -> None:
+        if isinstance(err, OSError):
+            self.report({"ERROR"}, f"{self.filepath}: cannot write: {err.strerror}")
+        else:
+            self.report({"ERROR"}, f"{name}: no preview: {err}")
+
+    def _summary(self, result, where: str = "") -> str:
+        saved = f", saved to {bpy.path.basename(self.filepath)}" if self.filepath else ""
+        return f"Image {result.image.name!r}: {result.summary()}{saved}" + (f"; {where}" if where else "")
+
+    # the render job, from the UI ----------------------------------------------------------
+
+    def _start(self, context, obj):
+        from .. import preview_render
+
+        wm = context.window_manager
+        wm.progress_begin(0, 100)
+        try:
+            job = preview_render.prepare(context.scene, obj, self.filepath or None, progress=_progress_bar(wm),
+                                         **self._options())
+        except CalibrationError as err:  # nothing changed
+            wm.progress_end()
+            self._report_failure(obj.name, err)
+            return {"CANCELLED"}
+        try:
+            job.start_render()
+        except CalibrationError as err:
+            job.cleanup()
+            wm.progress_end()
+            self._report_failure(obj.name, err)
+            return {"CANCELLED"}
+        self._job, self._camera_name, self._workspace = job, obj.name, context.workspace
+        self._timer = wm.event_timer_add(POLL_SECONDS, window=context.window)
+        wm.modal_handler_add(self)
+        self._show_status()
+        self.report({"INFO"}, f"{obj.name}: rendering the distortion preview (Esc cancels)")
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        try:
+            return self._step(context, event)
+        except BaseException:  # never leave the scene set up for the ideal render
+            if self._job is not None:
+                self._end(context, wait_for_the_render=True)
+            raise
+
+    def _step(self, context, event):
+        from .. import preview_render
+
+        job = self._job
+        if event.type in CANCEL_EVENTS and event.value == "PRESS":
+            if not job.cancel_requested:
+                job.request_cancel()  # Esc also stops Blender's render; right mouse waits for its end
+                self._show_status()
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        status = job.render_status()
+        if status == preview_render.RENDERING:
+            self._show_status()
+            return {"PASS_THROUGH"}
+        if status == preview_render.STOPPED:
+            self._end(context)
+            self.report({"INFO"}, f"{self._camera_name}: preview cancelled; the scene is as it was")
+            return {"CANCELLED"}
+        try:
+            result = job.finish()
+        except (CalibrationError, OSError) as err:
+            self._end(context)
+            self._report_failure(self._camera_name, err)
+            return {"CANCELLED"}
+        where = show_image(context, result.image)  # before the cleanup: it may show the Render Result
+        self._end(context)
+        self.report({"INFO"}, self._summary(result, where))
+        return {"FINISHED"}
+
+    def cancel(self, context):
+        """Blender ends the operator without an event (a file is loaded, its window closes)."""
+        if getattr(self, "_job", None) is not None:
+            self._end(context, wait_for_the_render=True)
+
+    def _show_status(self) -> None:
+        job = self._job
+        if job.cancel_requested:
+            text = (f"Distortion preview of {self._camera_name}: cancelled, waiting for Blender's render to end"
+                    " (Esc stops it)")
+        else:
+            ideal = job.ideal.describe().split(",")[0]
+            seconds = time.perf_counter() - job.started
+            text = (f"Distortion preview of {self._camera_name}: rendering the ideal {ideal} image, {seconds:.0f} s"
+                    "  (Esc or right mouse: cancel)")
+        try:
+            self._workspace.status_text_set(text)
+        except ReferenceError:
+            pass
+
+    def _end(self, context, wait_for_the_render: bool = False) -> None:
+        """Stop listening and showing progress, and leave the scene as it was."""
+        wm = context.window_manager
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        wm.progress_end()
+        try:
+            self._workspace.status_text_set(None)
+        except ReferenceError:
+            pass
+        job, self._job = self._job, None
+        if wait_for_the_render:
+            job.cleanup_when_render_ended()
+        else:
+            job.cleanup()
+
+
+def _progress_bar(wm):
+    def progress(fraction, text):
+        wm.progress_update(int(round(100 * fraction)))
+
+    return progress
 
 
 classes = (CALIBRATION_OT_render_preview,)

@@ -560,3 +560,68 @@ def test_preview_keeps_the_users_resolution_percentage(bpy_scene, operator, tmp_
     assert operator(camera="cam0", samples=1, scale=0.05) == {"FINISHED"}
     bpy.context.view_layer.update()
     assert scene.camera.name == "cam0" and scene.render.resolution_percentage == 40
+
+
+def test_from_the_dialog_in_background_mode_the_render_blocks(bpy_scene, operator, tmp_path):
+    """INVOKE (the dialog's Render) without a window to run a render job in: the blocking path,
+    as a script's call; the preferences' samples apply, and nothing is left waiting."""
+    bpy = bpy_scene
+    assert bpy.ops.import_scene.calibration_json(filepath=str(write(tmp_path, example()))) == {"FINISHED"}
+    handlers = _handlers(bpy)
+    assert operator("INVOKE_DEFAULT", camera="cam0", scale=0.05, samples=1) == {"FINISHED"}
+    assert tuple(bpy.data.images["cam0 preview"].size) == (64, 40)
+    assert _handlers(bpy) == handlers and not bpy.app.is_job_running("RENDER")
+
+
+@pytest.fixture()
+def image_editors(bpy_scene, extension):
+    """show_image, and the window's areas turned into Image Editors by index (put back after)."""
+    bpy = bpy_scene
+    areas = list(bpy.context.window.screen.areas)
+    types = [a.ui_type for a in areas]
+
+    def make(index, image=None, pinned=False):
+        area = areas[index]
+        area.ui_type = "IMAGE_EDITOR"
+        area.spaces.active.image = image
+        area.spaces.active.use_image_pin = pinned
+        return area.spaces.active
+
+    yield _module(extension, "operators.preview").show_image, make
+    for area, ui_type in zip(areas, types):
+        if area.type == "IMAGE_EDITOR":
+            area.spaces.active.use_image_pin = False
+        area.ui_type = ui_type
+
+
+def test_show_image_without_an_image_editor_or_a_window_to_open(bpy_scene, image_editors):
+    """The bpy module has a window but no windowing system: no Image Editor to use and none can
+    be opened. The preview stays in bpy.data.images, and nothing fails or changes."""
+    bpy = bpy_scene
+    show_image, _make = image_editors
+    image = bpy.data.images.new("cam0 preview", 8, 4)
+    screens, windows = sorted(s.name for s in bpy.data.screens), len(bpy.context.window_manager.windows)
+    assert not any(a.type == "IMAGE_EDITOR" for a in bpy.context.window.screen.areas)
+    assert show_image(bpy.context, image) == ""
+    assert sorted(s.name for s in bpy.data.screens) == screens
+    assert len(bpy.context.window_manager.windows) == windows
+
+
+def test_show_image_uses_a_free_image_editor_of_the_window(bpy_scene, image_editors):
+    bpy = bpy_scene
+    show_image, make = image_editors
+    image = bpy.data.images.new("cam0 preview", 8, 4)
+    texture, pinned = bpy.data.images.new("texture", 4, 4), bpy.data.images.new("pinned", 4, 4)
+    painting = make(0, texture)
+    kept = make(1, pinned, pinned=True)
+    assert show_image(bpy.context, image) == "shown in the Image Editor"
+    assert painting.image == image and kept.image == pinned  # a pinned editor is never used
+    # an editor that shows nothing (or this preview, or a Render Result) before one in use
+    painting.image = texture
+    empty = make(2)
+    assert show_image(bpy.context, image) == "shown in the Image Editor"
+    assert empty.image == image and painting.image == texture and kept.image == pinned
+    # only a pinned one: as if there were none
+    painting.use_image_pin = True
+    empty.use_image_pin = True
+    assert show_image(bpy.context, image) == ""
