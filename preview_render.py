@@ -6,6 +6,9 @@ remapped into the calibrated W x H image, and the result goes into an image data
 ``"<camera> preview"`` (and optionally a file). The scene is left as it was: the temporary
 camera and files are removed, and the scene camera, resolution, render settings, engine and
 output path are restored.
+
+A preview is four steps (``prepare``, the render, ``finish``, ``cleanup``) so that a script's
+blocking call and the UI's render job (``PreviewJob.start_render``, which Esc cancels) share them.
 """
 
 from __future__ import annotations
@@ -56,28 +59,41 @@ def preview_image_name(camera_obj: bpy.types.Object) -> str:
 # scene state
 
 
-def _render_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
-    """(owner, attribute, value) of everything a preview render changes, in restore order."""
-    render = scene.render
-    image = render.image_settings
-    pairs = [(scene, "camera")]
-    pairs += [(render, a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
-                                    "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
-    pairs += [(image, a) for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
-    return [(owner, name, getattr(owner, name)) for owner, name in pairs]
+def _render_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
+    """(owner's path from the scene, attribute, value) of everything a preview render changes, in
+    restore order. The owners are looked up again when the values go back, from the scene."""
+    image = scene.render.image_settings
+    pairs = [("", "camera")]
+    pairs += [("render", a) for a in ("engine", "resolution_x", "resolution_y", "resolution_percentage", "pixel_aspect_x",
+                                      "pixel_aspect_y", "use_border", "filepath", "use_multiview", "use_file_extension")]
+    pairs += [("render.image_settings", a)
+              for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
+    return [(path, name, getattr(_owner(scene, path), name)) for path, name in pairs]
 
 
-def _cycles_state(scene: bpy.types.Scene) -> list[tuple[object, str, object]]:
-    cycles = scene.cycles
-    return [(cycles, a, getattr(cycles, a)) for a in ("samples", "use_denoising")]
+def _cycles_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
+    return [("cycles", a, getattr(scene.cycles, a)) for a in ("samples", "use_denoising")]
 
 
-def _restore(state) -> None:
-    for owner, name, value in state:
+def _owner(scene: bpy.types.Scene, path: str):
+    return scene.path_resolve(path) if path else scene
+
+
+def _restore(scene: bpy.types.Scene, state) -> None:
+    for path, name, value in state:
         try:
-            setattr(owner, name, value)
-        except (TypeError, AttributeError, ValueError):  # e.g. an enum item no longer offered
+            setattr(_owner(scene, path), name, value)
+        except (TypeError, AttributeError, ValueError, ReferenceError):  # e.g. an enum item no longer offered
             pass
+
+
+def _alive(data_block):
+    """The data-block, or None once Blender has freed it (a file was loaded, an undo re-read it)."""
+    try:
+        data_block.name
+    except (ReferenceError, AttributeError):
+        return None
+    return data_block
 
 
 def _apply_camera_data(data: bpy.types.Camera, settings: dict) -> None:
@@ -94,28 +110,48 @@ def _apply_camera_data(data: bpy.types.Camera, settings: dict) -> None:
 # --------------------------------------------------------------------------------------------
 # rendering
 
+RENDER_RESULT = "Render Result"
 
-def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera,
-                 samples: int = DEFAULT_SAMPLES) -> np.ndarray:
-    """Render ``ideal`` at ``camera_obj``'s pose with Cycles: RGBA float32 in [0, 1], rows top
-    to bottom, display-referred (the scene's view transform applies, as in any render)."""
-    state = _render_state(scene)
-    had_render_result = "Render Result" in bpy.data.images
-    folder = tempfile.mkdtemp(prefix="calibration-preview-")
-    data = bpy.data.cameras.new(f"{camera_obj.name} ideal (temporary)")
-    obj = None
-    try:
+
+class _IdealRender:
+    """The scene set up to render an ideal camera: a temporary camera object at the calibrated
+    camera's pose, Cycles, the ideal resolution, a 16-bit PNG into a temporary folder.
+
+    ``restore()`` puts every setting back and removes what was added (the camera, the file and a
+    Render Result the render created). It runs once, also after a set-up that failed half way;
+    after a file load (the scene is gone) it only removes the folder."""
+
+    def __init__(self, scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera, samples: int):
+        self.scene, self.ideal, self.camera_name = scene, ideal, camera_obj.name
+        self.state = _render_state(scene)
+        self.cycles_state = []
+        self.had_render_result = RENDER_RESULT in bpy.data.images
+        self.folder = tempfile.mkdtemp(prefix="calibration-preview-")
+        self.path = os.path.join(self.folder, "ideal.png")
+        self.camera_data = self.camera_object = None
+        self.object_name = self.data_name = ""  # to find the camera again if an undo re-read it
+        self._restored = False
+        try:
+            self._set_up(camera_obj, samples)
+        except BaseException:
+            self.restore()
+            raise
+
+    def _set_up(self, camera_obj: bpy.types.Object, samples: int) -> None:
+        scene, ideal = self.scene, self.ideal
+        data = self.camera_data = bpy.data.cameras.new(f"{camera_obj.name} ideal (temporary)")
+        self.data_name = data.name
         _apply_camera_data(data, ideal.blender_settings()["data"])
         if camera_obj.type == "CAMERA":
             data.clip_start = camera_obj.data.clip_start
             data.clip_end = camera_obj.data.clip_end
-        obj = bpy.data.objects.new(data.name, data)
+        obj = self.camera_object = bpy.data.objects.new(data.name, data)
+        self.object_name = obj.name
         scene.collection.objects.link(obj)
         obj.matrix_world = camera_obj.matrix_world.copy()
-        cycles_state = []
         render = scene.render
         render.engine = "CYCLES"  # panoramic cameras are Cycles only
-        cycles_state = _cycles_state(scene)
+        self.cycles_state = _cycles_state(scene)
         scene.cycles.samples = max(1, int(samples))
         scene.cycles.use_denoising = False  # a denoiser would smear the small details a preview is for
         scene.camera = obj
@@ -130,27 +166,52 @@ def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: co
         image.color_depth = "16"
         image.compression = 0  # faster; the file is gone in a moment
         render.use_file_extension = False
-        path = os.path.join(folder, "ideal.png")
-        render.filepath = path
-        try:
-            bpy.ops.render.render(write_still=True, scene=scene.name)
-        finally:
-            _restore(cycles_state)
+        render.filepath = self.path
+
+    def render(self) -> None:
+        """Render, blocking (``bpy.ops.render.render``'s EXEC: no render job, no render view)."""
+        bpy.ops.render.render(write_still=True, scene=self.scene.name)
+
+    def pixels(self) -> np.ndarray:
+        """The ideal render: RGBA float32 in [0, 1], rows top to bottom, display-referred."""
         import cv2
 
-        pixels = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        ideal = self.ideal
+        pixels = cv2.imread(self.path, cv2.IMREAD_UNCHANGED)
         if pixels is None or pixels.shape[:2] != (ideal.height, ideal.width):
-            raise CalibrationError(f"the ideal render of {camera_obj.name!r} failed (no {ideal.width}x{ideal.height} image)")
+            raise CalibrationError(f"the ideal render of {self.camera_name!r} failed (no {ideal.width}x{ideal.height} image)")
         pixels = cv2.cvtColor(pixels, cv2.COLOR_BGRA2RGBA if pixels.shape[2] == 4 else cv2.COLOR_BGR2RGBA)
         return pixels.astype(np.float32) / np.float32(65535.0 if pixels.dtype == np.uint16 else 255.0)
+
+    def restore(self) -> None:
+        if self._restored:
+            return
+        self._restored = True
+        scene = _alive(self.scene)
+        if scene is not None:  # else a file was loaded: nothing of this scene is left to restore
+            _restore(scene, self.cycles_state)
+            _restore(scene, self.state)
+            obj = _alive(self.camera_object) or (bpy.data.objects.get(self.object_name) if self.object_name else None)
+            if obj is not None:
+                bpy.data.objects.remove(obj)
+            data = _alive(self.camera_data) or (bpy.data.cameras.get(self.data_name) if self.data_name else None)
+            if data is not None:
+                bpy.data.cameras.remove(data)
+            if not self.had_render_result and RENDER_RESULT in bpy.data.images:
+                bpy.data.images.remove(bpy.data.images[RENDER_RESULT])
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def render_ideal(scene: bpy.types.Scene, camera_obj: bpy.types.Object, ideal: core.IdealCamera,
+                 samples: int = DEFAULT_SAMPLES) -> np.ndarray:
+    """Render ``ideal`` at ``camera_obj``'s pose with Cycles: RGBA float32 in [0, 1], rows top
+    to bottom, display-referred (the scene's view transform applies, as in any render)."""
+    setup = _IdealRender(scene, camera_obj, ideal, samples)
+    try:
+        setup.render()
+        return setup.pixels()
     finally:
-        _restore(state)
-        if obj is not None:
-            bpy.data.objects.remove(obj)
-        bpy.data.cameras.remove(data)
-        if not had_render_result and "Render Result" in bpy.data.images:
-            bpy.data.images.remove(bpy.data.images["Render Result"])
-        shutil.rmtree(folder, ignore_errors=True)
+        setup.restore()
 
 
 def _store_image(name: str, pixels: np.ndarray) -> bpy.types.Image:
@@ -192,17 +253,139 @@ def _write_file(path: str, pixels: np.ndarray) -> None:
             os.remove(partial)
 
 
-def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
-                   samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
-                   fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
-                   kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
-                   progress: Progress | None = None) -> PreviewResult:
-    """Render what calibration camera ``camera_obj`` sees, with its distortion.
+#: how a render started by ``PreviewJob.start_render`` stands
+RENDERING, RENDERED, STOPPED = "RENDERING", "RENDERED", "STOPPED"
 
-    The preview is ``scale`` times the calibrated resolution; it is stored in the image
-    data-block ``"<camera> preview"`` and, when ``filepath`` is given, written there (PNG and
-    TIFF in 16 bits). Raises CalibrationError for an object that is not a calibration camera.
-    """
+#: Blender's handlers that a render job's end shows in, and what each one means. Blender stops
+#: its render job before an undo or redo (the job would read freed data): a render then is no
+#: preview, even if it says "complete".
+_RENDER_EVENTS = (("render_complete", "complete"), ("render_cancel", "cancel"), ("undo_pre", "undo"),
+                  ("redo_pre", "undo"))
+
+
+class PreviewJob:
+    """A preview between ``prepare()`` and ``cleanup()``: the ideal camera and the remap chosen,
+    the scene set up for the ideal render. Then the ideal render, either ``render()`` (blocking)
+    or ``start_render()`` (Blender's render job, as F12; ``render_status()`` says how it stands,
+    ``request_cancel()`` gives it up), ``finish()`` makes the preview image (and file), and
+    ``cleanup()`` leaves the scene as it was, whatever happened."""
+
+    def __init__(self, setup: _IdealRender, model, table: core.RemapTable, image_name: str, filepath: str,
+                 fill, report: Progress, started: float):
+        self.setup, self.model, self.table = setup, model, table
+        self.ideal = setup.ideal
+        self.image_name, self.filepath, self.fill = image_name, filepath, tuple(fill)
+        self.report, self.started = report, started
+        self.events: set[str] = set()  # what Blender's handlers said (_RENDER_EVENTS)
+        self._handlers: list[tuple[str, Callable]] = []
+        self._seen_running = False
+        self.cancel_requested = False
+
+    def render(self) -> None:
+        self.setup.render()
+
+    # the non-blocking render ----------------------------------------------------------------
+
+    def start_render(self) -> None:
+        """Start the ideal render as Blender's render job (as F12 does) and return at once.
+        Blender's render view does not open for it: the ideal render is not the preview, which
+        opens when it is made. (In background mode Blender renders at once: then the render is
+        RENDERED on return.) Raises CalibrationError when Blender does not start it."""
+        self.watch()
+        view = bpy.context.preferences.view
+        display = view.render_display_type
+        view.render_display_type = "NONE"  # read once, when the render starts: the user's again at once
+        try:
+            started = bpy.ops.render.render("INVOKE_DEFAULT", write_still=True, scene=self.setup.scene.name)
+        except RuntimeError as err:
+            raise CalibrationError(f"Blender did not start the render: {err}") from None
+        finally:
+            view.render_display_type = display
+        if not started & {"RUNNING_MODAL", "FINISHED"}:
+            raise CalibrationError("Blender did not start the render (another render is running?)")
+        self._seen_running = bpy.app.is_job_running("RENDER")
+
+    def watch(self) -> None:
+        """Listen to Blender's handlers for the render job's end (``start_render`` does). They
+        run in the render thread, so they only take note; ``render_status`` reads the notes."""
+        for name, event in _RENDER_EVENTS:
+            def take_note(*_args, event=event):
+                self.events.add(event)
+
+            getattr(bpy.app.handlers, name).append(take_note)
+            self._handlers.append((name, take_note))
+
+    def _unwatch(self) -> None:
+        for name, function in self._handlers:
+            handlers = getattr(bpy.app.handlers, name)
+            if function in handlers:
+                handlers.remove(function)
+        self._handlers.clear()
+
+    def request_cancel(self) -> None:
+        """Give the render up (Esc, right mouse): whatever it makes is not used. Blender's
+        render job ends on its own: at once on Esc, which Blender's render stops on too; at its
+        end otherwise (Python cannot stop it). Only then may ``cleanup`` run."""
+        self.cancel_requested = True
+
+    def render_status(self) -> str:
+        """RENDERING while Blender's render job runs (or has not started yet); once it has ended,
+        RENDERED when it completed and nobody cancelled, else STOPPED. Call ``finish`` or
+        ``cleanup`` only once it is not RENDERING: the render reads the scene until its end."""
+        running = bpy.app.is_job_running("RENDER")
+        self._seen_running = self._seen_running or running
+        if running or not (self._seen_running or self.events or self.cancel_requested):
+            return RENDERING
+        if self.events == {"complete"} and not self.cancel_requested:
+            return RENDERED
+        return STOPPED
+
+    def cleanup_when_render_ended(self) -> None:
+        """``cleanup`` now, or as soon as Blender's render job has ended (when Blender ends the
+        operator while it still renders: a window closed); never while it reads the scene."""
+        if not bpy.app.is_job_running("RENDER"):
+            self.cleanup()
+            return
+
+        def when_ended():
+            if bpy.app.is_job_running("RENDER"):
+                return 0.25
+            self.cleanup()
+            return None
+
+        bpy.app.timers.register(when_ended, first_interval=0.25)
+
+    # ----------------------------------------------------------------------------------------
+
+    def finish(self) -> PreviewResult:
+        """The ideal render remapped into the calibrated image: the image data-block, and the file."""
+        ideal_pixels = self.setup.pixels()
+        self.report(0.9, "distorting")
+        pixels = core.distort(ideal_pixels, self.table, self.fill)
+        image = _store_image(self.image_name, pixels)
+        if self.filepath:
+            _write_file(bpy.path.abspath(self.filepath), pixels)
+        self.report(1.0, "done")
+        ideal = self.ideal
+        return PreviewResult(pixels, image, ideal, self.model, self.filepath, time.perf_counter() - self.started,
+                             {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
+
+    def cleanup(self) -> None:
+        """Every scene setting back, the temporary camera, file and Render Result gone, the
+        handlers removed (once)."""
+        self._unwatch()
+        self.setup.restore()
+
+
+def prepare(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
+            samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
+            fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
+            kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
+            progress: Progress | None = None) -> PreviewJob:
+    """The first step of a preview (see ``render_preview``): check the camera, choose the ideal
+    camera and the remap, set the scene up for the ideal render. Raises CalibrationError, with
+    nothing changed, for an object that is not a calibration camera; otherwise the caller owns
+    the job and calls its ``cleanup()`` in every case."""
     started = time.perf_counter()
     report = progress or (lambda fraction, text: None)
     if binding.role(camera_obj) != binding.ROLE_CAMERA or camera_obj.type != "CAMERA":
@@ -214,16 +397,28 @@ def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepat
     ideal = core.choose_ideal_camera(model, supersample, max_pixels, kinds)
     table = core.remap_table(model, ideal)
     report(0.1, f"rendering an ideal {ideal.describe()}")
-    ideal_pixels = render_ideal(scene, camera_obj, ideal, samples)
-    report(0.9, "distorting")
-    pixels = core.distort(ideal_pixels, table, fill)
-    image = _store_image(preview_image_name(camera_obj), pixels)
-    if filepath:
-        _write_file(bpy.path.abspath(filepath), pixels)
-    report(1.0, "done")
-    return PreviewResult(pixels, image, ideal, model, filepath or "", time.perf_counter() - started,
-                         {"ideal": ideal.kind, "idealSize": [ideal.width, ideal.height], "density": ideal.density})
+    setup = _IdealRender(scene, camera_obj, ideal, samples)
+    return PreviewJob(setup, model, table, preview_image_name(camera_obj), filepath or "", fill, report, started)
 
+
+def render_preview(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str | None = None,
+                   samples: int = DEFAULT_SAMPLES, scale: float = 1.0, supersample: float = 1.5,
+                   fill=(0.0, 0.0, 0.0, 1.0), max_pixels: int = core.DEFAULT_MAX_PIXELS,
+                   kinds=(core.PERSPECTIVE, core.EQUIRECTANGULAR, core.FISHEYE),
+                   progress: Progress | None = None) -> PreviewResult:
+    """Render what calibration camera ``camera_obj`` sees, with its distortion (blocking).
+
+    The preview is ``scale`` times the calibrated resolution; it is stored in the image
+    data-block ``"<camera> preview"`` and, when ``filepath`` is given, written there (PNG and
+    TIFF in 16 bits). Raises CalibrationError for an object that is not a calibration camera.
+    The steps are ``prepare``, ``PreviewJob.render``, ``finish`` and ``cleanup``.
+    """
+    job = prepare(scene, camera_obj, filepath, samples, scale, supersample, fill, max_pixels, kinds, progress)
+    try:
+        job.render()
+        return job.finish()
+    finally:
+        job.cleanup()
 
 # --------------------------------------------------------------------------------------------
 # the command line

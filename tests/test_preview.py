@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -315,6 +316,160 @@ def test_scene_is_unchanged_but_for_the_preview_image(bpy_scene, extension, tmp_
     assert sorted(bpy.data.images.keys()) == sorted(before["images"] + ["cam0 preview"])
 
 
+def _users_settings(bpy, scene):
+    """Settings a user may have that a preview changes for its ideal render."""
+    scene.camera = scene.objects["cam0"]
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.render.resolution_x, scene.render.resolution_y, scene.render.resolution_percentage = 640, 480, 50
+    scene.render.pixel_aspect_y = 1.25
+    scene.render.use_border = True
+    scene.render.filepath = "//renders/frame_"
+    scene.render.image_settings.file_format = "JPEG"
+    scene.cycles.samples = 77
+    scene.cycles.use_denoising = True
+
+
+def _settings(scene) -> dict:
+    """Every plain setting of the scene's render, output format and Cycles settings, and the
+    scene camera: all that a preview may change."""
+    out = {"camera": scene.camera.name if scene.camera else None}
+    for path in ("render", "render.image_settings", "cycles"):
+        owner = scene.path_resolve(path)
+        for prop in owner.bl_rna.properties:
+            if prop.identifier == "rna_type" or prop.type in ("POINTER", "COLLECTION"):
+                continue
+            value = getattr(owner, prop.identifier)
+            if isinstance(value, set):
+                value = tuple(sorted(value))
+            elif not isinstance(value, str) and hasattr(value, "__len__"):
+                value = tuple(value)
+            out[f"{path}.{prop.identifier}"] = value
+    return out
+
+
+def test_prepare_then_cleanup_leaves_the_scene_exactly_as_it_was(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings = data_snapshot(bpy), _settings(scene)
+    job = preview_render.prepare(scene, camera_obj, str(tmp_path / "never.png"), samples=1, scale=0.5)
+    # set up for the ideal render, nothing rendered
+    assert scene.camera.name == "cam0 ideal (temporary)" and scene.render.engine == "CYCLES"
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (job.ideal.width, job.ideal.height)
+    assert os.path.isdir(job.setup.folder) and data_snapshot(bpy) != before
+    job.cleanup()
+    assert data_snapshot(bpy) == before
+    assert _settings(scene) == settings
+    assert not os.path.exists(job.setup.folder) and not (tmp_path / "never.png").exists()
+    job.cleanup()  # once is enough; again changes nothing
+    assert data_snapshot(bpy) == before and _settings(scene) == settings
+
+
+def test_the_steps_make_the_image_of_the_one_call_path(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings = data_snapshot(bpy), _settings(scene)
+    options = dict(samples=1, scale=0.5, fill=(0.2, 0.0, 0.0, 1.0))
+    one_call = preview_render.render_preview(scene, camera_obj, **options).pixels.copy()
+    job = preview_render.prepare(scene, camera_obj, str(tmp_path / "steps.png"), **options)
+    try:
+        job.render()
+        result = job.finish()
+    finally:
+        job.cleanup()
+    assert result.pixels.shape == (50, 80, 4) and result.image.name == "cam0 preview"
+    assert np.array_equal(result.pixels, one_call)
+    assert (tmp_path / "steps.png").is_file()
+    # the same as the ideal render on its own, distorted
+    ideal = preview_render.render_ideal(scene, camera_obj, job.ideal, samples=1)
+    assert np.array_equal(core.distort(ideal, job.table, options["fill"]), one_call)
+    assert one_call[:, :, :3].max() > 0.5  # the spheres are in it: not a blank image
+    after = data_snapshot(bpy)
+    assert after["images"] == sorted(before["images"] + ["cam0 preview"])
+    after["images"] = before["images"]
+    assert after == before and _settings(scene) == settings
+
+
+_WATCHED = ("render_complete", "render_cancel", "undo_pre", "redo_pre")
+
+
+def _handlers(bpy) -> dict:
+    return {name: list(getattr(bpy.app.handlers, name)) for name in _WATCHED}
+
+
+def _blender_calls(bpy, name, before, scene):
+    """Blender calls the job's handler ``name`` (from the render thread, with scene and depsgraph)."""
+    added = [f for f in getattr(bpy.app.handlers, name) if f not in before[name]]
+    assert len(added) == 1, added
+    added[0](scene, None)
+
+
+@pytest.mark.parametrize("how", ["render_cancel", "esc", "esc_after_the_render", "undo"])
+def test_a_cancelled_render_leaves_the_scene_as_it_was(bpy_scene, extension, tmp_path, how):
+    """What the operator runs when Blender's render says it was cancelled (Esc in any window, the
+    status bar's stop button), when Esc or right mouse gives it up, or when an undo stopped it:
+    the scene exactly as it was, no temporary camera, image, file or handler left."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    output = tmp_path / "cancelled.png"
+    job = preview_render.prepare(scene, camera_obj, str(output), samples=1, scale=0.5)
+    if how == "esc_after_the_render":  # the render ended before the operator saw the Esc
+        job.start_render()  # in background mode Blender renders at once
+        assert job.events == {"complete"} and job.render_status() == preview_render.RENDERED
+    else:
+        job.watch()
+        assert job.render_status() == preview_render.RENDERING  # the job has not started yet
+    if how == "render_cancel":
+        _blender_calls(bpy, "render_cancel", handlers, scene)
+    elif how == "undo":
+        _blender_calls(bpy, "render_complete", handlers, scene)
+        _blender_calls(bpy, "undo_pre", handlers, scene)
+    else:
+        job.request_cancel()
+    assert job.render_status() == preview_render.STOPPED
+    job.cleanup_when_render_ended()  # no render job runs: at once
+    assert data_snapshot(bpy) == before and "cam0 preview" not in bpy.data.images
+    assert _settings(scene) == settings
+    assert not output.exists() and not os.path.exists(job.setup.folder)
+    assert _handlers(bpy) == handlers
+
+
+def test_the_non_blocking_render_makes_the_same_preview(bpy_scene, extension, tmp_path):
+    """start_render (here, in background mode, Blender renders at once), render_status, finish:
+    the one-call path's image, the scene as it was, the render view preference untouched."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    one_call = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5).pixels.copy()
+    view = bpy.context.preferences.view
+    display, view.render_display_type = view.render_display_type, "AREA"
+    job = preview_render.prepare(scene, camera_obj, samples=1, scale=0.5)
+    try:
+        job.start_render()
+        assert view.render_display_type == "AREA"
+        assert job.render_status() == preview_render.RENDERED
+        result = job.finish()
+    finally:
+        job.cleanup()
+        view.render_display_type = display
+    assert np.array_equal(result.pixels, one_call)
+    after = data_snapshot(bpy)
+    after["images"] = [n for n in after["images"] if n != "cam0 preview"]
+    assert after == before and _settings(scene) == settings and _handlers(bpy) == handlers
+
+
 def test_not_a_calibration_camera_is_refused(bpy_scene, extension):
     bpy = bpy_scene
     preview_render = _module(extension, "preview_render")
@@ -405,3 +560,68 @@ def test_preview_keeps_the_users_resolution_percentage(bpy_scene, operator, tmp_
     assert operator(camera="cam0", samples=1, scale=0.05) == {"FINISHED"}
     bpy.context.view_layer.update()
     assert scene.camera.name == "cam0" and scene.render.resolution_percentage == 40
+
+
+def test_from_the_dialog_in_background_mode_the_render_blocks(bpy_scene, operator, tmp_path):
+    """INVOKE (the dialog's Render) without a window to run a render job in: the blocking path,
+    as a script's call; the preferences' samples apply, and nothing is left waiting."""
+    bpy = bpy_scene
+    assert bpy.ops.import_scene.calibration_json(filepath=str(write(tmp_path, example()))) == {"FINISHED"}
+    handlers = _handlers(bpy)
+    assert operator("INVOKE_DEFAULT", camera="cam0", scale=0.05, samples=1) == {"FINISHED"}
+    assert tuple(bpy.data.images["cam0 preview"].size) == (64, 40)
+    assert _handlers(bpy) == handlers and not bpy.app.is_job_running("RENDER")
+
+
+@pytest.fixture()
+def image_editors(bpy_scene, extension):
+    """show_image, and the window's areas turned into Image Editors by index (put back after)."""
+    bpy = bpy_scene
+    areas = list(bpy.context.window.screen.areas)
+    types = [a.ui_type for a in areas]
+
+    def make(index, image=None, pinned=False):
+        area = areas[index]
+        area.ui_type = "IMAGE_EDITOR"
+        area.spaces.active.image = image
+        area.spaces.active.use_image_pin = pinned
+        return area.spaces.active
+
+    yield _module(extension, "operators.preview").show_image, make
+    for area, ui_type in zip(areas, types):
+        if area.type == "IMAGE_EDITOR":
+            area.spaces.active.use_image_pin = False
+        area.ui_type = ui_type
+
+
+def test_show_image_without_an_image_editor_or_a_window_to_open(bpy_scene, image_editors):
+    """The bpy module has a window but no windowing system: no Image Editor to use and none can
+    be opened. The preview stays in bpy.data.images, and nothing fails or changes."""
+    bpy = bpy_scene
+    show_image, _make = image_editors
+    image = bpy.data.images.new("cam0 preview", 8, 4)
+    screens, windows = sorted(s.name for s in bpy.data.screens), len(bpy.context.window_manager.windows)
+    assert not any(a.type == "IMAGE_EDITOR" for a in bpy.context.window.screen.areas)
+    assert show_image(bpy.context, image) == ""
+    assert sorted(s.name for s in bpy.data.screens) == screens
+    assert len(bpy.context.window_manager.windows) == windows
+
+
+def test_show_image_uses_a_free_image_editor_of_the_window(bpy_scene, image_editors):
+    bpy = bpy_scene
+    show_image, make = image_editors
+    image = bpy.data.images.new("cam0 preview", 8, 4)
+    texture, pinned = bpy.data.images.new("texture", 4, 4), bpy.data.images.new("pinned", 4, 4)
+    painting = make(0, texture)
+    kept = make(1, pinned, pinned=True)
+    assert show_image(bpy.context, image) == "shown in the Image Editor"
+    assert painting.image == image and kept.image == pinned  # a pinned editor is never used
+    # an editor that shows nothing (or this preview, or a Render Result) before one in use
+    painting.image = texture
+    empty = make(2)
+    assert show_image(bpy.context, image) == "shown in the Image Editor"
+    assert empty.image == image and painting.image == texture and kept.image == pinned
+    # only a pinned one: as if there were none
+    painting.use_image_pin = True
+    empty.use_image_pin = True
+    assert show_image(bpy.context, image) == ""
