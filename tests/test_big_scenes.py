@@ -1,6 +1,6 @@
 """A rig in a CAD scene: found through the rig index (never a scan of the scene on a draw, an
 export or an operator call), kept right when objects come and go, and exported the same when
-its CAD parts come from a linked library. The costs themselves are measured by
+its CAD parts come from a linked library (an override or an instanced collection). The costs are measured by
 benchmarks/big_scene.py."""
 
 from __future__ import annotations
@@ -111,11 +111,27 @@ def test_a_rig_on_a_linked_cad_part_exports_as_on_a_local_one(bpy_scene, extensi
     bpy.context.view_layer.update()
     mount = next(o for o in override.all_objects if o.name.startswith("mount"))
     assert mount.override_library is not None
-    exported = rig_on(mount)
-    for a, b in zip(exported["cameras"], expected["cameras"]):
-        np.testing.assert_allclose(a["imuToCamera"], b["imuToCamera"], rtol=0, atol=1e-9)
-    assert same_bits(exported["cameras"][0], example()["cameras"][0])  # untouched: exact
-    assert same_bits(exported["imuToOutput"], example()["imuToOutput"])
+    overridden = rig_on(mount)
+
+    # the same part as an instanced collection: the rig hangs under the instancing empty, which
+    # stands where the part is (the instance's offset is the part's own pose here)
+    bpy.ops.wm.read_homefile(use_empty=True)
+    with bpy.data.libraries.load(str(library), link=True) as (source, target):
+        target.collections = ["Housing"]
+    instance = bpy.data.objects.new("Housing instance", None)
+    instance.instance_type = "COLLECTION"
+    instance.instance_collection = target.collections[0]
+    bpy.context.scene.collection.objects.link(instance)
+    instance.matrix_world = mount_pose
+    bpy.context.view_layer.update()
+    assert instance.instance_collection.library is not None
+    instanced = rig_on(instance)
+
+    for exported in (overridden, instanced):
+        for a, b in zip(exported["cameras"], expected["cameras"]):
+            np.testing.assert_allclose(a["imuToCamera"], b["imuToCamera"], rtol=0, atol=1e-9)
+        assert same_bits(exported["cameras"][0], example()["cameras"][0])  # untouched: exact
+        assert same_bits(exported["imuToOutput"], example()["imuToOutput"])
 
 
 def test_draws_exports_and_moves_do_not_index_the_scene_again(bpy_scene, extension, tmp_path, monkeypatch):
