@@ -43,7 +43,8 @@ def rig_camera(context: bpy.types.Context) -> str:
 
 
 def camera(context: bpy.types.Context) -> str:
-    if context.scene is None or not any(o.type == "CAMERA" for o in context.scene.objects):
+    # camera data-blocks, not the scene's objects: a CAD scene has tens of thousands of those
+    if context.scene is None or not any(True for _ in bpy.data.cameras):
         return NO_CAMERA
     return ""
 
