@@ -28,6 +28,7 @@ import numpy as np
 from mathutils import Matrix
 
 from .addon import document, intrinsics
+from .addon.extrinsics import camera_to_camera
 from .addon.document import Calibration, Camera
 from .addon.errors import CalibrationError
 from .addon.transforms import invert_rigid, nearest_rotation, rigid, rigid_part
@@ -325,6 +326,7 @@ def build_rig(
         context.view_layer.update()
         for obj in sensors:
             _snapshot(imu, obj)
+        _lock_calibrated_pair(imu, calibration)
         if cameras:
             look_through(scene, cameras[0])
         return imu
@@ -417,6 +419,7 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     intrinsics.check_blender_rig(calibration)
     scene = context.scene
     cameras, output = _sensors_to_update(scene, imu)
+    _pair_poses.pop(_pair_key(imu), None)  # the cameras move by the file here: neither follows the other
     context.view_layer.update()  # current world matrices for the sensors under CAD parts
     # new cameras go where the rig's cameras are (the file's collection), else with the IMU
     collection = next((c for o in cameras.values() for c in o.users_collection), None)
@@ -452,6 +455,8 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     context.view_layer.update()
     for obj in sensors:
         _snapshot(imu, obj)
+    if imu.calibration.stereo_locked or len(calibration.cameras) < 2:
+        _lock_calibrated_pair(imu, calibration)  # the new file's T_0->1 (an unlocked pair stays unlocked)
     if scene.camera is None:
         look_through(scene, sensors[0])
     return imu
@@ -765,6 +770,116 @@ def _sorted_cameras(objects: Iterable[bpy.types.Object]) -> list[bpy.types.Objec
     return sorted((o for o in objects if role(o) == ROLE_CAMERA), key=lambda o: (o.calibration.index, o.name))
 
 
+# --------------------------------------------------------------------------------------------
+# the locked stereo pair: cam0 and cam1 move as one, keeping the calibrated T_0->1
+
+
+def _lock_calibrated_pair(imu: bpy.types.Object, calibration: Calibration) -> None:
+    """After an import: lock cam0 and cam1 with the file's own ``T_0->1`` (exact)."""
+    if len(calibration.cameras) < 2:
+        imu.calibration.stereo_locked = False
+        return
+    first, second = (c.imu_to_camera_matrix for c in calibration.cameras[:2])
+    imu.calibration.stereo_json = json.dumps(camera_to_camera(first, second).tolist())
+    imu.calibration.stereo_locked = True
+    imu.calibration.stereo_leader = 0
+    _pair_poses.pop(_pair_key(imu), None)
+
+
+def stereo_pair(scene: bpy.types.Scene, imu: bpy.types.Object) -> tuple[bpy.types.Object, bpy.types.Object] | None:
+    """cam0 and cam1 of the rig, if it has both."""
+    by_index = {obj.calibration.index: obj for obj in _sorted_cameras(rig_members(scene, imu))}
+    return (by_index[0], by_index[1]) if 0 in by_index and 1 in by_index else None
+
+
+def cam0_to_cam1(imu: bpy.types.Object) -> np.ndarray | None:
+    """The locked pair's ``T_0->1`` (metres), None when the pair is not locked."""
+    if not imu.calibration.stereo_locked or not imu.calibration.stereo_json:
+        return None
+    return np.array(json.loads(imu.calibration.stereo_json), dtype=np.float64)
+
+
+def set_stereo_lock(scene: bpy.types.Scene, imu: bpy.types.Object, lock: bool) -> None:
+    """Lock (keeping ``T_0->1`` as the pair is now) or unlock the rig's first two cameras."""
+    pair = stereo_pair(scene, imu)
+    if lock and pair is None:
+        raise CalibrationError(f"rig {imu.name!r} has no cam0 and cam1 to lock")
+    if lock:
+        first, second = (current_imu_to_camera(imu, obj, scene)[0] for obj in pair)
+        imu.calibration.stereo_json = json.dumps(camera_to_camera(first, second).tolist())
+        imu.calibration.stereo_leader = 0
+    imu.calibration.stereo_locked = lock
+    _pair_poses.pop(_pair_key(imu), None)
+
+
+def _locked_pair_poses(imu, cameras, poses) -> None:
+    """Export of a locked pair that was moved: the camera moved last exports its pose, the other
+    ``T_0->1`` from it, in float64 (not from its float32 object). Untouched, both as imported."""
+    cam0_to_1 = cam0_to_cam1(imu)
+    if cam0_to_1 is None or len(cameras) < 2 or [c.calibration.index for c in cameras[:2]] != [0, 1]:
+        return
+    if poses[0][1] and poses[1][1]:
+        return
+    if imu.calibration.stereo_leader == 1:
+        poses[0] = (invert_rigid(cam0_to_1) @ poses[1][0], False)
+    else:
+        poses[1] = (cam0_to_1 @ poses[0][0], False)
+
+
+#: rig -> the world matrices of its locked pair as last seen (to tell which camera moved)
+_pair_poses: dict[tuple, tuple] = {}
+
+
+def _pair_key(imu: bpy.types.Object) -> tuple:
+    return (imu.as_pointer(), imu.calibration.rig_id)
+
+
+def _world(obj: bpy.types.Object) -> np.ndarray:
+    return to_numpy(obj.matrix_world)
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
+    # float32 round-off of a re-evaluated matrix, not a move
+    return float(np.abs(a - b).max()) <= _FLOAT32_NOISE * (1.0 + float(np.abs(a[:3, 3]).max()))
+
+
+def keep_stereo_pairs(depsgraph: bpy.types.Depsgraph) -> None:
+    """After a depsgraph update: where one camera of a locked pair moved (grab, snap, a moved
+    CAD parent, a script) and the other did not, the other follows. Costs what the scene's
+    locked rigs cost, and nothing when no object moved."""
+    if not depsgraph.id_type_updated("OBJECT"):
+        return
+    scene = depsgraph.scene
+    for imu in rigs(scene):
+        cam0_to_1 = cam0_to_cam1(imu)
+        if cam0_to_1 is None:
+            continue
+        try:
+            pair = stereo_pair(scene, imu)
+        except CalibrationError:
+            continue
+        if pair is None:
+            continue
+        key = _pair_key(imu)
+        now = (_world(pair[0]), _world(pair[1]))
+        before = _pair_poses.get(key)
+        _pair_poses[key] = now
+        if before is None:
+            continue
+        moved = [not _same_pose(now[i], before[i]) for i in (0, 1)]
+        if not any(moved) or all(moved):  # nothing, or the whole rig (the IMU, a common parent) moved
+            continue
+        leader = 0 if moved[0] else 1
+        imu.calibration.stereo_leader = leader
+        lead_pose = imu_to_sensor_from_scene(imu, pair[leader], scene, flip=True)
+        follower_pose = cam0_to_1 @ lead_pose if leader == 0 else invert_rigid(cam0_to_1) @ lead_pose
+        follower = pair[1 - leader]
+        # in the world (not as a local matrix), so that its world matrix is right at once
+        follower.matrix_world = to_blender(rigid_part(to_numpy(imu.matrix_world))
+                                           @ sensor_in_imu_units(follower_pose, scene, flip=True))
+        _pair_poses[key] = (_world(pair[0]), _world(pair[1]))
+
+
 def export_text_of(imu: bpy.types.Object) -> str | None:
     """The text of the calibration.json the rig was imported from, if any (for ``document.dump``'s
     ``keep_text``)."""
@@ -776,9 +891,11 @@ def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
     members = rig_members(scene, imu)
     header = json.loads(imu.calibration.data_json) if imu.calibration.data_json else {}
     cameras_data = []
-    for obj in _sorted_cameras(members):
+    cameras = _sorted_cameras(members)
+    poses = [current_imu_to_camera(imu, obj, scene) for obj in cameras]
+    _locked_pair_poses(imu, cameras, poses)
+    for obj, (matrix, untouched) in zip(cameras, poses):
         camera = camera_entry(obj)
-        matrix, untouched = current_imu_to_camera(imu, obj, scene)
         if not untouched:
             camera = camera.with_changes(imu_to_camera=matrix)
         cameras_data.append(camera.to_json())

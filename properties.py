@@ -8,7 +8,7 @@ written back to the camera's JSON, then the Blender camera follows.
 from __future__ import annotations
 
 import bpy
-from bpy.props import EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
 
 from . import binding
 from .addon.document import MODEL_COEFFICIENT_COUNTS
@@ -127,6 +127,14 @@ class CalibrationObjectProperties(bpy.types.PropertyGroup):
     )
     rest_pose_json: StringProperty(options={"HIDDEN"}, description="Pose given at import, to tell moved objects from untouched ones")
     source_path: StringProperty(name="Source file", subtype="FILE_PATH", description="The file this rig was imported from")
+    stereo_locked: BoolProperty(
+        name="Stereo Pair Locked",
+        description="cam0 and cam1 move as one: moving either carries the other, keeping the calibrated T_0->1",
+        default=False,
+    )
+    stereo_json: StringProperty(options={"HIDDEN"}, description="T_0->1 of the locked pair, exact (float64), as JSON")
+    stereo_leader: IntProperty(options={"HIDDEN"}, default=0, min=0, max=1,
+                               description="The camera of the locked pair moved last: the other one follows it")
     source_text: StringProperty(
         options={"HIDDEN"},
         description="The text of the calibration.json this rig was imported from: an export keeps its spelling of every unchanged value",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 
 from .. import binding
 from ..addon.errors import CalibrationError
@@ -110,6 +110,34 @@ class CALIBRATION_OT_add_output(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera, CALIBRATION_OT_make_rig, CALIBRATION_OT_add_output)
+class CALIBRATION_OT_stereo_lock(bpy.types.Operator):
+    """Lock or unlock the stereo pair of the active object's rig: locked, moving cam0 or cam1 carries the other, keeping T_0->1"""
+
+    bl_idname = "calibration.stereo_lock"
+    bl_label = "Lock Stereo Pair"
+    bl_options = {"REGISTER", "UNDO"}
+
+    lock: BoolProperty(name="Lock", description="Lock (keep T_0->1 as the pair is now) or unlock (each camera moves alone)",
+                       default=True)
+    rig: StringProperty(name="Rig", description="An object of the rig (default: the active object's rig, or the only rig)",
+                        default="")
+
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.rig(context))
+
+    def execute(self, context):
+        try:
+            imu = binding.find_rig(context.scene, context.active_object, self.rig)
+            binding.set_stereo_lock(context.scene, imu, self.lock)
+        except CalibrationError as err:
+            self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Rig {imu.name}: stereo pair {'locked' if self.lock else 'unlocked'}")
+        return {"FINISHED"}
+
+
+classes = (CALIBRATION_OT_look_through, CALIBRATION_OT_reset_camera, CALIBRATION_OT_make_rig, CALIBRATION_OT_add_output,
+           CALIBRATION_OT_stereo_lock)
 
 register, unregister = bpy.utils.register_classes_factory(classes)

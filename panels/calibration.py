@@ -8,6 +8,16 @@ from .. import binding
 from ..addon.errors import CalibrationError
 
 
+def _draw_stereo_lock(layout, imu) -> None:
+    locked = imu.calibration.stereo_locked
+    row = layout.row()
+    row.label(text="Stereo pair locked: cam0 and cam1 move as one" if locked else "Stereo pair unlocked",
+              icon="LOCKED" if locked else "UNLOCKED")
+    op = row.operator("calibration.stereo_lock", text="Unlock" if locked else "Lock")
+    op.lock = not locked
+    op.rig = imu.name
+
+
 def _draw_matrix(layout, title: str, matrix, untouched: bool) -> None:
     box = layout.box()
     row = box.row()
@@ -52,6 +62,8 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
                 members = binding.rig_members(scene, imu)
                 cameras = [o for o in members if binding.role(o) == binding.ROLE_CAMERA]
                 layout.label(text=f"{len(cameras)} camera(s)")
+                if len(cameras) >= 2:
+                    _draw_stereo_lock(layout, imu)
                 if not any(binding.role(o) == binding.ROLE_OUTPUT for o in members):
                     layout.operator("calibration.add_output", icon="EMPTY_ARROWS")
                 for cam in sorted(cameras, key=lambda o: o.calibration.index):
@@ -68,6 +80,8 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
         if context.scene.camera == obj:
             row.label(text="scene camera", icon="CHECKMARK")
         layout.operator("calibration.render_preview", icon="RENDER_STILL").camera = obj.name
+        if props.index in (0, 1) and imu.calibration.stereo_json:
+            _draw_stereo_lock(layout, imu)
         column = layout.column(align=True)
         column.prop(props, "model")
         column.prop(props, "image_width", text="Width")

@@ -84,6 +84,7 @@ def test_a_rig_on_a_linked_cad_part_exports_as_on_a_local_one(bpy_scene, extensi
 
     def rig_on(mount):
         import_file(bpy, EXAMPLE)
+        assert bpy.ops.calibration.stereo_lock(lock=False) == {"FINISHED"}  # cam1 moves alone
         imu = bpy.data.objects["imu"]
         imu.parent = mount
         imu.matrix_parent_inverse = mount.matrix_world.inverted()

@@ -112,6 +112,7 @@ def test_moved_camera_exports_new_extrinsics(bpy_scene, tmp_path, metres_per_uni
     if metres_per_unit != 1.0:
         scene.unit_settings.length_unit = "MILLIMETERS"
     import_file(bpy, EXAMPLE)
+    assert bpy.ops.calibration.stereo_lock(lock=False) == {"FINISHED"}  # cam1 moves alone here
     objects = _objects(bpy)
     imu, cam1 = objects["imu"], objects["cam1"]
     source = example()
@@ -154,6 +155,7 @@ def test_millimetre_scene_round_trip_and_scale(bpy_scene, tmp_path):
 def test_reparented_and_snapped_camera(bpy_scene, tmp_path):
     bpy = bpy_scene
     import_file(bpy, EXAMPLE)
+    assert bpy.ops.calibration.stereo_lock(lock=False) == {"FINISHED"}  # cam0 moves alone here
     objects = _objects(bpy)
     cam0 = objects["cam0"]
     # a CAD part somewhere; parent the camera to it, keeping its world pose
@@ -927,7 +929,7 @@ def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scen
     bpy = bpy_scene
     package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
     operators = [cls for module in package.operators.modules for cls in module.classes if issubclass(cls, bpy.types.Operator)]
-    assert len(operators) == 7
+    assert len(operators) == 8
     structs = [getattr(getattr(bpy.ops, cls.bl_idname.split(".")[0]), cls.bl_idname.split(".")[1]).get_rna_type()
                for cls in operators]
     prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
@@ -981,6 +983,7 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
     example_copy.write_text(EXAMPLE.read_text())
     bpy.ops.wm.read_homefile(use_empty=True)
     import_file(bpy, example_copy)
+    assert bpy.ops.calibration.stereo_lock(lock=False) == {"FINISHED"}
     cam1 = bpy.data.objects["cam1"]
     cam1.location.x += 0.01
     bpy.context.view_layer.update()
