@@ -27,7 +27,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from .addon import document, intrinsics
+from .addon import document, extrinsics, intrinsics
 from .addon.document import Calibration, Camera
 from .addon.errors import CalibrationError
 from .addon.transforms import invert_rigid, nearest_rotation, rigid, rigid_part
@@ -455,6 +455,61 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     if scene.camera is None:
         look_through(scene, sensors[0])
     return imu
+
+
+def rig_cameras(scene: bpy.types.Scene, imu: bpy.types.Object) -> list[bpy.types.Object]:
+    """The rig's camera objects in ``cameras[]`` order; refused unless their indices are 0..n-1."""
+    cameras = _sorted_cameras(rig_members(scene, imu))
+    if [o.calibration.index for o in cameras] != list(range(len(cameras))):
+        names = ", ".join(f"{o.name} ({o.calibration.index})" for o in cameras)
+        raise CalibrationError(f"rig {imu.name!r}: camera indices are not 0, 1, ...: {names}")
+    return cameras
+
+
+def set_camera_entries(context: bpy.types.Context, imu: bpy.types.Object,
+                       entries: dict[bpy.types.Object, Camera], unmoved: Iterable[bpy.types.Object] = ()) -> None:
+    """Give cameras of ``imu``'s rig new entries (intrinsics and ``imuToCamera``), move them to
+    match (except those ``unmoved``, whose entry is where they are already), and take their
+    snapshots: each exports its entry bit-for-bit until it is moved again."""
+    scene = context.scene
+    unmoved = set(unmoved)
+    context.view_layer.update()
+    for obj, camera in entries.items():
+        obj.calibration.data_json = json.dumps(camera.to_json())
+        if obj not in unmoved:
+            _place(imu, obj, sensor_in_imu_units(camera.imu_to_camera_matrix, scene, flip=True))
+        apply_intrinsics(obj, camera, scene if scene.camera == obj else None)
+    context.view_layer.update()
+    for obj in entries:
+        _snapshot(imu, obj)
+
+
+#: the IMU's custom property holding the last tolerance check (JSON, with the poses' fingerprint)
+TOLERANCE_KEY = "calibration_tolerance"
+
+
+def current_imu_to_cameras(scene: bpy.types.Scene, imu: bpy.types.Object) -> list[np.ndarray]:
+    """``imuToCamera`` of each camera of the rig as export would write it now, in order."""
+    return [current_imu_to_camera(imu, obj, scene)[0] for obj in rig_cameras(scene, imu)]
+
+
+def store_tolerance(scene: bpy.types.Scene, imu: bpy.types.Object, result: dict) -> None:
+    """Keep a tolerance check on the rig, with the fingerprint of the poses it was made for."""
+    result = dict(result, fingerprint=extrinsics.pose_fingerprint(current_imu_to_cameras(scene, imu)))
+    imu[TOLERANCE_KEY] = json.dumps(result)
+
+
+def current_tolerance(scene: bpy.types.Scene, imu: bpy.types.Object) -> dict | None:
+    """The rig's last tolerance check, while its cameras are where they were for it (else None)."""
+    text = imu.get(TOLERANCE_KEY)
+    if not isinstance(text, str) or not text:
+        return None
+    result = json.loads(text)
+    try:
+        poses = current_imu_to_cameras(scene, imu)
+    except CalibrationError:
+        return None
+    return result if result.get("fingerprint") == extrinsics.pose_fingerprint(poses) else None
 
 
 def blender_camera_settings(obj: bpy.types.Object, scene: bpy.types.Scene) -> intrinsics.BlenderCameraSettings:

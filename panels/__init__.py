@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration
+from . import calibration, identities
 
-modules = (calibration,)
+modules = (calibration, identities)
 
 
 def register():
