@@ -254,3 +254,24 @@ def test_check_tolerance_refusals(bpy_scene, tmp_path):
     with pytest.raises(RuntimeError, match=r"one\.json: cameras: has 1 camera\(s\), rig 'imu' has 2"):
         bpy.ops.calibration.check_tolerance(filepath=str(write(tmp_path, one, "one.json")))
     assert "calibration_tolerance" not in _objects(bpy)["imu"]
+
+
+def test_the_operators_say_why_they_are_unavailable(bpy_scene, tmp_path):
+    from test_scene import _refused
+
+    bpy = bpy_scene
+    ops = bpy.ops.calibration
+    for operator, kwargs in ((ops.apply_device_calibration, {"filepath": str(DEVICE)}), (ops.copy_transform, {}),
+                             (ops.camera_from_pair, {}), (ops.check_tolerance, {"filepath": str(DEVICE)})):
+        _refused(bpy, operator, "no calibration rig in the scene", **kwargs)
+    one = example()
+    del one["cameras"][1]
+    import_file(bpy, write(tmp_path, one, "one.json"))
+    with pytest.raises(RuntimeError, match="rig 'imu' has fewer than two cameras"):
+        ops.copy_transform()
+    with pytest.raises(RuntimeError, match="rig 'imu' has no camera 1"):
+        ops.camera_from_pair(source=0, target=1)
+    with pytest.raises(RuntimeError, match="source and target are the same camera"):
+        ops.camera_from_pair(source=0, target=0)
+    labels = _draw_identities(bpy, _objects(bpy)["imu"])
+    assert not any(text.startswith("T_") for text in labels)  # no pair to show
