@@ -547,6 +547,23 @@ def add_output_frame(context: bpy.types.Context, imu: bpy.types.Object) -> bpy.t
     return output
 
 
+def set_output_frame(context: bpy.types.Context, imu: bpy.types.Object, imu_to_output) -> bpy.types.Object:
+    """Place the rig's ``output`` empty (added first if the rig has none) at ``imu_to_output``
+    (metres), keeping its exact float64 values for export."""
+    scene = context.scene
+    outputs = [o for o in rig_members(scene, imu) if role(o) == ROLE_OUTPUT]
+    if len(outputs) > 1:
+        raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames; keep one")
+    imu_to_output = np.array(document.parse_rigid_matrix(np.asarray(imu_to_output, dtype=np.float64).tolist(),
+                                                         "imuToOutput"), dtype=np.float64)
+    output = outputs[0] if outputs else add_output_frame(context, imu)
+    output.calibration.data_json = json.dumps(imu_to_output.tolist())
+    _place(imu, output, sensor_in_imu_units(imu_to_output, scene, flip=False))  # keeps a CAD parent
+    context.view_layer.update()
+    _snapshot(imu, output)
+    return output
+
+
 def open_blend(path: str) -> bpy.types.Scene:
     """Open a .blend (headless: no UI); an unreadable one is a CalibrationError naming it."""
     name = os.path.basename(path)

@@ -32,6 +32,16 @@ ENU_TO_NED = np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1
 # presets
 
 
+def typed_value(value: float) -> float:
+    """The float64 of what was typed into a float32 field (Blender's operator properties):
+    the shortest decimal that reads back as the same float32, so 0.15 gives 0.15, not
+    0.15000000596046448."""
+    single = np.float32(value)
+    if not np.isfinite(single):
+        return float(value)
+    return float(np.format_float_positional(single, unique=True, trim="-"))
+
+
 def camera_to_frd(forward: float, lateral: float, height: float) -> np.ndarray:
     """The manual's ``T_Cam->Out`` for a front-facing camera (OpenCV: X right, Y down, Z forward):
     out X (forward) = cam Z + d, out Y (right) = cam X + l, out Z (down) = cam Y + h; metres."""

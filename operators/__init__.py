@@ -1,8 +1,8 @@
 """Operators: parse arguments, call the core and the scene binding, report."""
 
-from . import io_json, preview, rig
+from . import io_json, output, preview, rig
 
-modules = (io_json, rig, preview)
+modules = (io_json, rig, preview, output)
 
 
 def register():

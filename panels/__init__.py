@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration
+from . import calibration, output
 
-modules = (calibration,)
+modules = (calibration, output)
 
 
 def register():

@@ -153,3 +153,8 @@ def test_a_bad_pose_line_names_the_file_line_and_field(tmp_path, line, where):
         output_frame.convert_pose_file(source, target)
     assert str(caught.value).startswith(f"poses.jsonl: {where}"), str(caught.value)
     assert not target.exists()
+
+
+def test_typed_value_is_the_decimal_typed_into_a_float32_field():
+    for typed in (0.15, -0.02, 0.05, 1e-7, 123.456, 0.0, 2.5):
+        assert output_frame.typed_value(float(np.float32(typed))) == typed

@@ -1,0 +1,125 @@
+"""The output frame in Blender: the presets operator and its panel (through the operators)."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from blender_helpers import export_file, import_file, matrix, write
+from samples import EXAMPLE, example, mutated
+
+
+def _objects(bpy):
+    return {o.name: o for o in bpy.context.scene.objects}
+
+
+def _bits(rows):
+    return [struct.pack("<d", float(v)) for row in rows for v in row]
+
+
+def _camera_to_frd(d, l, h):
+    return np.array([[0, 0, 1, d], [1, 0, 0, l], [0, 1, 0, h], [0, 0, 0, 1]], dtype=np.float64)
+
+
+@pytest.mark.parametrize("metres_per_unit", [1.0, 0.001])
+@pytest.mark.parametrize("preset", ["FRD", "FLU", "CAMERA", "IMU"])
+def test_preset_places_the_output_and_exports_it_bit_for_bit(bpy_scene, tmp_path, preset, metres_per_unit):
+    bpy = bpy_scene
+    bpy.context.scene.unit_settings.scale_length = metres_per_unit
+    import_file(bpy, EXAMPLE)
+    objects = _objects(bpy)
+    imu = objects["imu"]
+    imu.location = (0.5 / metres_per_unit, -0.25 / metres_per_unit, 1.0 / metres_per_unit)
+    imu.rotation_euler = (0.2, -0.4, 0.9)
+    bpy.context.view_layer.update()
+    bpy.context.view_layer.objects.active = objects["cam1"]
+    d, l, h = 0.15, -0.02, 0.05
+    assert bpy.ops.calibration.output_preset(preset=preset, camera=1, forward=d, lateral=l, height=h) == {"FINISHED"}
+    imu_to_camera = np.array(example()["cameras"][1]["imuToCamera"], dtype=np.float64)
+    expected = {"FRD": _camera_to_frd(d, l, h) @ imu_to_camera,
+                "FLU": np.diag([1.0, -1.0, -1.0, 1.0]) @ _camera_to_frd(d, l, h) @ imu_to_camera,
+                "CAMERA": imu_to_camera, "IMU": np.eye(4)}[preset]
+    out = export_file(bpy, tmp_path / "out.json")
+    stored = np.array(out["imuToOutput"], dtype=np.float64)
+    assert np.abs(stored - expected).max() < 1e-12
+    # export writes what the operator computed, bit for bit
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    computed = package.addon.output_frame.imu_to_output_preset(preset, imu_to_camera, d, l, h)
+    assert _bits(out["imuToOutput"]) == _bits(computed)
+    if preset == "CAMERA":
+        assert _bits(out["imuToOutput"]) == _bits(example()["cameras"][1]["imuToCamera"])
+    # the empty sits there in the scene, in scene units
+    output = objects["output"]
+    pose_in_imu = np.linalg.inv(expected)
+    pose_in_imu[:3, 3] /= metres_per_unit
+    want = matrix(imu.matrix_world) @ pose_in_imu
+    scale = max(1.0, float(np.abs(want[:3, 3]).max()))
+    assert np.abs(matrix(output.matrix_world) - want).max() < 4 * 2.0**-24 * scale * 4
+    # the other values are untouched
+    assert out["cameras"] == example()["cameras"]
+
+
+def test_preset_creates_the_output_frame_or_moves_the_one_there(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    source = example()
+    del source["imuToOutput"]
+    import_file(bpy, write(tmp_path, source))
+    assert "output" not in _objects(bpy)
+    assert bpy.ops.calibration.output_preset(preset="FRD", forward=0.1, height=0.02) == {"FINISHED"}
+    output = _objects(bpy)["output"]
+    assert output.parent == _objects(bpy)["imu"] and output.calibration.role == "OUTPUT"
+    imu_to_camera = np.array(source["cameras"][0]["imuToCamera"])
+    out = export_file(bpy, tmp_path / "out.json")
+    assert np.abs(np.array(out["imuToOutput"]) - _camera_to_frd(0.1, 0.0, 0.02) @ imu_to_camera).max() < 1e-12
+    # a second preset moves the same empty: still one output frame
+    assert bpy.ops.calibration.output_preset(preset="IMU") == {"FINISHED"}
+    assert sum(o.calibration.role == "OUTPUT" for o in bpy.context.scene.objects) == 1
+    assert export_file(bpy, tmp_path / "out.json")["imuToOutput"] == np.eye(4).tolist()
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    assert {"REGISTER", "UNDO"} <= package.operators.output.CALIBRATION_OT_output_preset.bl_options
+
+
+def test_preset_refusals(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    assert not bpy.ops.calibration.output_preset.poll()
+    with pytest.raises(RuntimeError, match="no calibration rig in the scene"):
+        bpy.ops.calibration.output_preset(preset="FRD")
+    import_file(bpy, EXAMPLE)
+    with pytest.raises(RuntimeError, match=r"rig 'imu' has no camera 5 \(cameras: 0, 1\)"):
+        bpy.ops.calibration.output_preset(preset="FRD", camera=5)
+    # nothing changed: the imported imuToOutput is exported as it was
+    assert export_file(bpy, tmp_path / "out.json")["imuToOutput"] == example()["imuToOutput"]
+
+
+class _Recorder:
+    """Stands in for a UI layout: records the operator buttons a panel draws and their options."""
+
+    def __init__(self, buttons):
+        self.buttons = buttons
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            if name == "operator":
+                props = type("Props", (), {})()
+                self.buttons.append((args[0], kwargs.get("text"), props))
+                return props
+            return _Recorder(self.buttons)
+
+        return call
+
+
+def test_output_panel_is_a_sub_panel_with_a_button_per_preset(bpy_scene, tmp_path):
+    from types import SimpleNamespace
+
+    bpy = bpy_scene
+    panel = bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_output")
+    assert panel.bl_parent_id == "CALIBRATION_PT_sidebar" and panel.bl_category == "Calibration"
+    assert not panel.poll(SimpleNamespace(scene=bpy.context.scene, active_object=None))
+    import_file(bpy, EXAMPLE)
+    context = SimpleNamespace(scene=bpy.context.scene, active_object=_objects(bpy)["cam0"])
+    assert panel.poll(context)
+    buttons = []
+    panel.draw(SimpleNamespace(layout=_Recorder(buttons)), context)
+    assert [(b[0], b[2].preset) for b in buttons] == [("calibration.output_preset", p) for p in ("FRD", "FLU", "CAMERA", "IMU")]
