@@ -11,7 +11,7 @@ from bpy.types import OperatorFileListElement
 from bpy_extras.io_utils import ExportHelper, ImportHelper, poll_file_object_drop
 
 from .. import binding, preferences
-from ..addon import batch, document, intrinsics
+from ..addon import batch, document, files, intrinsics, output_frame
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -136,6 +136,12 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
         default="",
         options={"HIDDEN", "SKIP_SAVE"},
     )
+    write_vio_config: BoolProperty(
+        name="Write vio_config.yaml",
+        description="Also set outputCameraPose in the vio_config.yaml beside the file (made if missing, its other "
+        "settings kept): true when the output frame is camera 0's (or there is none), false for any other imuToOutput",
+        default=False,
+    )
 
     @classmethod
     def poll(cls, context):
@@ -159,14 +165,22 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
             imu = binding.find_rig(context.scene, context.active_object, self.rig, self.collection)
             calibration = binding.read_rig(imu, context.scene)
             keep = binding.export_text_of(imu) if self.keep_text else None
-            document.dump(calibration, bpy.path.abspath(self.filepath), keep_text=keep)
+            path = bpy.path.abspath(self.filepath)
+            vio = None
+            if self.write_vio_config:  # read and checked first: a bad vio_config.yaml writes nothing
+                vio = os.path.join(os.path.dirname(os.path.abspath(path)), output_frame.VIO_CONFIG_NAME)
+                vio_text = output_frame.prepare_vio_config(vio, output_frame.output_camera_pose_for(calibration))
+            document.dump(calibration, path, keep_text=keep)
+            if vio is not None:
+                files.write_text_atomic(vio, vio_text)
         except CalibrationError as err:
             self.report({"ERROR"}, f"{err} ({os.path.basename(self.filepath)} not written)")
             return {"CANCELLED"}
         except OSError as err:
             self.report({"ERROR"}, f"{self.filepath}: cannot write: {err.strerror}")
             return {"CANCELLED"}
-        self.report({"INFO"}, f"Exported {len(calibration.cameras)} camera(s) to {os.path.basename(self.filepath)}")
+        also = f" and {output_frame.VIO_CONFIG_NAME}" if self.write_vio_config else ""
+        self.report({"INFO"}, f"Exported {len(calibration.cameras)} camera(s) to {os.path.basename(self.filepath)}{also}")
         return {"FINISHED"}
 
 

@@ -1,4 +1,4 @@
-"""The output frame in Blender: the presets operator and its panel (through the operators)."""
+"""The output frame in Blender: the presets operator and export's vio_config.yaml (through the operators)."""
 
 from __future__ import annotations
 
@@ -91,6 +91,47 @@ def test_preset_refusals(bpy_scene, tmp_path):
         bpy.ops.calibration.output_preset(preset="FRD", camera=5)
     # nothing changed: the imported imuToOutput is exported as it was
     assert export_file(bpy, tmp_path / "out.json")["imuToOutput"] == example()["imuToOutput"]
+
+
+def test_export_writes_a_new_vio_config(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    export_file(bpy, tmp_path / "out.json")
+    assert not (tmp_path / "vio_config.yaml").exists()  # off by default
+    export_file(bpy, tmp_path / "out.json", write_vio_config=True)
+    assert (tmp_path / "vio_config.yaml").read_text() == "outputCameraPose: false\n"  # a custom imuToOutput
+    assert bpy.ops.calibration.output_preset(preset="CAMERA") == {"FINISHED"}
+    export_file(bpy, tmp_path / "out.json", write_vio_config=True)
+    assert (tmp_path / "vio_config.yaml").read_text() == "outputCameraPose: true\n"
+    # no output frame: the SDK wrappers' default, the camera's frame
+    bpy.data.objects.remove(_objects(bpy)["output"])
+    (tmp_path / "vio_config.yaml").unlink()
+    out = export_file(bpy, tmp_path / "out.json", write_vio_config=True)
+    assert "imuToOutput" not in out
+    assert (tmp_path / "vio_config.yaml").read_text() == "outputCameraPose: true\n"
+
+
+def test_export_keeps_the_other_keys_of_an_existing_vio_config(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    existing = "# drone settings\nuseSlam: true\noutputCameraPose: true # from the wrapper\nmaxMapKeyframes: 100\n"
+    (tmp_path / "vio_config.yaml").write_text(existing)
+    assert bpy.ops.calibration.output_preset(preset="FRD", forward=0.2) == {"FINISHED"}
+    export_file(bpy, tmp_path / "out.json", write_vio_config=True)
+    assert (tmp_path / "vio_config.yaml").read_text() == existing.replace(
+        "outputCameraPose: true # from", "outputCameraPose: false # from")
+
+
+def test_a_bad_existing_vio_config_writes_nothing(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    bad = "useSlam: true\nuseSlam: false\n"
+    (tmp_path / "vio_config.yaml").write_text(bad)
+    with pytest.raises(RuntimeError, match=r"vio_config.yaml: useSlam: not valid YAML: duplicate key 'useSlam' \(line 2.*\(out.json not written\)"):
+        bpy.ops.export_scene.calibration_json(filepath=str(tmp_path / "out.json"), write_vio_config=True)
+    assert not (tmp_path / "out.json").exists()
+    assert (tmp_path / "vio_config.yaml").read_text() == bad
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vio_config.yaml"]  # no temp file left either
 
 
 class _Recorder:
