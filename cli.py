@@ -107,6 +107,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--row-spacing", type=float, help="checkerboard: square height in metres when not square")
     p.add_argument("-o", "--output", required=True)
 
+    p = add("poses", "convert output poses (JSON lines, T_Out->ENU) from ENU to NED world coordinates (the manual's T_ENU->NED)")
+    p.add_argument("input", metavar="IN", help='JSON lines, each {"pose": 4x4} or {"position": [x, y, z], '
+                   '"orientation": {"w", "x", "y", "z"}}; other fields (time) are kept')
+    p.add_argument("-o", "--output", required=True, help="the converted JSON lines, in the same form as each input line")
+    p.add_argument("--orientation-only", action="store_true",
+                   help="R_Out->NED = R_ENU->NED . R_Out->ENU, positions kept (default: the whole pose)")
+
     p = add("import", "import calibrations into a new scene and save it as a .blend")
     p.add_argument("inputs", nargs="+", metavar="IN")
     p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
@@ -214,6 +221,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
+    if args.command == "poses":
+        return batch.run_each([args.input], lambda path: _poses(path, args.output, args.orientation_only))
     if args.command == "import":
         return _import(batch.expand_inputs(args.inputs), args.output)
     if args.command == "export":
@@ -244,6 +253,15 @@ def _print(results: list[batch.FileResult], as_json: bool) -> None:
     failed = sum(not r.ok for r in results)
     if len(results) > 1 or failed:
         print(f"{len(results) - failed} ok, {failed} failed", file=sys.stderr)
+
+
+def _poses(path: str, output: str, orientation_only: bool) -> batch.FileResult:
+    from .addon import output_frame
+
+    count = output_frame.convert_pose_file(path, output, orientation_only)
+    what = ", orientation only" if orientation_only else ""
+    return batch.FileResult(path, True, "poses", outputs=[output],
+                            details={"summary": f"{count} poses ENU to NED{what}", "poses": count})
 
 
 # --------------------------------------------------------------------------------------------
