@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration, identities
+from . import calibration, identities, output
 
-modules = (calibration, identities)
+modules = (calibration, identities, output)
 
 
 def register():
