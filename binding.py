@@ -83,7 +83,11 @@ def relative_pose(imu: bpy.types.Object, obj: bpy.types.Object) -> np.ndarray:
 
 def imu_to_sensor_from_scene(imu: bpy.types.Object, obj: bpy.types.Object, scene, flip: bool) -> np.ndarray:
     """``imuToCamera`` (or ``imuToOutput``) from the world matrices as they are now, in metres."""
-    sensor_to_imu = relative_pose(imu, obj)
+    return _imu_to_sensor(relative_pose(imu, obj), scene, flip)
+
+
+def _imu_to_sensor(sensor_to_imu: np.ndarray, scene, flip: bool) -> np.ndarray:
+    """``imuToCamera`` (``flip``) or ``imuToOutput`` from a sensor's pose in the IMU frame (Blender units)."""
     if flip:
         sensor_to_imu = sensor_to_imu @ OPENCV_TO_BLENDER_CAMERA
     sensor_to_imu = _scaled_translation(sensor_to_imu, metres_per_unit(scene))
@@ -419,7 +423,7 @@ def update_rig(context: bpy.types.Context, imu: bpy.types.Object, calibration: C
     intrinsics.check_blender_rig(calibration)
     scene = context.scene
     cameras, output = _sensors_to_update(scene, imu)
-    _pair_poses.pop(_pair_key(imu), None)  # the cameras move by the file here: neither follows the other
+    _forget_pair(imu)  # the cameras move by the file here: neither follows the other
     context.view_layer.update()  # current world matrices for the sensors under CAD parts
     # new cameras go where the rig's cameras are (the file's collection), else with the IMU
     collection = next((c for o in cameras.values() for c in o.users_collection), None)
@@ -479,7 +483,7 @@ def set_camera_entries(context: bpy.types.Context, imu: bpy.types.Object,
     scene = context.scene
     unmoved = set(unmoved)
     context.view_layer.update()
-    _pair_poses.pop(_pair_key(imu), None)  # the cameras move by their entries here: neither follows the other
+    _forget_pair(imu)  # the cameras move by their entries here: neither follows the other
     for obj, camera in entries.items():
         obj.calibration.data_json = json.dumps(camera.to_json())
         if obj not in unmoved:
@@ -858,7 +862,7 @@ def _lock_calibrated_pair(imu: bpy.types.Object, calibration: Calibration) -> No
     imu.calibration.stereo_json = json.dumps(camera_to_camera(first, second).tolist())
     imu.calibration.stereo_locked = True
     imu.calibration.stereo_leader = 0
-    _pair_poses.pop(_pair_key(imu), None)
+    _forget_pair(imu)
 
 
 def stereo_pair(scene: bpy.types.Scene, imu: bpy.types.Object) -> tuple[bpy.types.Object, bpy.types.Object] | None:
@@ -884,7 +888,7 @@ def set_stereo_lock(scene: bpy.types.Scene, imu: bpy.types.Object, lock: bool) -
         imu.calibration.stereo_json = json.dumps(camera_to_camera(first, second).tolist())
         imu.calibration.stereo_leader = 0
     imu.calibration.stereo_locked = lock
-    _pair_poses.pop(_pair_key(imu), None)
+    _forget_pair(imu)
 
 
 def _locked_pair_poses(imu, cameras, poses) -> None:
@@ -909,6 +913,12 @@ def _pair_key(imu: bpy.types.Object) -> tuple:
     return (imu.as_pointer(), imu.calibration.rig_id)
 
 
+def _forget_pair(imu: bpy.types.Object) -> None:
+    """The pair's cameras are moved here, on purpose: neither follows the other this time."""
+    _pair_poses.pop(_pair_key(imu), None)
+    _pair_bases.pop(_pair_key(imu), None)
+
+
 def _world(obj: bpy.types.Object) -> np.ndarray:
     return to_numpy(obj.matrix_world)
 
@@ -916,6 +926,57 @@ def _world(obj: bpy.types.Object) -> np.ndarray:
 def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
     # float32 round-off of a re-evaluated matrix, not a move
     return float(np.abs(a - b).max()) <= _FLOAT32_NOISE * (1.0 + float(np.abs(a[:3, 3]).max()))
+
+
+#: rig -> the local matrices (and parents' world matrices) of its locked pair before the last update
+_pair_bases: dict[tuple, tuple] = {}
+
+
+def _local_state(obj: bpy.types.Object) -> tuple[np.ndarray, np.ndarray]:
+    parent = to_numpy(obj.parent.matrix_world) if obj.parent is not None else np.eye(4)
+    return to_numpy(obj.matrix_basis), parent @ to_numpy(obj.matrix_parent_inverse)
+
+
+def keep_stereo_pairs_before_update(scene: bpy.types.Scene) -> None:
+    """Before a depsgraph update: where one camera of a locked pair was moved by its own
+    transform (grab, rotate, a script setting ``matrix_world``) and its parent was not, the other
+    is moved in the same update, so that a locked pair costs Blender one evaluation, not two.
+    What this cannot see before the update (a moved CAD parent) ``keep_stereo_pairs`` does after."""
+    for imu in rigs(scene):
+        cam0_to_1 = cam0_to_cam1(imu)
+        if cam0_to_1 is None:
+            continue
+        try:
+            pair = stereo_pair(scene, imu)
+        except CalibrationError:
+            continue
+        if pair is None:
+            continue
+        key = _pair_key(imu)
+        now = [_local_state(obj) for obj in pair]
+        before = _pair_bases.get(key)
+        _pair_bases[key] = now
+        if before is None:
+            continue
+        moved = [not _same_pose(now[i][0], before[i][0]) for i in (0, 1)]
+        parents_moved = [not _same_pose(now[i][1], before[i][1]) for i in (0, 1)]
+        if moved[0] == moved[1] or any(parents_moved):
+            continue
+        leader = 0 if moved[0] else 1
+        imu.calibration.stereo_leader = leader
+        leader_world = now[leader][1] @ now[leader][0]
+        follower = pair[1 - leader]
+        imu_world = rigid_part(to_numpy(imu.matrix_world))
+        lead_pose = _imu_to_sensor(invert_rigid(imu_world) @ rigid_part(leader_world), scene, flip=True)
+        follower_pose = cam0_to_1 @ lead_pose if leader == 0 else invert_rigid(cam0_to_1) @ lead_pose
+        follower_world = imu_world @ sensor_in_imu_units(follower_pose, scene, flip=True)
+        follower_local = np.linalg.inv(now[1 - leader][1]) @ follower_world
+        follower.matrix_basis = to_blender(follower_local)
+        state = list(now)
+        state[1 - leader] = (follower_local, now[1 - leader][1])
+        _pair_bases[key] = state
+        # what the update after this one will show: both moved, which ``keep_stereo_pairs`` leaves be
+        _pair_poses[key] = None
 
 
 def keep_stereo_pairs(depsgraph: bpy.types.Depsgraph) -> None:
@@ -939,7 +1000,7 @@ def keep_stereo_pairs(depsgraph: bpy.types.Depsgraph) -> None:
         now = (_world(pair[0]), _world(pair[1]))
         before = _pair_poses.get(key)
         _pair_poses[key] = now
-        if before is None:
+        if before is None:  # first seen, or moved together before this update
             continue
         moved = [not _same_pose(now[i], before[i]) for i in (0, 1)]
         if not any(moved) or all(moved):  # nothing, or the whole rig (the IMU, a common parent) moved

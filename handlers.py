@@ -39,6 +39,14 @@ def notice_new_objects(_scene, depsgraph=None):
 
 
 @persistent
+def keep_stereo_pairs_before_update(scene, *_args):
+    try:
+        binding.keep_stereo_pairs_before_update(scene)
+    except Exception as err:  # a broken rig must not break every depsgraph update
+        print(f"Camera-IMU Calibration: cannot keep a stereo pair together: {err}")
+
+
+@persistent
 def keep_stereo_pairs(_scene, depsgraph=None):
     if depsgraph is None:
         return
@@ -60,7 +68,7 @@ def forget_rig_indexes(*_args):
 
 
 _HANDLERS = (("depsgraph_update_post", follow_scene_camera), ("depsgraph_update_post", notice_new_objects),
-             ("depsgraph_update_post", keep_stereo_pairs),
+             ("depsgraph_update_pre", keep_stereo_pairs_before_update), ("depsgraph_update_post", keep_stereo_pairs),
              ("load_post", forget_cameras), ("undo_post", forget_rig_indexes), ("redo_post", forget_rig_indexes))
 
 

@@ -114,3 +114,31 @@ def test_the_panel_shows_the_lock(bpy_scene):
     bpy.ops.calibration.stereo_lock(lock=False)
     labels = [entry[1] for entry in _draw(bpy, bpy.data.objects["cam0"]) if entry[0] == "label"]
     assert "Stereo pair unlocked" in labels
+
+
+def test_a_locked_pair_costs_blender_one_evaluation_per_move(bpy_scene):
+    """The follower is moved before the update (depsgraph_update_pre) when the leader moved by
+    its own transform, so that moving one camera of a locked pair evaluates the scene once, as
+    with the add-on disabled (a big CAD scene pays for every evaluation)."""
+    from mathutils import Matrix
+
+    bpy = bpy_scene
+    _scene(bpy, 1.0)
+    cam0, cam1 = bpy.data.objects["cam0"], bpy.data.objects["cam1"]
+    bpy.context.view_layer.update()
+    evaluations = []
+
+    def count(_scene, _depsgraph=None):
+        evaluations.append(1)
+
+    bpy.app.handlers.depsgraph_update_post.append(count)
+    try:
+        for leader, follower in ((cam0, cam1), (cam1, cam0)):
+            before = follower.matrix_world.copy()
+            evaluations.clear()
+            leader.matrix_world = Matrix.Translation((0.05, -0.02, 0.01)) @ leader.matrix_world
+            bpy.context.view_layer.update()
+            assert len(evaluations) == 1
+            assert (follower.matrix_world.translation - before.translation).length > 0.01
+    finally:
+        bpy.app.handlers.depsgraph_update_post.remove(count)
