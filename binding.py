@@ -899,10 +899,8 @@ def _locked_pair_poses(imu, cameras, poses) -> None:
         return
     if poses[0][1] and poses[1][1]:
         return
-    if imu.calibration.stereo_leader == 1:
-        poses[0] = (invert_rigid(cam0_to_1) @ poses[1][0], False)
-    else:
-        poses[1] = (cam0_to_1 @ poses[0][0], False)
+    leader = imu.calibration.stereo_leader
+    poses[1 - leader] = (_follower_pose(cam0_to_1, leader, poses[leader][0]), False)
 
 
 #: rig -> the world matrices of its locked pair as last seen (to tell which camera moved)
@@ -928,6 +926,25 @@ def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:
     return float(np.abs(a - b).max()) <= _FLOAT32_NOISE * (1.0 + float(np.abs(a[:3, 3]).max()))
 
 
+def _follower_pose(cam0_to_1: np.ndarray, leader: int, lead_pose: np.ndarray) -> np.ndarray:
+    """``imuToCamera`` of the pair's other camera when camera ``leader`` has ``lead_pose``."""
+    return cam0_to_1 @ lead_pose if leader == 0 else invert_rigid(cam0_to_1) @ lead_pose
+
+
+def _locked_pairs(scene: bpy.types.Scene):
+    """``(imu, T_0->1, (cam0, cam1))`` of every locked rig of the scene with both cameras."""
+    for imu in rigs(scene):
+        cam0_to_1 = cam0_to_cam1(imu)
+        if cam0_to_1 is None:
+            continue
+        try:
+            pair = stereo_pair(scene, imu)
+        except CalibrationError:  # an ambiguous duplicate: export says so
+            continue
+        if pair is not None:
+            yield imu, cam0_to_1, pair
+
+
 #: rig -> the local matrices (and parents' world matrices) of its locked pair before the last update
 _pair_bases: dict[tuple, tuple] = {}
 
@@ -942,16 +959,7 @@ def keep_stereo_pairs_before_update(scene: bpy.types.Scene) -> None:
     transform (grab, rotate, a script setting ``matrix_world``) and its parent was not, the other
     is moved in the same update, so that a locked pair costs Blender one evaluation, not two.
     What this cannot see before the update (a moved CAD parent) ``keep_stereo_pairs`` does after."""
-    for imu in rigs(scene):
-        cam0_to_1 = cam0_to_cam1(imu)
-        if cam0_to_1 is None:
-            continue
-        try:
-            pair = stereo_pair(scene, imu)
-        except CalibrationError:
-            continue
-        if pair is None:
-            continue
+    for imu, cam0_to_1, pair in _locked_pairs(scene):
         key = _pair_key(imu)
         now = [_local_state(obj) for obj in pair]
         before = _pair_bases.get(key)
@@ -968,7 +976,7 @@ def keep_stereo_pairs_before_update(scene: bpy.types.Scene) -> None:
         follower = pair[1 - leader]
         imu_world = rigid_part(to_numpy(imu.matrix_world))
         lead_pose = _imu_to_sensor(invert_rigid(imu_world) @ rigid_part(leader_world), scene, flip=True)
-        follower_pose = cam0_to_1 @ lead_pose if leader == 0 else invert_rigid(cam0_to_1) @ lead_pose
+        follower_pose = _follower_pose(cam0_to_1, leader, lead_pose)
         follower_world = imu_world @ sensor_in_imu_units(follower_pose, scene, flip=True)
         follower_local = np.linalg.inv(now[1 - leader][1]) @ follower_world
         follower.matrix_basis = to_blender(follower_local)
@@ -986,16 +994,7 @@ def keep_stereo_pairs(depsgraph: bpy.types.Depsgraph) -> None:
     if not depsgraph.id_type_updated("OBJECT"):
         return
     scene = depsgraph.scene
-    for imu in rigs(scene):
-        cam0_to_1 = cam0_to_cam1(imu)
-        if cam0_to_1 is None:
-            continue
-        try:
-            pair = stereo_pair(scene, imu)
-        except CalibrationError:
-            continue
-        if pair is None:
-            continue
+    for imu, cam0_to_1, pair in _locked_pairs(scene):
         key = _pair_key(imu)
         now = (_world(pair[0]), _world(pair[1]))
         before = _pair_poses.get(key)
@@ -1008,7 +1007,7 @@ def keep_stereo_pairs(depsgraph: bpy.types.Depsgraph) -> None:
         leader = 0 if moved[0] else 1
         imu.calibration.stereo_leader = leader
         lead_pose = imu_to_sensor_from_scene(imu, pair[leader], scene, flip=True)
-        follower_pose = cam0_to_1 @ lead_pose if leader == 0 else invert_rigid(cam0_to_1) @ lead_pose
+        follower_pose = _follower_pose(cam0_to_1, leader, lead_pose)
         follower = pair[1 - leader]
         # in the world (not as a local matrix), so that its world matrix is right at once
         follower.matrix_world = to_blender(rigid_part(to_numpy(imu.matrix_world))
