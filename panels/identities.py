@@ -8,6 +8,7 @@ import bpy
 from .. import binding
 from ..addon import extrinsics
 from ..addon.errors import CalibrationError
+from .rig_sub_panel import RigSubPanel
 
 
 def _draw_pair(layout, a: int, b: int, a_to_b) -> None:
@@ -35,18 +36,9 @@ def _draw_tolerance(layout, result: dict) -> None:
         box.label(text=f"cam{camera['camera']}: {'pass' if camera['ok'] else 'FAIL'}")
 
 
-class CALIBRATION_PT_identities(bpy.types.Panel):
+class CALIBRATION_PT_identities(RigSubPanel, bpy.types.Panel):
     bl_idname = "CALIBRATION_PT_identities"
     bl_label = "Extrinsic Identities"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Calibration"
-    bl_parent_id = "CALIBRATION_PT_sidebar"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        return binding.imu_of(context.active_object, context.scene) is not None
 
     def draw(self, context):
         layout = self.layout

@@ -4,21 +4,12 @@ from __future__ import annotations
 
 import bpy
 
-from .. import binding
+from .rig_sub_panel import RigSubPanel
 
 
-class CALIBRATION_PT_output(bpy.types.Panel):
+class CALIBRATION_PT_output(RigSubPanel, bpy.types.Panel):
     bl_idname = "CALIBRATION_PT_output"
     bl_label = "Output Frame"
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Calibration"
-    bl_parent_id = "CALIBRATION_PT_sidebar"
-    bl_options = {"DEFAULT_CLOSED"}
-
-    @classmethod
-    def poll(cls, context):
-        return binding.imu_of(context.active_object, context.scene) is not None
 
     def draw(self, context):
         layout = self.layout
