@@ -29,6 +29,7 @@ from . import camera_models
 from .document import Calibration
 from .errors import CalibrationError, join_path
 from .extrinsics import camera_to_camera
+from .field_of_view import pull_into_valid_region
 from .transforms import rigid, rotate_rows
 
 __all__ = [
@@ -259,22 +260,7 @@ def _valid_boundary(model, path: str) -> np.ndarray:
     """The boundary of the pixels of ``model`` that have a ray: the image border, except where a
     border pixel is outside the invertible region (a fisheye's image circle, the fold-back of a
     radial polynomial); there the last valid pixel on the way from the principal point."""
-    border = _border_pixels(model.width, model.height)
-    centre = np.array([[min(max(model.cx, 0.0), model.width - 1.0), min(max(model.cy, 0.0), model.height - 1.0)]])
-    if not model.is_valid_pixel(centre)[0]:
-        raise CalibrationError("the principal point has no ray: cannot find the valid image region", path)
-    bad = ~model.is_valid_pixel(border)
-    if bad.any():
-        far = border[bad]
-        lo = np.zeros(len(far))
-        hi = np.ones(len(far))
-        for _ in range(48):  # bisection to ~1e-14 of the distance to the border
-            mid = 0.5 * (lo + hi)
-            ok = model.is_valid_pixel(centre + mid[:, None] * (far - centre))
-            lo = np.where(ok, mid, lo)
-            hi = np.where(ok, hi, mid)
-        border[bad] = centre + lo[:, None] * (far - centre)
-    return border
+    return pull_into_valid_region(model, _border_pixels(model.width, model.height), path)
 
 
 def _plane_points(rays: np.ndarray, max_angle: float) -> np.ndarray:
