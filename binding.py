@@ -888,6 +888,7 @@ def show_field_of_view(scene: bpy.types.Scene, camera_obj: bpy.types.Object, dis
     obj.matrix_parent_inverse = Matrix.Identity(4)
     obj.matrix_basis = Matrix.Identity(4)
     obj.display_type = display
+    obj.hide_render = True  # a guide in the viewport, not part of what the cameras see
     obj.show_transparent = True
     obj.color = (0.2, 0.6, 1.0, 0.25)
     obj["calibration_fov"] = {"distance_m": float(distance_m), "widest_deg": field_of_view.widest_angle_deg(rays)}

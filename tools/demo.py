@@ -6,6 +6,7 @@ renders what each camera sees (Cycles, CPU), and writes into out/:
 - ``out/calibration.json``: the rig exported again (bit-for-bit the input: checked here);
 - ``out/demo.blend``: the scene, to open in Blender;
 - ``out/overview.png``: the rig (camera frustums, OpenCV axes, the IMU and the output frame);
+- ``out/fov.png``: the rig on the set with each lens's true field-of-view cone;
 - ``out/cam0.png``, ``out/cam1.png``: each camera's pinhole view at its calibrated resolution;
 - ``out/cam0_distorted.png``, ``out/cam1_distorted.png``: what each camera sees with its
   distortion (half size).
@@ -100,6 +101,11 @@ def main(argv=None) -> int:
     overview.render_overview(bpy, scene, out / "overview.png")
     print(f"rendered {out / 'overview.png'} (the rig: camera frustums, OpenCV axes, IMU, output frame)")
     build_set(bpy, forward, up, cam0.translation)
+    # what each lens really sees, on the set: the field-of-view cones (not rendered by the cameras)
+    bpy.context.view_layer.objects.active = next(o for o in scene.objects if o.calibration.role == "IMU")
+    assert bpy.ops.calibration.show_field_of_view(distance=0.6, display="WIRE") == {"FINISHED"}
+    overview.render_overview(bpy, scene, out / "fov.png")
+    print(f"rendered {out / 'fov.png'} (the rig on the set with its true field-of-view cones)")
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = args.samples

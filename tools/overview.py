@@ -100,6 +100,16 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600):
                 drawn.append(matrix.translation)
                 label_at = matrix.translation - view_up * size * 0.35 - view_matrix.col[0].xyz * size * 0.3
             _label(bpy, scene, obj.name, label_at, size * 0.28, view_rotation)
+        # the true field-of-view cones (calibration.show_field_of_view), drawn as they are
+        for fov in (o for o in source_scene.objects if "calibration_fov" in o.keys() and o.type == "MESH"):
+            points = [fov.matrix_world @ v.co for v in fov.data.vertices]
+            apex, rim = points[0], points[1:]
+            blue = (0.1, 0.35, 0.85, 1.0)
+            for i, (a, b) in enumerate(zip(rim, rim[1:] + rim[:1])):
+                _bar(bpy, scene, a, b, thickness * 0.4, blue, f"{fov.name}_rim")
+                if i % max(1, len(rim) // 16) == 0:
+                    _bar(bpy, scene, apex, a, thickness * 0.25, blue, f"{fov.name}_ray")
+            drawn += rim[::8]
         # frame everything drawn
         to_view = view_matrix.transposed()
         flat = [to_view @ (p - centre) for p in drawn]
