@@ -97,6 +97,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fill", type=_colour, default=(0.0, 0.0, 0.0, 1.0), metavar="R,G,B[,A]",
                    help="colour of pixels that see nothing (beyond the lens' valid region), 0..1 (default 0,0,0,1)")
 
+    p = add("occlusion", "the fraction of a camera's view that geometry near it covers (the device's own parts), "
+            "from the rays of its exact lens model")
+    p.add_argument("input", metavar="SCENE", help="the .blend with the rig (and the device's geometry)")
+    p.add_argument("--camera", type=int, default=0, help="which camera of the rig (default 0)")
+    p.add_argument("--rig", default="", help="the rig (an object of it) when the scene has several")
+    p.add_argument("--step", type=int, default=4, help="cast the ray of every K-th pixel, across and down (default 4)")
+    p.add_argument("--max-distance", type=float, default=0.5, metavar="M",
+                   help="geometry nearer than M metres along the ray is occluding (default 0.5)")
+    p.add_argument("-o", "--output", help="write the mask here (8-bit PNG: white occluded, grey no ray, black free)")
+    p.add_argument("--max-fraction", type=float, metavar="F",
+                   help="fail (exit 1) when more than F (0..1) of the pixels with a ray are occluded; default: only report")
+
     p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
     p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
     p.add_argument("--cols", type=int, required=True, help="AprilGrid: tags across; checkerboard: inner corners across")
@@ -218,6 +230,11 @@ def _dispatch(args) -> list[batch.FileResult]:
 
         return [preview_render.preview_file(args.input, args.camera, args.scene, args.output, args.samples, args.scale,
                                             args.supersample, args.fill, progress=_progress_on_stderr)]
+    if args.command == "occlusion":
+        from . import occlusion_render
+
+        return [occlusion_render.occlusion_file(args.input, args.camera, args.step, args.max_distance, args.output,
+                                                args.max_fraction, args.rig)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

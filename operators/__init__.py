@@ -1,8 +1,8 @@
 """Operators: parse arguments, call the core and the scene binding, report."""
 
-from . import identities, io_json, output, preview, rig
+from . import identities, io_json, occlusion, output, preview, rig
 
-modules = (io_json, rig, preview, identities, output)
+modules = (io_json, rig, preview, identities, output, occlusion)
 
 
 def register():
