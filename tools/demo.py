@@ -81,6 +81,30 @@ def build_set(bpy, forward, up, origin):
     bpy.context.scene.world = world
 
 
+def _housing(bpy, cameras):
+    """A CAD part for the picture: a box behind and around the lenses, along their baseline."""
+    import bmesh
+    from mathutils import Matrix
+
+    first, last = cameras[0].matrix_world, cameras[-1].matrix_world
+    centre = (first.translation + last.translation) / 2
+    along = last.translation - first.translation
+    forward = -first.col[2].xyz.normalized()
+    up = first.col[1].xyz.normalized()
+    side = forward.cross(up).normalized()
+    length = max(along.length, 0.05) + 0.06
+    mesh = bpy.data.meshes.new("housing")
+    shape = bmesh.new()
+    bmesh.ops.create_cube(shape, size=1.0)
+    shape.to_mesh(mesh)
+    shape.free()
+    housing = bpy.data.objects.new("housing", mesh)
+    bpy.context.scene.collection.objects.link(housing)
+    basis = Matrix((side * length, up * 0.04, forward * 0.03)).transposed().to_4x4()
+    housing.matrix_world = Matrix.Translation(centre - forward * 0.017) @ basis
+    return housing
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("calibration", nargs="?", default=str(ROOT / "examples" / "calibration.json"))
@@ -101,11 +125,13 @@ def main(argv=None) -> int:
     overview.render_overview(bpy, scene, out / "overview.png")
     print(f"rendered {out / 'overview.png'} (the rig: camera frustums, OpenCV axes, IMU, output frame)")
     build_set(bpy, forward, up, cam0.translation)
-    # what each lens really sees, on the set: the field-of-view cones (not rendered by the cameras)
+    # what each lens really sees, on a CAD part: a housing behind the lenses, and the true
+    # field-of-view cones (guides: not rendered by the cameras)
+    housing = _housing(bpy, cameras)
     bpy.context.view_layer.objects.active = next(o for o in scene.objects if o.calibration.role == "IMU")
     assert bpy.ops.calibration.show_field_of_view(distance=0.6, display="WIRE") == {"FINISHED"}
-    overview.render_overview(bpy, scene, out / "fov.png")
-    print(f"rendered {out / 'fov.png'} (the rig on the set with its true field-of-view cones)")
+    overview.render_overview(bpy, scene, out / "fov.png", parts=[housing])
+    print(f"rendered {out / 'fov.png'} (the rig on its housing, with its true field-of-view cones)")
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = args.samples

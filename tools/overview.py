@@ -55,8 +55,9 @@ def _label(bpy, scene, text, location, size, view_rotation):
     return _link(scene, obj, (0.05, 0.05, 0.05, 1.0))
 
 
-def render_overview(bpy, source_scene, filepath, width=960, height=600):
-    """Render the calibration rigs of ``source_scene`` from above and aside into ``filepath``."""
+def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()):
+    """Render the calibration rigs of ``source_scene`` from above and aside into ``filepath``;
+    ``parts``: mesh objects (CAD parts) drawn with them, solid and grey."""
     from mathutils import Matrix, Vector
 
     rig = [o for o in source_scene.objects if o.calibration.role in ("IMU", "CAMERA", "OUTPUT")]
@@ -100,6 +101,11 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600):
                 drawn.append(matrix.translation)
                 label_at = matrix.translation - view_up * size * 0.35 - view_matrix.col[0].xyz * size * 0.3
             _label(bpy, scene, obj.name, label_at, size * 0.28, view_rotation)
+        for part in parts:
+            copy = bpy.data.objects.new(f"{part.name} overview", part.data)
+            scene.collection.objects.link(copy)
+            copy.matrix_world = part.matrix_world
+            copy.color = (0.55, 0.55, 0.58, 1.0)
         # the true field-of-view cones (calibration.show_field_of_view), drawn as they are
         for fov in (o for o in source_scene.objects if "calibration_fov" in o.keys() and o.type == "MESH"):
             points = [fov.matrix_world @ v.co for v in fov.data.vertices]
