@@ -11,7 +11,6 @@ import contextlib
 import json
 import os
 import sys
-import traceback
 from typing import Sequence
 
 from .addon import batch, files
@@ -160,31 +159,29 @@ def main(argv: Sequence[str]) -> int:
     except SystemExit as exit_:  # --help
         return int(exit_.code or 0) if not isinstance(exit_.code, str) else 2
     except _UsageError as err:
-        if as_json:
-            print(json.dumps({"passed": False, "usage_error": str(err), "files": []}, indent=2))
-        else:
-            print(f"{err.usage}{COMMAND}: error: {err}", file=sys.stderr)
-        return 2
+        return _usage_failure(err, as_json, f"{err.usage}{COMMAND}")
     batch.DEBUG = args.debug
     files.MAX_INPUT_BYTES = int(args.max_size * 1e6)
     try:
         with _stdout_to_stderr():
             results = _dispatch(args)
     except _UsageError as err:
-        if args.json:
-            print(json.dumps({"passed": False, "usage_error": str(err), "files": []}, indent=2))
-        else:
-            print(f"{COMMAND} {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return _usage_failure(err, args.json, f"{COMMAND} {args.command}")
     except CalibrationError as err:
         results = [batch.FileResult("", False, error=err)]
     except Exception as err:  # noqa: BLE001  (a bug of ours: one line, not a traceback)
-        if args.debug:
-            traceback.print_exc(file=sys.stderr)
-        reason = f"internal error, please report it: {type(err).__name__}: {str(err)[:200]}"
-        results = [batch.FileResult("", False, error=CalibrationError(reason))]
+        results = [batch.FileResult("", False, error=batch.internal_error(err))]
     _print(results, args.json)
     return 0 if results and all(r.ok for r in results) else 1
+
+
+def _usage_failure(err: _UsageError, as_json: bool, where: str) -> int:
+    """Exit 2: the usage error as the one JSON document of ``--json``, else on stderr."""
+    if as_json:
+        print(json.dumps({"passed": False, "usage_error": str(err), "files": []}, indent=2))
+    else:
+        print(f"{where}: error: {err}", file=sys.stderr)
+    return 2
 
 
 @contextlib.contextmanager

@@ -300,11 +300,16 @@ def run_each(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[Fi
         except OSError as err:
             results.append(FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror or err}", file=name)))
         except Exception as err:  # noqa: BLE001  (one file's failure must not end the batch)
-            if DEBUG:
-                traceback.print_exc(file=sys.stderr)
-            reason = f"internal error, please report it: {type(err).__name__}: {str(err)[:200]}"
-            results.append(FileResult(path, False, error=CalibrationError(reason, file=name)))
+            results.append(FileResult(path, False, error=internal_error(err, name)))
     return results
+
+
+def internal_error(err: Exception, file: str | None = None) -> CalibrationError:
+    """A failure that is not a ``CalibrationError`` (a bug of ours) as one line to report; its
+    traceback goes to stderr with ``DEBUG``. Call it inside the ``except`` that caught ``err``."""
+    if DEBUG:
+        traceback.print_exc(file=sys.stderr)
+    return CalibrationError(f"internal error, please report it: {type(err).__name__}: {str(err)[:200]}", file=file)
 
 
 # --------------------------------------------------------------------------------------------
