@@ -108,6 +108,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-fraction", type=float, metavar="F",
                    help="fail (exit 1) when more than F (0..1) of the pixels with a ray are occluded; default: only report")
 
+    p = add("record", "render a synthetic calibration recording: the rig moving in front of a stationary target, "
+            "every camera through its exact lens model, IMU from the trajectory's derivatives (SDK and EuRoC layouts)")
+    recording_arguments(p)
+
     p = add("target", "write a Kalibr calibration target YAML (AprilGrid tag size from a measured width)")
     p.add_argument("kind", choices=("aprilgrid", "checkerboard"))
     p.add_argument("--cols", type=int, required=True, help="AprilGrid: tags across; checkerboard: inner corners across")
@@ -136,6 +140,25 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--reformat", action="store_true",
                    help="write this add-on's own layout; default: every unchanged value as the imported file spelled it")
     return parser
+
+
+def recording_arguments(p) -> None:
+    """The options of ``record`` (the operator calibration.record has the same)."""
+    p.add_argument("input", metavar="CALIB", help="the calibration (any format import reads)")
+    p.add_argument("--target", required=True, help="Kalibr target YAML (aprilgrid or checkerboard)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="the recording's folder")
+    p.add_argument("--scene", help="a .blend to record in (its rig from CALIB, its CAD parts occluding); default: empty")
+    p.add_argument("--length", type=float, default=10.0, help="seconds (default %(default)g)")
+    p.add_argument("--fps", type=float, default=10.0, help="frames per second (default %(default)g)")
+    p.add_argument("--imu-rate", type=float, default=500.0, help="IMU samples per second (default %(default)g)")
+    p.add_argument("--seed", type=int, default=0, help="the trajectory's (and the noise's) seed (default 0)")
+    p.add_argument("--imu-noise", metavar="IMU.yaml", help="Kalibr imu.yaml: white noise and bias random walk "
+                   "(default: noise-free)")
+    p.add_argument("--time-offset", type=float, default=0.0, metavar="S",
+                   help="frame stamps = exposure midpoints + S, in the IMU's clock (default 0)")
+    p.add_argument("--frames", metavar="A:B", help="render frames A to B-1 only (a shard); the rest is written too")
+    p.add_argument("--samples", type=int, default=4, help="Cycles samples per pixel (default %(default)s)")
+    p.add_argument("--supersample", type=float, default=1.5, help="ideal-render pixels per frame pixel (default 1.5)")
 
 
 def _colour(text: str) -> tuple[float, ...]:
@@ -232,6 +255,12 @@ def _dispatch(args) -> list[batch.FileResult]:
 
         return [occlusion_render.occlusion_file(args.input, args.camera, args.step, args.max_distance, args.output,
                                                 args.max_fraction, args.rig)]
+    if args.command == "record":
+        from . import recording
+
+        return [recording.record_file(args.input, args.target, args.output, args.scene, args.length, args.fps,
+                                      args.imu_rate, args.seed, args.imu_noise, args.time_offset, args.frames,
+                                      args.samples, args.supersample, progress=_progress_on_stderr)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

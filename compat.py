@@ -23,3 +23,11 @@ def set_still_image_format(image_settings: bpy.types.ImageFormatSettings, file_f
     if _has_media_type(image_settings):
         image_settings.media_type = "IMAGE"
     image_settings.file_format = file_format
+
+
+def shader_node_tree(data_block):
+    """The shader node tree of a material or world (Blender 5.0 gives every new one a node tree
+    and deprecates ``use_nodes``; earlier releases make the tree when ``use_nodes`` is set)."""
+    if data_block.node_tree is None:
+        data_block.use_nodes = True
+    return data_block.node_tree
