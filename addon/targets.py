@@ -153,12 +153,13 @@ def aruco_object_points(grid: AprilGrid, tag_id: int) -> np.ndarray:
 
 
 def aruco_detector():
-    """OpenCV's detector set up for Kalibr's tags (2-bit border), with sub-pixel corners."""
+    """OpenCV's detector set up for Kalibr's tags (2-bit border). Its corners lean outwards onto
+    the corner squares by a pixel or two: refine them with ``cv2.cornerSubPix`` (each tag corner
+    is a saddle point between the tag and its corner square)."""
     import cv2
 
     parameters = cv2.aruco.DetectorParameters()
     parameters.markerBorderBits = BORDER_BITS
-    parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
     return cv2.aruco.ArucoDetector(aruco_dictionary(), parameters)
 
 

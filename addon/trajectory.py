@@ -16,8 +16,9 @@ and a shift ``delta(t)`` of the rig in camera 0's base frame (every translation 
 Each of the six channels is a sum of two sinusoids (frequencies and phases from the seed), so
 every derivative is analytic: the gyroscope is ``R_imu^T omega_world`` and the accelerometer
 the specific force ``R_imu^T (p'' + g Z)``, both in the IMU frame, to float64 round-off.
-Amplitudes shrink (by 15 % at a time) until every target corner is inside every camera's image
-with a margin at every frame, seen at less than 65 degrees from the target's normal.
+Until every target corner is inside every camera's image with a margin at every frame, seen at
+less than 65 degrees from the target's normal, the rig steps back (up to twice the distance at
+which the target spans 70 % of camera 0's image), then the amplitudes shrink (by 15 % a step).
 """
 
 from __future__ import annotations
@@ -34,11 +35,11 @@ from .errors import CalibrationError
 GRAVITY = 9.80665
 
 # channel order: yaw, pitch, roll [rad]; shift x, y, z in camera 0's base frame [in distances]
-_AMPLITUDES = np.array([0.55, 0.40, 0.50, 0.18, 0.14, 0.25])
+_AMPLITUDES = np.array([0.75, 0.60, 0.50, 0.06, 0.05, 0.12])
 _FREQUENCIES = (0.10, 0.40)  # Hz, the range the seed draws from
 _MARGIN = 0.04  # of the image size, on each side
 _MAX_OBLIQUE = math.radians(65.0)
-_IMAGE_FILL = 0.8  # of the image the target's width (or height) spans at the base pose
+_IMAGE_FILL = 0.7  # of the image the target's width (or height) spans at the base pose
 
 
 @dataclass(frozen=True)
@@ -179,16 +180,22 @@ def make_trajectory(calibration_json: dict, layout, seed: int, check_times) -> T
     frequency = rng.uniform(*_FREQUENCIES, size=(count, 2))
     phase = rng.uniform(0.0, 2.0 * np.pi, size=(count, 2))
     channels = Channels(amplitude, frequency, phase)
-    points_world = layout.points @ target_to_world[:3, :3].T + target_to_world[:3, 3]
     normal_world = target_to_world[:3, 2]
     times = np.asarray(check_times, dtype=np.float64)
-    scale = 1.0
-    for _ in range(30):
-        trajectory = Trajectory(centre, target_to_world, imu_to_world_base, cam0_rotation, float(distance), channels,
-                                scale)
+    scale, base_distance = 1.0, distance
+    for _ in range(60):
+        trajectory = Trajectory(centre, target_to_world.copy(), imu_to_world_base, cam0_rotation, float(distance),
+                                channels, scale)
+        points_world = layout.points @ target_to_world[:3, :3].T + target_to_world[:3, 3]
         if times.size == 0 or _target_in_view(trajectory, times, models, imu_to_cams, points_world, normal_world):
             return trajectory
-        scale *= 0.85
+        # step back first (the views keep their tilt, which pins the focal length down), then move less
+        if distance < 2.0 * base_distance:
+            distance *= 1.06
+            centre = np.array([0.0, distance, 0.0])
+            target_to_world[:3, 3] = centre - target_rotation @ layout.centre
+        else:
+            scale *= 0.85
     raise CalibrationError("the target does not stay in view of every camera on any trajectory tried "
                            "(are the cameras pointing the same way?)", "cameras")
 
