@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 
 from . import binding, compat, preview_render
-from .addon import batch, document, targets, trajectory
+from .addon import batch, targets, trajectory
 from .addon import recording as core
 from .addon.errors import CalibrationError
 
@@ -30,7 +30,7 @@ DEFAULT_SUPERSAMPLE = 1.5
 TARGET_NAME = "calibration target (recording)"
 
 
-def _world_to_scene(scene: bpy.types.Scene, imu: bpy.types.Object, plan: core.Plan) -> np.ndarray:
+def _world_to_scene(scene: bpy.types.Scene, imu: bpy.types.Object) -> np.ndarray:
     """The recording's world in the scene: a translation, so that its Z stays the scene's up;
     the world origin (camera 0's base position) is where camera 0 is now. In scene units."""
     cameras = binding.rig_cameras(scene, imu)
@@ -94,7 +94,7 @@ class _TargetInScene:
         self.objects.append(obj)
         scene.collection.objects.link(obj)
         matrix = target_to_scene.copy()
-        matrix[:3, :3] = matrix[:3, :3] / unit  # the plane is built in metres
+        matrix[:3, :] = matrix[:3, :] / unit  # the plane and its pose are in metres
         obj.matrix_world = binding.to_blender(matrix)
 
     def remove(self):
@@ -149,6 +149,8 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
     wanted = trajectory.parse_frames(frames, timing.frame_count)
     if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
         raise CalibrationError(f"must be a whole number from 1, got {samples!r}", "--samples")
+    if not (isinstance(supersample, (int, float)) and 0.1 <= supersample <= 8.0):
+        raise CalibrationError(f"must be a number from 0.1 to 8, got {supersample!r}", "--supersample")
     out_dir = os.path.abspath(out_dir)
     core.write_metadata(plan, out_dir, target_name)
     todo = [k for k in wanted if not core.frame_done(plan, out_dir, k)]
@@ -181,7 +183,7 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
 def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: list[int], samples: int,
                    supersample: float, report: Progress) -> list[float]:
     unit = binding.metres_per_unit(scene)
-    world_to_scene = _world_to_scene(scene, imu, plan)
+    world_to_scene = _world_to_scene(scene, imu)
     had_previews = {preview_render.preview_image_name(c) for c in cameras
                     if preview_render.preview_image_name(c) in bpy.data.images}
     pose_state = _pose_state(imu)

@@ -161,9 +161,16 @@ def _detect_aprilgrid(gray, grid):
         return None
     object_points = np.concatenate([targets.aruco_object_points(grid, i) for i in ids.ravel()])
     # ArUco's corners lean outwards onto Kalibr's corner squares; every tag corner is a saddle
-    # point between them, which cornerSubPix finds (as Kalibr refines its corners)
-    corners = cv2.cornerSubPix(gray, np.concatenate(corners).reshape(-1, 1, 2), (5, 5), (-1, -1),
-                               (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
+    # point between them, which cornerSubPix finds (as Kalibr refines its corners), in a window
+    # that stays within the corner square (small on a tag seen at a slant)
+    refined = []
+    for quad in corners:
+        quad = quad.reshape(4, 2)
+        edge = np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1).min()
+        half = int(np.clip(0.5 * edge * grid.tag_spacing, 2, 5))
+        refined.append(cv2.cornerSubPix(gray, quad.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
+                                        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)))
+    corners = np.concatenate(refined)
     return object_points, corners.reshape(-1, 2)
 
 
