@@ -173,8 +173,8 @@ def data_jsonl(plan: Plan, samples: ImuSamples) -> str:
             "position": {"x": _number(p[0]), "y": _number(p[1]), "z": _number(p[2])},
             "orientation": {"w": _number(q[0]), "x": _number(q[1]), "y": _number(q[2]), "z": _number(q[3])}},
             "time": t})))
-    for number, t in enumerate(plan.timing.frame_stamps().tolist()):
-        t = _number(t)
+    for number, ns in enumerate(plan.frame_stamps_ns()):
+        t = _number(ns / 1e9)  # the stamp of the EuRoC file name, in seconds
         frames = [{"cameraInd": c, "time": t} for c in range(plan.camera_count)]
         entries.append((t, 3, json.dumps({"frames": frames, "number": number, "time": t})))
     entries.sort(key=lambda e: (e[0], e[1]))
