@@ -93,7 +93,8 @@ def one_line(text: str) -> str:
 
 
 def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
-    """``json``, ``kalibr``, ``ros``, ``opencv`` or ``kalibr-target``, from the name and content."""
+    """``json``, ``kalibr``, ``ros``, ``opencv``, ``kalibr-target`` or ``kalibr-imu``, from the name and
+    content."""
     name = os.fspath(path).lower()
     if name.endswith(".json"):
         return "json"
@@ -110,6 +111,8 @@ def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
         return "ros"
     if "target_type" in text:
         return "kalibr-target"
+    if "gyroscope_noise_density" in text:  # Kalibr's imu.yaml (a recording's IMU noise)
+        return "kalibr-imu"
     raise CalibrationError(
         "cannot tell the format (not calibration.json, Kalibr camchain, ROS camera_info or OpenCV stereo YAML)",
         file=os.path.basename(os.fspath(path)),
@@ -153,6 +156,8 @@ def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple
         return calibration, fmt, data.decode("utf-8-sig")
     if fmt == "kalibr-target":
         raise CalibrationError("a Kalibr calibration target, not a camera calibration", file=name)
+    if fmt == "kalibr-imu":
+        raise CalibrationError("a Kalibr IMU noise model, not a camera calibration", file=name)
     reader = _readers()[fmt]
     data = reader(data, file=name)
     try:
@@ -324,6 +329,12 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
 
             target = kalibr_target.load(path)
             return FileResult(path, True, found, details={"summary": target_summary(target)})
+        if found == "kalibr-imu":
+            from .trajectory import load_imu_noise
+
+            noise = load_imu_noise(path)
+            return FileResult(path, True, found, details={"summary": "IMU noise: " + ", ".join(
+                f"{key} {getattr(noise, key):g}" for key in ("gyroscope_noise_density", "accelerometer_noise_density"))})
         calibration, found = load_any(path, found)
         return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
 

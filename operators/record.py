@@ -15,7 +15,7 @@ class CALIBRATION_OT_record(bpy.types.Operator):
 
     bl_idname = "calibration.record"
     bl_label = "Record Calibration Sequence"
-    bl_options = {"REGISTER"}  # writes files; the scene is left as it was
+    bl_options = {"REGISTER", "UNDO"}  # one undo step, though the scene is left as it was (it writes files)
 
     directory: StringProperty(name="Folder", description="The recording's folder", default="", subtype="DIR_PATH")
     target: StringProperty(name="Target", description="Kalibr target YAML (aprilgrid or checkerboard)", default="",

@@ -479,6 +479,10 @@ def test_record_command_refuses_bad_input_and_writes_nothing(extension, tmp_path
         error = report["files"][0]["error"]
         assert expected in ": ".join(p for p in (error["file"], error["path"], error["message"]) if p)
         assert not out.exists()  # refused before anything is written
+    code, report = _handler_json(handler, ["validate", EXAMPLE.parent / "imu.yaml", tmp_path / "bad-imu.yaml"])
+    assert code == 1 and [f["ok"] for f in report["files"]] == [True, False]  # validate reads imu.yaml too
+    assert report["files"][1]["error"]["path"] == "accelerometer_noise_density"
+    capfd.readouterr()
     code = handler([*map(str, base), "--json"])  # no --target: a usage error
     captured = capfd.readouterr()
     assert code == 2 and "--target" in json.loads(captured.out)["usage_error"]
@@ -538,3 +542,31 @@ def test_operator_records_the_rig_in_its_scene_with_cad_parts_occluding(bpy_scen
         housing = round(255 * 0.2 ** (1 / 2.4) * 1.055 - 0.055 * 255)  # 0.2 linear in sRGB
         assert (np.abs(lower.astype(int) - housing) <= 2).mean() > 0.9  # the housing hides the lower part
         assert (np.abs(upper.astype(int) - housing) <= 2).mean() < 0.05
+
+
+def test_a_millimetre_scene_records_the_same_frames(bpy_scene, tmp_path):
+    """The recording is in metres whatever the scene's unit scale: a CAD scene in millimetres
+    gives the frames a metre scene gives."""
+    bpy = bpy_scene
+    doc = _kb4_calibration()
+    camera = doc["cameras"][0]
+    for key in ("focalLengthX", "focalLengthY"):
+        camera[key] /= 3.0
+    for key in ("principalPointX", "principalPointY"):
+        camera[key] = (camera[key] + 0.5) / 3.0 - 0.5
+    camera.update(imageWidth=160, imageHeight=100)
+    path = tmp_path / "small.json"
+    path.write_text(json.dumps(doc))
+    (tmp_path / "aprilgrid.yaml").write_text(APRILGRID)
+    frames = {}
+    for scale in (1.0, 0.001):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        bpy.context.scene.unit_settings.scale_length = scale
+        assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+        bpy.context.view_layer.objects.active = bpy.data.objects["imu"]
+        out = tmp_path / f"scale-{scale:g}"
+        assert bpy.ops.calibration.record(directory=str(out), target=str(tmp_path / "aprilgrid.yaml"), length=0.5,
+                                          fps=2.0, samples=1, supersample=1.0) == {"FINISHED"}
+        frames[scale] = _frames(out, 0)[0][1]
+    assert (frames[1.0] < 60).mean() > 0.05  # the target's black is in view
+    assert np.abs(frames[1.0].astype(int) - frames[0.001].astype(int)).mean() < 1.0
