@@ -479,7 +479,10 @@ def test_record_command_refuses_bad_input_and_writes_nothing(extension, tmp_path
         error = report["files"][0]["error"]
         assert expected in ": ".join(p for p in (error["file"], error["path"], error["message"]) if p)
         assert not out.exists()  # refused before anything is written
-    code, report = _handler_json(handler, ["validate", EXAMPLE.parent / "imu.yaml", tmp_path / "bad-imu.yaml"])
+    (tmp_path / "imu.yaml").write_text("update_rate: 200.0\naccelerometer_noise_density: 2.0e-3\n"
+                                       "accelerometer_random_walk: 3.0e-4\ngyroscope_noise_density: 1.7e-4\n"
+                                       "gyroscope_random_walk: 2.0e-5\n")
+    code, report = _handler_json(handler, ["validate", tmp_path / "imu.yaml", tmp_path / "bad-imu.yaml"])
     assert code == 1 and [f["ok"] for f in report["files"]] == [True, False]  # validate reads imu.yaml too
     assert report["files"][1]["error"]["path"] == "accelerometer_noise_density"
     capfd.readouterr()
