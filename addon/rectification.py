@@ -38,6 +38,8 @@ __all__ = [
     "rectification_rotations",
     "rectify_file",
     "rectify_images",
+    "rectify_images_fast",
+    "epipolar_axis",
     "rotation_vector",
     "rotation_from_vector",
     "MAX_RAY_ANGLE_DEG",
@@ -96,24 +98,35 @@ def rotation_from_vector(vector) -> np.ndarray:
 
 
 def rectification_rotations(camera0_to_camera1) -> tuple[np.ndarray, np.ndarray]:
-    """``(R_0, R_1)`` for the stereo extrinsic ``T_0->1`` (Bouguet's method, as OpenCV).
+    """``(R_0, R_1)`` for the stereo extrinsic ``T_0->1`` (Bouguet's method, as ``cv2.stereoRectify``).
 
     Each camera turns by half of the relative rotation in opposite directions, so that both
-    look the same way; then both turn together about the axis ``t x e_x`` so that the baseline
-    lies along the x axis. As OpenCV, the target is ``+x`` or ``-x`` by the sign of ``t_x``: for a
-    right camera to the right of the left one ``t_x < 0`` and ``R_1 t = (-b, 0, 0)``.
+    look the same way; then both turn together about the axis ``t x e`` so that the baseline
+    lies along ``e``: the x axis (epipolar lines are image rows), or for a mostly vertical pair
+    (``|t_y| >= |t_x|`` after the half turn, OpenCV's rule) the y axis (epipolar lines are
+    columns). As OpenCV, the target is ``+e`` or ``-e`` by the sign of ``t``'s component along
+    it: for a right camera to the right of the left one ``t_x < 0`` and ``R_1 t = (-b, 0, 0)``.
     """
     transform = np.asarray(camera0_to_camera1, dtype=np.float64)
     half = rotation_from_vector(-0.5 * rotation_vector(transform[:3, :3]))
     t = half @ transform[:3, 3]
-    target = np.array([1.0 if t[0] > 0 else -1.0, 0.0, 0.0])
+    axis_index = epipolar_axis(t)
+    target = np.zeros(3)
+    target[axis_index] = 1.0 if t[axis_index] > 0 else -1.0
     axis = np.cross(t, target)
     norm = float(np.linalg.norm(axis))
     if norm > 0.0:
-        # the angle between t and the x axis; atan2 of (|t x e|, |t . e|) instead of OpenCV's acos
-        axis *= math.atan2(norm, abs(t[0])) / norm
+        # the angle between t and the target axis; atan2 of (|t x e|, |t . e|) instead of OpenCV's acos
+        axis *= math.atan2(norm, abs(t[axis_index])) / norm
     turn = rotation_from_vector(axis)
     return turn @ half.T, turn @ half
+
+
+def epipolar_axis(translation) -> int:
+    """0 when the baseline ``translation`` is mostly horizontal (``|t_x| > |t_y|``, epipolar lines
+    are rows after rectification), 1 when mostly vertical (lines are columns): OpenCV's rule."""
+    t = np.asarray(translation, dtype=np.float64).reshape(-1)
+    return 0 if abs(t[0]) > abs(t[1]) else 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -127,7 +140,9 @@ class StereoRectification:
     ``rotation_left``, ``rotation_right``: ``R_0``, ``R_1`` (``r -> r'``), as OpenCV's R1, R2.
     ``focal``, ``cx``, ``cy``, ``width``, ``height``: the shared pinhole ``f_pin``.
     ``baseline``: distance between the camera centres (the unit of ``imuToCamera``, metres).
-    ``translation``: ``T'_0->1``'s translation, ``(-baseline, 0, 0)`` for a correctly ordered pair.
+    ``translation``: ``T'_0->1``'s translation, ``(-baseline, 0, 0)`` for a correctly ordered pair
+    (``(0, -baseline, 0)`` for a vertical one, the right camera below the left).
+    ``axis``: 0 for a horizontal pair (epipolar lines are rows), 1 for a vertical one (columns).
     ``rectified``: the calibration of the rectified images.
     ``maps[k]`` (k = 0 left, 1 right): the ``cv2.remap`` table of ``h_k``, computed when first used.
     """
@@ -147,6 +162,7 @@ class StereoRectification:
     rectified: Calibration
     source_models: tuple[Any, Any]
     target_model: Any
+    axis: int = 0
     _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # ---- the pinhole and OpenCV's matrices
@@ -154,6 +170,11 @@ class StereoRectification:
     @property
     def rotations(self) -> tuple[np.ndarray, np.ndarray]:
         return self.rotation_left, self.rotation_right
+
+    @property
+    def vertical(self) -> bool:
+        """The epipolar lines are image columns (a mostly vertical baseline)."""
+        return self.axis == 1
 
     @property
     def camera_matrix(self) -> np.ndarray:
@@ -167,13 +188,15 @@ class StereoRectification:
 
     @property
     def projection_right(self) -> np.ndarray:
-        """OpenCV's P2 = ``K [I | t']``: ``P2[0, 3] = -f b`` for a correctly ordered pair."""
+        """OpenCV's P2 = ``K [I | t']``: ``P2[0, 3] = -f b`` for a correctly ordered pair
+        (``P2[1, 3]`` for a vertical one)."""
         return np.hstack([self.camera_matrix, (self.camera_matrix @ self.translation).reshape(3, 1)])
 
     @property
     def disparity_to_depth(self) -> np.ndarray:
-        """OpenCV's Q: ``(u, v, disparity, 1) -> (X, Y, Z, W)`` in the rectified left frame."""
-        tx = float(self.translation[0])
+        """OpenCV's Q: ``(u, v, disparity, 1) -> (X, Y, Z, W)`` in the rectified left frame; the
+        disparity is ``u_left - u_right`` (``v_left - v_right`` for a vertical pair)."""
+        tx = float(self.translation[self.axis])
         return np.array([
             [1.0, 0.0, 0.0, -self.cx],
             [0.0, 1.0, 0.0, -self.cy],
@@ -199,20 +222,37 @@ class StereoRectification:
         return _Maps(self)
 
     def table(self, k: int) -> np.ndarray:
-        """``(height, width, 2)`` float32 ``cv2.remap`` table of ``h_k`` (cached)."""
+        """``(height, width, 2)`` float32 ``cv2.remap`` table of ``h_k`` (cached); built by OpenCV
+        where it computes the model exactly (``addon.maps``), else by the core."""
         if k not in (0, 1):
             raise IndexError(f"camera {k} of a stereo pair (0 left, 1 right)")
         if k not in self._tables:
-            self._tables[k] = camera_models.remap_table(self.source_models[k], self.target_model, self.rotations[k])
+            try:
+                from .maps import undistort_rectify_map as build
+            except ImportError:  # no OpenCV: the core alone
+                build = camera_models.remap_table
+            self._tables[k] = build(self.source_models[k], self.target_model, self.rotations[k])
         return self._tables[k]
+
+    def fixed_point_maps(self, k: int):
+        """``table(k)`` in OpenCV's fixed-point form (``CV_16SC2`` + ``CV_16UC1``, 1/32 px), cached."""
+        key = ("fixed", k)
+        if key not in self._tables:
+            from .maps import fixed_point
+
+            self._tables[key] = fixed_point(self.table(k))
+        return self._tables[key]
 
     def summary(self) -> str:
         text = (
             f"cameras {self.left},{self.right}: f={self.focal:.3f} px, c=({self.cx:.3f}, {self.cy:.3f}), "
             f"{self.width}x{self.height}, baseline {self.baseline * 1000:.3f} mm, alpha {self.alpha:g}"
         )
-        if self.translation[0] > 0:
-            text += "; the right camera is on the left (disparities are negative: swap --left/--right)"
+        if self.vertical:
+            text += ", vertical pair (epipolar lines are columns)"
+        if self.translation[self.axis] > 0:
+            where = "above" if self.vertical else "on the left"
+            text += f"; the right camera is {where} (disparities are negative: swap --left/--right)"
         return text
 
 
@@ -480,7 +520,7 @@ def stereo_rectify(calibration: Calibration, left: int = 0, right: int = 1, alph
     translation = rotations[1] @ left_to_right[:3, 3]
     return StereoRectification(
         left, right, rotations[0], rotations[1], target.fx, target.cx, target.cy, width, height,
-        baseline, translation, alpha, rectified, models, target,
+        baseline, translation, alpha, rectified, models, target, epipolar_axis(translation),
     )
 
 
@@ -510,6 +550,7 @@ def rectify_file(in_path, out_path, left: int = 0, right: int = 1, alpha: float 
         "principalPoint": [result.cx, result.cy],
         "imageSize": [result.width, result.height],
         "baseline": result.baseline,
+        "epipolarLines": "columns" if result.vertical else "rows",
         "rotationLeft": result.rotation_left.tolist(),
         "rotationRight": result.rotation_right.tolist(),
     }
@@ -523,5 +564,16 @@ def rectify_images(result: StereoRectification, image_left, image_right, interpo
     flag = cv2.INTER_LINEAR if interpolation is None else interpolation
     return tuple(
         cv2.remap(image, result.maps[k], None, flag, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        for k, image in enumerate((image_left, image_right))
+    )
+
+
+def rectify_images_fast(result: StereoRectification, image_left, image_right):
+    """:func:`rectify_images` with OpenCV's fixed-point maps (1/32 px steps, cached): for a
+    stream of frames. The exact float32 tables (``rectify_images``) are for measurements."""
+    import cv2
+
+    return tuple(
+        cv2.remap(image, *result.fixed_point_maps(k), cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         for k, image in enumerate((image_left, image_right))
     )
