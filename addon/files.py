@@ -45,15 +45,21 @@ def _file_kind(mode: int) -> str:
 
 
 def write_text_atomic(path, text: str) -> None:
-    """Write ``text`` to ``path``: a temp file in the same folder, flushed to disk, then renamed
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` as ``write_bytes_atomic`` does."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_bytes_atomic(path, data: bytes) -> None:
+    """Write ``data`` to ``path``: a temp file in the same folder, flushed to disk, then renamed
     over ``path``. On any failure the previous file (if any) is untouched and the temp file gone.
+    A replaced file keeps its permissions.
     """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     handle, temp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(handle, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())
         try:
