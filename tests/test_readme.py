@@ -8,6 +8,9 @@ repository (its tracked files), on the Blender of this venv.
 - ``make`` blocks are CI's: each target must exist and be run by ``.ci/run`` (``make test``
   is the command running this very file).
 
+Paths under ``/tmp/`` in the blocks are run in a private folder of the run's instead, so that runs
+in parallel (two releases, two work trees) never meet in one file.
+
 The "Supported Blender versions" table is checked against the requirements files and the
 Makefile.
 """
@@ -68,6 +71,13 @@ def clone(tmp_path_factory) -> Path:
     return folder
 
 
+def private_tmp(clone: Path, code: str) -> str:
+    """``code`` with ``/tmp/`` replaced by this run's own temporary folder."""
+    folder = clone.parent / f"{clone.name}-tmp"
+    folder.mkdir(exist_ok=True)
+    return code.replace("/tmp/", f"{folder}/")
+
+
 def run_in(clone: Path, command: list[str]) -> subprocess.CompletedProcess:
     shims = clone.parent / f"{clone.name}-bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "BLENDER_USER_RESOURCES")}
@@ -77,13 +87,13 @@ def run_in(clone: Path, command: list[str]) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("code", by_language("sh"))
 def test_shell_block_runs(clone, code):
-    done = run_in(clone, ["bash", "-euo", "pipefail", "-c", code])
+    done = run_in(clone, ["bash", "-euo", "pipefail", "-c", private_tmp(clone, code)])
     assert done.returncode == 0, f"{code}\nexit {done.returncode}\n{done.stdout}\n{done.stderr}"
 
 
 @pytest.mark.parametrize("code", by_language("python"))
 def test_python_block_runs(clone, code):
-    done = run_in(clone, [sys.executable, "-c", code])
+    done = run_in(clone, [sys.executable, "-c", private_tmp(clone, code)])
     assert done.returncode == 0, f"{code}\nexit {done.returncode}\n{done.stdout}\n{done.stderr}"
 
 
