@@ -81,6 +81,7 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
             row.label(text="scene camera", icon="CHECKMARK")
         layout.operator("calibration.render_preview", icon="RENDER_STILL").camera = obj.name
         layout.operator("calibration.show_field_of_view", icon="CONE")
+        layout.operator("calibration.occlusion_check", icon="MOD_MASK").camera = obj.name
         if props.index in (0, 1) and imu.calibration.stereo_json:
             _draw_stereo_lock(layout, imu)
         column = layout.column(align=True)

@@ -430,6 +430,9 @@ def test_sidebar_panel_draws_each_role(bpy_scene, tmp_path):
     labels = [entry[1] for entry in log if entry[0] == "label"]
     assert any("fx/(1+xi)" in text for text in labels) and any("no skew" in text for text in labels)
     assert "imuToCamera" in labels and "as imported" in labels
+    buttons = [entry[1] for entry in log if entry[0] == "operator"]
+    for operator in ("calibration.render_preview", "calibration.show_field_of_view", "calibration.occlusion_check"):
+        assert operator in buttons
     objects["cam0"].data.lens = 10.0
     objects["cam0"].location.x += 0.1
     bpy.context.view_layer.update()
