@@ -84,6 +84,26 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
+    p = add("undistort", "undistort photos of one camera to its Blender camera's pinhole (the calibration's fx, fy, cx, cy)")
+    p.add_argument("input", metavar="CALIB", help="the calibration")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="8- or 16-bit PNG, JPEG or TIFF files or globs, at the calibrated size")
+    p.add_argument("--camera", type=int, required=True, help="the camera that took them")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the undistorted images (same names)")
+
+    p = add("stereo-check", "rectify image pairs of a stereo camera and measure the vertical disparity of matched features")
+    p.add_argument("input", metavar="CALIB", help="the calibration")
+    p.add_argument("--left", nargs="+", required=True, metavar="L", help="left images (files, globs, folders; sorted)")
+    p.add_argument("--right", nargs="+", required=True, metavar="R", help="right images, paired with the left ones in sorted order")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the rectified images, figures, "
+                   "calibration.json (rectified) and report.json")
+    p.add_argument("--left-camera", type=int, default=0, help="the left camera of the calibration (default 0)")
+    p.add_argument("--right-camera", type=int, default=1, help="the right camera (default 1)")
+    p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
+    p.add_argument("--method", choices=("SIFT", "ORB"), default="SIFT", help="feature detector (default SIFT)")
+    p.add_argument("--threshold", type=float, default=0.5, metavar="PX",
+                   help="pass when the RMS vertical disparity is at most PX pixels (default 0.5)")
+    p.add_argument("--ratio", type=float, default=0.75, help="Lowe's ratio test (default 0.75)")
+
     p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, CPU)")
     p.add_argument("input", metavar="IN", help="the calibration")
     p.add_argument("--camera", type=int, default=0, help="which camera (default 0)")
@@ -171,7 +191,7 @@ def main(argv: Sequence[str]) -> int:
         results = [batch.FileResult("", False, error=err)]
     except Exception as err:  # noqa: BLE001  (a bug of ours: one line, not a traceback)
         results = [batch.FileResult("", False, error=batch.internal_error(err))]
-    _print(results, args.json)
+    _print(results, args.json, results[0].details if args.command == "stereo-check" and results else None)
     return 0 if results and all(r.ok for r in results) else 1
 
 
@@ -222,6 +242,16 @@ def _dispatch(args) -> list[batch.FileResult]:
         return batch.run_each(paths, lambda path: rectification.rectify_file(
             path, batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
             args.left, args.right, args.alpha, args.to))
+    if args.command == "undistort":
+        from .addon import stereo_check
+
+        return stereo_check.undistort_files(args.input, args.camera, args.images, args.output)
+    if args.command == "stereo-check":
+        from .addon import stereo_check
+
+        return [stereo_check.stereo_check_files(args.input, args.left, args.right, args.output, left=args.left_camera,
+                                                right=args.right_camera, alpha=args.alpha, method=args.method,
+                                                threshold_px=args.threshold, ratio=args.ratio)]
     if args.command == "preview":
         from . import preview_render
 
@@ -255,11 +285,13 @@ def _inputs_and_output(args) -> tuple[list[str], str, bool]:
     return batch.expand_inputs(inputs), output, batch.names_many(inputs)
 
 
-def _print(results: list[batch.FileResult], as_json: bool) -> None:
+def _print(results: list[batch.FileResult], as_json: bool, top: dict | None = None) -> None:
+    """``top``: a report's figures for the top level of the JSON too (stereo-check's)."""
     if as_json:
         passed = bool(results) and all(r.ok for r in results)
-        report = {"passed": passed, "ok": passed, "failed": sum(not r.ok for r in results),
-                  "files": [r.to_json() for r in results]}
+        report = {"passed": passed, "ok": passed, "failed": sum(not r.ok for r in results)}
+        report.update({k: v for k, v in (top or {}).items() if k not in ("summary", "passed")})
+        report["files"] = [r.to_json() for r in results]
         print(json.dumps(report, indent=2))
         return
     for result in results:

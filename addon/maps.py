@@ -56,7 +56,7 @@ def undistort_rectify_map(source: CameraModel, target: CameraModel, rotation=Non
     None, ...)``: ``table[p'] = source.project(R^T target.unproject(p'))`` (``R`` turns source rays
     into target rays, as the R of ``cv2.initUndistortRectifyMap``); ``fill`` where no source pixel."""
     rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64).reshape(3, 3)
-    if opencv_builds(source, target):
+    if opencv_builds(source, target) and _opencv_sees_every_ray(source, target, rot):
         table = _opencv_table(source, target, rot)
         if table is not None:
             _mark_invalid(table, source, target, rot, fill)
@@ -110,14 +110,26 @@ def _source_plane(target, rot, u, v):
     return X, Y, Z
 
 
+def _corners(target, rot):
+    h, w = target.height, target.width
+    return _source_plane(target, rot, np.array([0.0, w - 1.0, 0.0, w - 1.0]), np.array([0.0, 0.0, h - 1.0, h - 1.0]))
+
+
+def _opencv_sees_every_ray(source, target, rot) -> bool:
+    """OpenCV's fisheye map has no pixel for rays behind the camera, which a lens wider than 180
+    degrees sees: those tables are the core's. (Z is affine in the target pixel: the corners tell.)"""
+    if isinstance(source, KannalaBrandt4):
+        return bool((_corners(target, rot)[2] > 0.0).all())
+    return True
+
+
 def _invalid(source, X, Y, Z) -> np.ndarray:
     """Where the core's ``project`` gives NaN, for rays of a pinhole target (same tests, same
     order of operations where it matters: the bound is strict as there)."""
     with np.errstate(all="ignore"):
         if isinstance(source, KannalaBrandt4):
             rho = np.sqrt(X * X + Y * Y)
-            theta = np.arctan2(rho, Z)
-            return (theta >= source.theta_max) | (Z <= 0.0)  # Z <= 0: OpenCV's fisheye has no pixel
+            return np.arctan2(rho, Z) >= source.theta_max
         bad = Z <= 0.0
         if math.isfinite(source.dist.r2_max):
             x, y = X / Z, Y / Z
@@ -127,9 +139,7 @@ def _invalid(source, X, Y, Z) -> np.ndarray:
 
 def _mark_invalid(table, source, target, rot, fill) -> None:
     h, w = target.height, target.width
-    corners_u = np.array([0.0, w - 1.0, 0.0, w - 1.0])
-    corners_v = np.array([0.0, 0.0, h - 1.0, h - 1.0])
-    if not _invalid(source, *_source_plane(target, rot, corners_u, corners_v)).any():
+    if not _invalid(source, *_corners(target, rot)).any():
         return  # convex region, convex image of the target: every pixel is valid
     u = np.arange(w, dtype=np.float64)[None, :]
     v = np.arange(h, dtype=np.float64)[:, None]

@@ -138,32 +138,29 @@ def _camera(calibration: Calibration, index, what: str = "camera"):
     return cameras[int(index)]
 
 
-def blender_pinhole(calibration: Calibration, index: int):
-    """The undistorted pinhole model of camera ``index``'s Blender camera."""
-    camera = _camera(calibration, index)
+def blender_pinhole(camera):
+    """The undistorted pinhole model of a ``Camera`` entry's Blender camera."""
     part = intrinsics.pinhole_part(camera)
     return camera_models.pinhole(part.width, part.height, part.fx, part.fy, part.cx, part.cy)
 
 
-def undistort_map(calibration: Calibration, index: int) -> np.ndarray:
-    """The remap table from camera ``index``'s image to its Blender camera's pinhole."""
+def undistort_map(camera, path: str = "camera") -> np.ndarray:
+    """The remap table from a ``Camera`` entry's image to its Blender camera's pinhole
+    (``path``, e.g. ``cameras[0]``, names it in errors)."""
     from .maps import undistort_rectify_map
 
-    camera = _camera(calibration, index)
-    path = join_path("cameras", int(index))
     model = camera_models.camera_model_from_json(camera.to_json(), path)
-    return undistort_rectify_map(model, blender_pinhole(calibration, index))
+    return undistort_rectify_map(model, blender_pinhole(camera))
 
 
-def undistort_image(calibration: Calibration, index: int, image: np.ndarray, name: str = "image",
-                    table: np.ndarray | None = None) -> np.ndarray:
-    """``image`` (from camera ``index``, its calibrated size) at the Blender camera's pinhole;
-    same type and channels, black where the lens saw nothing."""
+def undistort_image(camera, image: np.ndarray, name: str = "image", table: np.ndarray | None = None,
+                    path: str = "camera") -> np.ndarray:
+    """``image`` (taken by the ``Camera`` entry ``camera``, at its calibrated size) at the Blender
+    camera's pinhole; same type and channels, black where the lens saw nothing."""
     import cv2
 
-    camera = _camera(calibration, index)
-    _check_size(image, camera, join_path("cameras", int(index)), name)
-    table = undistort_map(calibration, index) if table is None else table
+    _check_size(image, camera, path, name)
+    table = undistort_map(camera, path) if table is None else table
     return cv2.remap(image, table, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
@@ -172,14 +169,20 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
     each written to ``DIR/<name>`` (PNG keeps 16 bits). A bad calibration or camera fails all."""
     from . import batch
 
-    calibration, _ = batch.load_any(calibration_path)
-    _camera(calibration, camera_index)
-    table = undistort_map(calibration, camera_index)
+    try:
+        calibration, _ = batch.load_any(calibration_path)
+        camera = _camera(calibration, camera_index)
+        camera_path = join_path("cameras", int(camera_index))
+        table = undistort_map(camera, camera_path)
+        paths = _images_in(image_paths, "IMAGE", sort=False)
+    except CalibrationError as err:
+        return [batch.FileResult(os.fspath(calibration_path), False,
+                                 error=err.with_file(os.path.basename(os.fspath(calibration_path))))]
 
     def work(path):
         name = os.path.basename(path)
         image = read_image(path, "IMAGE")
-        out = undistort_image(calibration, camera_index, image, name, table)
+        out = undistort_image(camera, image, name, table, camera_path)
         target = os.path.join(out_dir, name)
         if os.path.abspath(target) == os.path.abspath(path):
             raise CalibrationError("the output would replace the input: give another -o folder", "-o", name)
@@ -190,7 +193,7 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
                                          "camera": camera_index})
 
     batch.make_folder(out_dir)
-    return batch.run_each(list(image_paths), work)
+    return batch.run_each(paths, work)
 
 
 # --------------------------------------------------------------------------------------------
@@ -477,8 +480,9 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
     return {"report": report, "figures": figures, "pairs": pairs, "rectification": result}
 
 
-def _images_in(patterns: Sequence[str], field: str) -> list[str]:
-    """Files of a ``--left`` / ``--right`` argument: globs expanded, folders' images, sorted."""
+def _images_in(patterns: Sequence[str], field: str, sort: bool = True) -> list[str]:
+    """Files of a ``--left`` / ``--right`` argument: globs expanded, folders' images; all sorted
+    (the pairing order), or with ``sort=False`` in the order given (each glob sorted)."""
     import glob
 
     from . import batch
@@ -486,8 +490,8 @@ def _images_in(patterns: Sequence[str], field: str) -> list[str]:
     found = []
     for pattern in patterns:
         if os.path.isdir(pattern):
-            expanded = [os.path.join(pattern, n) for n in os.listdir(pattern)
-                        if n.lower().endswith(_IMAGE_EXTENSIONS) and not n.startswith(".")]
+            expanded = sorted(os.path.join(pattern, n) for n in os.listdir(pattern)
+                              if n.lower().endswith(_IMAGE_EXTENSIONS) and not n.startswith("."))
         elif glob.has_magic(pattern):
             expanded = [p for p in batch.expand_inputs([pattern]) if os.path.isfile(p)]
         else:
@@ -495,7 +499,7 @@ def _images_in(patterns: Sequence[str], field: str) -> list[str]:
         if not expanded:
             raise CalibrationError(f"no image matches {pattern!r}", field)
         found.extend(expanded)
-    return sorted(found)
+    return sorted(found) if sort else found
 
 
 def stereo_check_files(calibration_path: str, left_patterns: Sequence[str], right_patterns: Sequence[str],

@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration, identities, output
+from . import calibration, identities, output, review
 
-modules = (calibration, identities, output)
+modules = (calibration, identities, output, review)
 
 
 def register():
