@@ -1101,6 +1101,7 @@ def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
 # review: the rectified pair as a rig of its own, undistorted photos as camera backgrounds
 
 RECTIFICATION_KEY = "calibration_rectification"
+RECTIFIED_FROM_KEY = "calibration_rectified_from"
 STEREO_CHECK_KEY = "calibration_stereo_check"
 #: the rectified rig is drawn in this colour (RGBA), in front of the original
 GHOST_COLOUR = (1.0, 0.45, 0.05, 0.3)
@@ -1122,8 +1123,6 @@ def add_rectified_rig(context: bpy.types.Context, imu: bpy.types.Object, rectifi
     kept = (scene.camera, render.resolution_x, render.resolution_y, render.pixel_aspect_x, render.pixel_aspect_y)
     name = rectified_rig_name(imu)
     existing = rig_to_update(scene, name)
-    if existing is not None and existing == imu:
-        raise CalibrationError(f"rig {imu.name!r} is a rectified rig already: rectify the original")
     target = update_rig(context, existing, rectified) if existing is not None else build_rig(context, rectified, name)
     target.parent = None
     target.matrix_world = imu.matrix_world.copy()
@@ -1143,9 +1142,18 @@ def add_rectified_rig(context: bpy.types.Context, imu: bpy.types.Object, rectifi
         fov.data.materials.clear()
         fov.data.materials.append(material)
     target[RECTIFICATION_KEY] = json.dumps(figures)
+    target[RECTIFIED_FROM_KEY] = imu.name
     scene.camera = kept[0]
     render.resolution_x, render.resolution_y, render.pixel_aspect_x, render.pixel_aspect_y = kept[1:]
     return target
+
+
+def rectified_from(scene: bpy.types.Scene, imu: bpy.types.Object) -> bpy.types.Object | None:
+    """The IMU of the rig a rectified rig was made from (None for a rig that is not one, or
+    whose original is gone)."""
+    name = imu.get(RECTIFIED_FROM_KEY)
+    source = object_in_scene(scene, name) if isinstance(name, str) and name else None
+    return source if source is not None and role(source) == ROLE_IMU and source != imu else None
 
 
 def rectification_figures_of(imu: bpy.types.Object | None) -> dict | None:

@@ -50,6 +50,8 @@ METHODS = ("SIFT", "ORB")
 DEFAULT_RATIO = 0.75
 #: RANSAC on the fundamental matrix of the matches: inlier distance to the epipolar line (px)
 RANSAC_THRESHOLD_PX = 1.0
+#: features detected per image at most
+MAX_FEATURES = 5000
 #: fewer matches than this measure nothing (the fundamental matrix needs 8)
 MIN_MATCHES = 8
 _IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
@@ -201,39 +203,62 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
 
 
 def match_features(left: np.ndarray, right: np.ndarray, method: str = "SIFT", ratio: float = DEFAULT_RATIO,
-                   ransac_px: float = RANSAC_THRESHOLD_PX) -> tuple[np.ndarray, np.ndarray]:
-    """Matched points ``(N, 2)`` in the left and right image: ``method`` features, mutual
-    nearest neighbours passing Lowe's ratio test, then the RANSAC inliers of a fundamental
+                   ransac_px: float = RANSAC_THRESHOLD_PX, refine: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Matched points ``(N, 2)`` in the left and right image: ``method`` features, nearest
+    neighbours passing Lowe's ratio test, with ``refine`` each right point refined to
+    where the left point's patch matches (``_refine``), then the RANSAC inliers of a fundamental
     matrix fitted to them (an empty pair of arrays when fewer than 8 survive)."""
     import cv2
 
     if method not in METHODS:
         raise CalibrationError(f"method must be one of {', '.join(METHODS)}, not {method!r}", "method")
     if method == "SIFT":
-        detector = cv2.SIFT_create(nfeatures=6000)
-        norm = cv2.NORM_L2
+        detector = cv2.SIFT_create(nfeatures=MAX_FEATURES)
+        # FLANN's k-d trees: a tenth of the brute-force time for thousands of SIFT descriptors
+        matcher = cv2.FlannBasedMatcher({"algorithm": 1, "trees": 4}, {"checks": 64})
     else:
-        detector = cv2.ORB_create(nfeatures=6000, fastThreshold=10)
-        norm = cv2.NORM_HAMMING
+        detector = cv2.ORB_create(nfeatures=MAX_FEATURES, fastThreshold=10)
+        matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
     grey = [_grey8(left), _grey8(right)]
     (kl, dl), (kr, dr) = (detector.detectAndCompute(g, None) for g in grey)
     empty = np.zeros((0, 2))
     if dl is None or dr is None or len(kl) < 2 or len(kr) < 2:
         return empty, empty
-    matcher = cv2.BFMatcher(norm)
-    forward = matcher.knnMatch(dl, dr, k=2)
-    backward = {m[0].queryIdx: m[0].trainIdx for m in matcher.knnMatch(dr, dl, k=1) if m}
-    pairs = [(m.queryIdx, m.trainIdx) for m, *rest in (f for f in forward if f)
-             if (not rest or m.distance < ratio * rest[0].distance) and backward.get(m.trainIdx) == m.queryIdx]
+    pairs = [(m.queryIdx, m.trainIdx) for m, *rest in (f for f in matcher.knnMatch(dl, dr, k=2) if f)
+             if rest and m.distance < ratio * rest[0].distance]
     if len(pairs) < MIN_MATCHES:
         return empty, empty
     pl = np.array([kl[i].pt for i, _ in pairs], dtype=np.float64)
     pr = np.array([kr[j].pt for _, j in pairs], dtype=np.float64)
+    if refine:
+        pl, pr = _refine(grey[0], grey[1], pl, pr)
+        if len(pl) < MIN_MATCHES:
+            return empty, empty
     _, inliers = cv2.findFundamentalMat(pl, pr, cv2.FM_RANSAC, ransac_px, 0.9999, 5000)
     if inliers is None:
         return empty, empty
     keep = inliers.ravel().astype(bool)
     return pl[keep], pr[keep]
+
+
+def _refine(left, right, points_left, points_right):
+    """The right point of each match where the patch around the left point matches best
+    (Lucas-Kanade from the feature match, 1/1000 px): a descriptor match locates a feature to
+    a tenth of a pixel or so, a patch to a few hundredths. Tracked back to the left image, a
+    match whose patch does not return within 0.1 px is dropped (an edge, an occlusion)."""
+    import cv2
+
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-3)
+    options = dict(winSize=(15, 15), maxLevel=0, criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    start_left = points_left.astype(np.float32).reshape(-1, 1, 2)
+    start_right = points_right.astype(np.float32).reshape(-1, 1, 2)
+    forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(left, right, start_left, start_right.copy(), **options)
+    back, ok_back, _ = cv2.calcOpticalFlowPyrLK(right, left, forward, start_left.copy(), **options)
+    forward, back = forward.reshape(-1, 2).astype(np.float64), back.reshape(-1, 2).astype(np.float64)
+    keep = (ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
+    keep &= np.linalg.norm(back - points_left, axis=1) < 0.1
+    keep &= np.linalg.norm(forward - points_right, axis=1) < 2.0  # the patch stayed on the matched feature
+    return points_left[keep], forward[keep]
 
 
 def disparity_statistics(offsets: np.ndarray, threshold_px: float = DEFAULT_THRESHOLD_PX) -> dict[str, Any]:

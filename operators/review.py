@@ -64,6 +64,7 @@ imuToCamera' = g(R_i) . imuToCamera_i), drawn as a ghost over the original; expo
         try:
             context.view_layer.update()
             imu = _rig(context, self.rig)
+            imu = binding.rectified_from(context.scene, imu) or imu  # again from a rectified rig: its original
             calibration = binding.read_rig(imu, context.scene)
             result = rectification.stereo_rectify(calibration, self.left, self.right, self.alpha)
             figures = stereo_check.rectification_figures(result)
@@ -148,7 +149,8 @@ and measure their vertical disparity: RMS, median, 95th percentile, pass or fail
                           default="", subtype="FILE_PATH")
     directory: StringProperty(
         name="Output Folder", description="Also write the rectified images, pair.png, matches.png, the rectified "
-        "calibration.json and report.json here; empty: only in Blender", default="", subtype="DIR_PATH",
+        "calibration.json and report.json here (and the rendered previews, left.png and right.png); "
+        "empty: only in Blender", default="", subtype="DIR_PATH",
     )
     left_camera: IntProperty(name="Left Camera", description="The left camera of the pair (cameras[] index)", default=0, min=0)
     right_camera: IntProperty(name="Right Camera", description="The right camera of the pair", default=1, min=0)
@@ -196,6 +198,9 @@ and measure their vertical disparity: RMS, median, 95th percentile, pass or fail
             checked = stereo_check.stereo_check(calibration, lefts, rights, out, left=self.left_camera,
                                                 right=self.right_camera, alpha=self.alpha, method=self.method,
                                                 threshold_px=self.threshold, names=names)
+            if out is not None and not self.left:  # the previews, to check again (another calibration, the CLI)
+                stereo_check.write_image(os.path.join(out, "left.png"), lefts[0])
+                stereo_check.write_image(os.path.join(out, "right.png"), rights[0])
         except CalibrationError as err:
             self.report({"ERROR"}, f"no stereo check: {err}")
             return {"CANCELLED"}
