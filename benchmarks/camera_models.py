@@ -26,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from addon import maps  # noqa: E402
 from addon.camera_models import camera_model_from_json, pinhole, remap_table  # noqa: E402
 
 W, H = 1280, 800
@@ -194,18 +195,21 @@ def main():
             rows.append((name, label, ours_ms, None, fmt_err(ours_err, ours_nan), "-"))
 
         target, new_k = remap_target(m)
-        ours_ms, ours_map = best_ms(lambda: remap_table(m, target))
         exact = m.project(target.unproject(target.pixel_grid())).reshape(H, W, 2)
         inside = (np.isfinite(exact).all(axis=2) & (exact[..., 0] > -0.5) & (exact[..., 0] < W - 0.5)
                   & (exact[..., 1] > -0.5) & (exact[..., 1] < H - 0.5))
-        ours_err = float(np.abs(ours_map - exact)[inside].max())
         cv_fn = opencv_remap_fn(m, new_k)
+        cv_ms, cv_err = None, "-"
         if cv_fn is not None:
             cv_ms, cv_map = best_ms(cv_fn)
-            cv_err = float(np.abs(cv_map - exact)[inside].max())
-            rows.append((name, "remap table 1280x800", ours_ms, cv_ms, fmt_err(ours_err), fmt_err(cv_err)))
-        else:
-            rows.append((name, "remap table 1280x800", ours_ms, None, fmt_err(ours_err), "-"))
+            cv_err = fmt_err(float(np.abs(cv_map - exact)[inside].max()))
+        # the core's own table, and what the add-on uses (addon.maps: OpenCV where it computes the model)
+        for label, build in (("remap table 1280x800, core", lambda: remap_table(m, target)),
+                             ("remap table 1280x800, addon.maps" + (" (OpenCV)" if maps.opencv_builds(m, target) else " (core)"),
+                              lambda: maps.undistort_rectify_map(m, target))):
+            ours_ms, ours_map = best_ms(build)
+            ours_err = float(np.abs(ours_map - exact)[inside].max())
+            rows.append((name, label, ours_ms, cv_ms, fmt_err(ours_err), cv_err))
 
     print(f"numpy {np.__version__}, OpenCV {cv2.__version__} ({cv2.getNumThreads()} threads); ours: numpy, one thread; "
           f"best of {REPEATS} (OpenCV point functions: best of 3)\n")

@@ -12,69 +12,12 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import camera_models, document, rectification
+from addon import document, rectification
 from blender_helpers import FLIP, data_snapshot, export_file, import_file, matrix
-from samples import EXAMPLE, COEFFICIENTS, same_bits
+from review_scene import pair_calibration, textured_scene  # tools/: the README's example pair is made so
+from samples import EXAMPLE, same_bits
 from test_rectification import stereo
 from test_review import rotated_about_baseline
-
-SIZE = dict(imageWidth=320, imageHeight=200, principalPointX=161.3, principalPointY=98.7)
-
-
-def pair_calibration(model_name: str):
-    if model_name == "brown-conrady":
-        intrinsics = dict(SIZE, focalLengthX=380.0, focalLengthY=380.0)
-        coefficients = [-0.25, 0.07, 0.0004, -0.0003]
-    else:
-        intrinsics = dict(SIZE, focalLengthX=360.0, focalLengthY=360.0)
-        coefficients = list(COEFFICIENTS[("kannala-brandt4", 4)])
-    return stereo(model=model_name, coefficients=coefficients, relative=(0.004, -0.006, 0.003),
-                  translation=(-0.08, 0.001, -0.0005), intrinsics=(intrinsics, intrinsics))
-
-
-def _texture(bpy, scale: float):
-    """An emissive high-contrast noise of ``scale`` blobs per object unit: sharp features, no
-    lighting noise."""
-    material = bpy.data.materials.new(f"texture {scale:g}")
-    material.use_nodes = True
-    nodes, links = material.node_tree.nodes, material.node_tree.links
-    nodes.clear()
-    coordinates = nodes.new("ShaderNodeTexCoord")
-    noise = nodes.new("ShaderNodeTexNoise")
-    noise.inputs["Scale"].default_value = scale
-    noise.inputs["Detail"].default_value = 3.0
-    ramp = nodes.new("ShaderNodeValToRGB")
-    ramp.color_ramp.elements[0].position = 0.4
-    ramp.color_ramp.elements[1].position = 0.6
-    emission = nodes.new("ShaderNodeEmission")
-    output = nodes.new("ShaderNodeOutputMaterial")
-    links.new(coordinates.outputs["Object"], noise.inputs["Vector"])
-    links.new(noise.outputs["Fac"], ramp.inputs["Fac"])
-    links.new(ramp.outputs["Color"], emission.inputs["Color"])
-    links.new(emission.outputs["Emission"], output.inputs["Surface"])
-    return material
-
-
-def textured_scene(bpy, camera_obj) -> None:
-    """A wall and two boxes in front of ``camera_obj``, textured with blobs of about the same
-    size in the image (the features SIFT finds)."""
-    from mathutils import Matrix
-
-    pose = camera_obj.matrix_world
-    for kind, location, scale in (("plane", (0.0, 0.0, -2.5), 4.0), ("cube", (-0.3, 0.1, -1.3), 0.25),
-                                  ("cube", (0.35, -0.15, -1.7), 0.3)):
-        if kind == "plane":
-            bpy.ops.mesh.primitive_plane_add(size=1.0)
-        else:
-            bpy.ops.mesh.primitive_cube_add(size=1.0)
-        obj = bpy.context.active_object
-        turn = Matrix.Rotation(0.5, 4, "Y") @ Matrix.Rotation(0.4, 4, "X") if kind == "cube" else Matrix.Identity(4)
-        obj.matrix_world = pose @ Matrix.Translation(location) @ turn @ Matrix.Scale(scale, 4)
-        obj.data.materials.append(_texture(bpy, 40.0 * scale / -location[2]))
-    scene = bpy.context.scene
-    scene.view_settings.view_transform = "Standard"
-    bpy.context.view_layer.update()
-
 
 def import_pair(bpy, tmp_path, model_name):
     calibration = pair_calibration(model_name)
