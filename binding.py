@@ -1207,9 +1207,11 @@ def set_background_image(camera_obj: bpy.types.Object, image: bpy.types.Image) -
     replacing a background with that image; looking through the camera shows it."""
     data = camera_obj.data
     background = next((b for b in data.background_images if b.image == image), None)
+    # an earlier undistorted photo of another size or depth was replaced: its entry is empty now
+    background = background or next((b for b in data.background_images if b.source == "IMAGE" and b.image is None), None)
     if background is None:
         background = data.background_images.new()
-        background.image = image
+    background.image = image
     background.source = "IMAGE"
     background.frame_method = "STRETCH"
     background.alpha = 1.0

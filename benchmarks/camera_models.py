@@ -5,7 +5,10 @@ Run from the repository root:
     .venv/bin/python benchmarks/camera_models.py
 
 Prints one Markdown table: project 1M rays, unproject every pixel of a 1280x800 image, and build
-a full-image remap table, per camera model, ours against OpenCV's function for the model.
+a full-image remap table, per camera model, ours against OpenCV's function for the model. Remap
+tables twice: the core's own ``remap_table``, and ``addon.maps.undistort_rectify_map`` (what the
+add-on uses: OpenCV's function where it computes the model exactly, the core elsewhere); every
+table is one float32 (H, W, 2) array, OpenCV's included.
 
 Errors: for ``project`` the largest difference between ours and OpenCV (OpenCV is the reference);
 for ``unproject`` the largest round-trip error |project(unproject(p)) - p| in pixels, where the
@@ -140,12 +143,13 @@ def remap_target(m):
 def opencv_remap_fn(m, new_k):
     K, D = k_matrix(m), opencv_dist(m)
     if m.model in ("pinhole", "brown-conrady"):
-        return lambda: np.dstack(cv2.initUndistortRectifyMap(K, D, None, new_k, (W, H), cv2.CV_32FC1))
+        return lambda: cv2.initUndistortRectifyMap(K, D, None, new_k, (W, H), cv2.CV_32FC2)[0]  # one (H, W, 2) table
     if m.model == "kannala-brandt4":
-        return lambda: np.dstack(cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), new_k, (W, H), cv2.CV_32FC1))
+        # cv2.fisheye writes two single-channel maps only: merged into one table, as addon.maps does
+        return lambda: cv2.merge(cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), new_k, (W, H), cv2.CV_32FC1))
     if m.model == "omnidir":
         flag = cv2.omnidir.RECTIFY_PERSPECTIVE
-        return lambda: np.dstack(cv2.omnidir.initUndistortRectifyMap(K, D, np.array([m.xi]), np.eye(3), new_k,
+        return lambda: cv2.merge(cv2.omnidir.initUndistortRectifyMap(K, D, np.array([m.xi]), np.eye(3), new_k,
                                                                      (W, H), cv2.CV_32FC1, flag))
     return None
 

@@ -188,9 +188,10 @@ def trace(calibration, k, dtype=np.uint8):
         tu, tv = (hit - point) @ a, (hit - point) @ b
         ok = (s > 0) & (s < nearest) & (np.abs(tu) < extent) & (np.abs(tv) < extent)
         nearest[ok] = s[ok]
-        texture_xy[ok] = np.column_stack([tu[ok], tv[ok]]) * 300.0 + 512.0
+        texture_xy[ok] = np.column_stack([tu[ok], tv[ok]]) * 200.0 + 512.0
     table = texture_xy.reshape(source.height, source.width, 2).astype(np.float32)
-    image = cv2.remap(TEXTURE, table, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    # grey beyond the texture: a repeated texture would give false matches that fit an epipolar geometry
+    image = cv2.remap(TEXTURE, table, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=128)
     return image.astype(np.uint16) * 257 if dtype == np.uint16 else image
 
 

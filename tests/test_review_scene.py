@@ -19,6 +19,20 @@ from samples import EXAMPLE, same_bits
 from test_rectification import stereo
 from test_review import rotated_about_baseline
 
+def draw_review_panel(bpy, active) -> list[str]:
+    """The labels the Review sub-panel draws with ``active`` active."""
+    from types import SimpleNamespace
+
+    from test_scene import _Layout
+
+    panel_class = bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_review")
+    context = SimpleNamespace(scene=bpy.context.scene, active_object=active)
+    assert panel_class.bl_parent_id == "CALIBRATION_PT_sidebar" and panel_class.poll(context)
+    log = []
+    panel_class.draw(SimpleNamespace(layout=_Layout(log)), context)
+    return [entry[1] for entry in log if entry[0] == "label"]
+
+
 def import_pair(bpy, tmp_path, model_name):
     calibration = pair_calibration(model_name)
     path = tmp_path / f"{model_name}.json"
@@ -71,6 +85,13 @@ def test_rectify_stereo_adds_a_ghost_rig_that_exports_the_rectified_calibration(
         assert figures["rotations"][k]["angle_deg"] == pytest.approx(angle, rel=1e-12)
     assert figures["baseline_m"] == expected.baseline and figures["focal_px"] == expected.focal
     assert all(0.5 < f <= 1.0 for f in figures["kept_fraction"])
+    labels = draw_review_panel(bpy, ghost)
+    r0 = rectification.rotation_vector(expected.rotation_left)
+    axis = r0 / np.linalg.norm(r0)
+    assert f"R_0: {math.degrees(np.linalg.norm(r0)):.4f} deg about ({axis[0]:+.4f}, {axis[1]:+.4f}, {axis[2]:+.4f})" in labels
+    assert f"baseline {expected.baseline * 1000:.3f} mm, epipolar lines are rows" in labels
+    assert any(label.startswith(f"f_pin {expected.focal:.3f} px") for label in labels)
+    assert any(label.startswith("source pixels kept: cam0: ") for label in labels)
     bpy.context.view_layer.objects.active = ghost
     exported = export_file(bpy, tmp_path / "rectified.json")
     assert same_bits(exported, expected.rectified.to_json())
@@ -138,6 +159,10 @@ def test_stereo_check_of_brown_conrady_previews_and_the_undistorted_photo(bpy_sc
     assert report["vertical_disparity_rms_px"] < 0.1
     assert "imu stereo pair" in bpy.data.images and "imu stereo matches" in bpy.data.images
     assert json.loads(bpy.data.objects["imu"]["calibration_stereo_check"])["passed"] is True
+    labels = draw_review_panel(bpy, bpy.data.objects["imu"])
+    assert "Stereo check passed (SIFT)" in labels
+    assert f"RMS {report['vertical_disparity_rms_px']:.3f} px (threshold 0.5), median " \
+           f"{report['vertical_disparity_median_px']:+.3f}, p95 {report['vertical_disparity_p95_px']:.3f}" in labels
 
     # the same previews through the command line: the true calibration passes (exit 0) ...
     code, again = run_cli(extension, capfd, "stereo-check", calib_path, "--left", out / "left.png",
@@ -170,6 +195,14 @@ def test_stereo_check_of_brown_conrady_previews_and_the_undistorted_photo(bpy_sc
     print(f"feature displacement undistorted preview vs Blender pinhole: median {np.median(distances):.3f} px, "
           f"p90 {np.percentile(distances, 90):.3f} px, {len(distances)} features", file=sys.stderr)
     assert np.median(distances) < 0.3 and np.percentile(distances, 90) < 0.6
+
+    # a 16-bit TIFF: a float image in Blender, the same pixels
+    cv2.imwrite(str(tmp_path / "left16.tif"), cv2.imread(str(out / "left.png")).astype(np.uint16) * 257)
+    assert bpy.ops.calibration.undistort_photo(filepath=str(tmp_path / "left16.tif")) == {"FINISHED"}
+    image = bpy.data.images["cam0 undistorted"]
+    assert image.is_float and tuple(image.size) == (320, 200) and len(cam0.data.background_images) == 1
+    pixels = np.array(image.pixels[:]).reshape(200, 320, 4)[::-1]
+    assert np.abs(pixels[:, :, 0] * 255.0 - undistorted).max() < 1.5  # the 8-bit photo's undistortion, to rounding
 
     # a photo of another size: refused, naming the file and field, nothing changes
     cv2.imwrite(str(tmp_path / "small.png"), undistorted[:100])
