@@ -237,6 +237,18 @@ def test_stereo_check_of_traced_pairs(tmp_path, model_name):
     assert wrong["vertical_disparity_rms_px"] > 1.0 and not wrong["passed"]
 
 
+def test_orb_features_measure_the_same():
+    calibration = small_pair()
+    left, right = trace(calibration, 0), trace(calibration, 1)
+    report = stereo_check.stereo_check(calibration, [left], [right], method="ORB")["report"]
+    assert report["method"] == "ORB" and report["passed"] and report["matches"] > 100
+    assert report["vertical_disparity_rms_px"] < 0.1
+    wrong = stereo_check.stereo_check(rotated_about_baseline(calibration, 0.2), [left], [right], method="ORB")["report"]
+    assert wrong["vertical_disparity_rms_px"] > 1.0 and not wrong["passed"]
+    with pytest.raises(CalibrationError, match="method must be one of SIFT, ORB"):
+        stereo_check.stereo_check(calibration, [left], [right], method="AKAZE")
+
+
 def test_stereo_check_of_a_vertical_pair_measures_across_columns():
     calibration = stereo(translation=(0.0015, -0.10, 0.002), intrinsics=(
         dict(EUROC, imageWidth=480, imageHeight=300, principalPointX=240.0, principalPointY=150.0),) * 2)
