@@ -349,30 +349,41 @@ def pair_figure(left: np.ndarray, right: np.ndarray, vertical: bool = False,
     return figure
 
 
+def _offset_name(vertical: bool) -> tuple[str, str]:
+    """(symbol, definition) of the offset across the epipolar lines."""
+    return ("dx", "dx = x_right - x_left") if vertical else ("dy", "dy = y_right - y_left")
+
+
 def matches_figure(left: np.ndarray, points: np.ndarray, offsets: np.ndarray, threshold_px: float,
-                   title: str = "") -> np.ndarray:
-    """The matches coloured by |dy| over the left rectified image, beside the histogram of dy."""
+                   title: str = "", vertical: bool = False) -> np.ndarray:
+    """The matches coloured by |dy| over the left rectified image, beside the histogram of dy
+    (dx for a vertical pair)."""
     from . import plots
 
+    symbol, _ = _offset_name(vertical)
     magnitude = np.abs(offsets)
     vmax = max(float(np.percentile(magnitude, 99)) if magnitude.size else 0.0, 2.0 * threshold_px)
     dots = plots.coloured_points(_bgr8(left), points, magnitude, vmax=vmax,
-                                 title=title or f"|dy| of {len(points)} matches", unit="px")
+                                 title=title or f"|{symbol}| of {len(points)} matches", unit="px")
     limit = max(float(np.max(magnitude)) if magnitude.size else 0.0, threshold_px) * 1.05
-    histogram = histogram_figure(offsets, threshold_px, limit, size=(max(480, dots.shape[0] * 8 // 5), dots.shape[0]))
+    histogram = histogram_figure(offsets, threshold_px, limit, size=(max(480, dots.shape[0] * 8 // 5), dots.shape[0]),
+                                 vertical=vertical)
     return plots.side_by_side([dots, histogram])
 
 
 def histogram_figure(offsets: np.ndarray, threshold_px: float, limit: float | None = None,
-                     size=(640, 400)) -> np.ndarray:
+                     size=(640, 400), vertical: bool = False) -> np.ndarray:
+    """The histogram of the offsets across the epipolar lines, the threshold marked."""
     from . import plots
 
+    _, definition = _offset_name(vertical)
     if limit is None:
         limit = max(float(np.max(np.abs(offsets))) if len(offsets) else 0.0, threshold_px) * 1.05
     rms = float(np.sqrt(np.mean(np.square(offsets)))) if len(offsets) else float("nan")
+    what = "offset across the epipolar columns" if vertical else "vertical disparity"
     return plots.histogram(offsets, bins=40, value_range=(-limit, limit),
-                           title=f"vertical disparity: RMS {rms:.3f} px, {len(offsets)} matches",
-                           x_label="dy = y_right - y_left (px)", size=size, threshold=threshold_px)
+                           title=f"{what}: RMS {rms:.3f} px, {len(offsets)} matches",
+                           x_label=f"{definition} (px)", size=size, threshold=threshold_px)
 
 
 # --------------------------------------------------------------------------------------------
@@ -459,7 +470,8 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
             "right_rectified": rect_right,
             "pair": pair_figure(rect_left, rect_right, result.vertical),
             "matches": matches_figure(rect_left, points_left, offsets, threshold_px,
-                                      f"|dy| of {len(offsets)} matches, {left_name}"),
+                                      f"|{_offset_name(result.vertical)[0]}| of {len(offsets)} matches, {left_name}",
+                                      result.vertical),
         }
         pairs.append({"left": left_name, "right": right_name, **stats, "figures": figures,
                       "points_left": points_left, "points_right": points_right, "images": {}})
@@ -473,7 +485,7 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
         "epipolar_lines": "columns" if result.vertical else "rows",
         "rectification": rectification_figures(result),
     })
-    figures = {"histogram": histogram_figure(offsets, threshold_px)}
+    figures = {"histogram": histogram_figure(offsets, threshold_px, vertical=result.vertical)}
 
     images: dict[str, str] = {}
     if out_dir is not None:
