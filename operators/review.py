@@ -27,11 +27,14 @@ def _pair_reason(context) -> str:
     reason = polls.rig(context)
     if reason:
         return reason
+    if binding.imu_of(context.active_object, context.scene) is None and len(binding.rigs(context.scene)) > 1:
+        return "the scene has several rigs: select an object of the one to use"
     try:
         imu = _rig(context)
-    except CalibrationError:
-        return "select an object of the rig to check (the scene has several)"
-    if sum(binding.role(o) == binding.ROLE_CAMERA for o in binding.rig_members(context.scene, imu)) < 2:
+        cameras = sum(binding.role(o) == binding.ROLE_CAMERA for o in binding.rig_members(context.scene, imu))
+    except CalibrationError as err:
+        return str(err)
+    if cameras < 2:
         return f"rig {imu.name!r} has fewer than two cameras: no stereo pair"
     return ""
 
