@@ -1,0 +1,311 @@
+"""The report's page: one self-contained HTML file (figures embedded as PNG data URIs, no script,
+no external resource), readable offline and printable (a print stylesheet).
+
+Every number shown carries ``data-key`` (its path in the JSON report, ``rig.baseline_mm``) and
+``data-value`` (the full value), so that a test, or a reviewer's script, can read the page back.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One picture of the page: PNG bytes, a title, a caption, and what made it."""
+
+    key: str
+    title: str
+    png: bytes
+    caption: str = ""
+
+
+STYLE = """
+:root { --ink: #1d1f21; --muted: #5b6168; --line: #d5d8dc; --pass: #1e7b34; --fail: #b3261e; --none: #6b6f76; }
+* { box-sizing: border-box; }
+body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif; color: var(--ink);
+       margin: 0 auto; max-width: 1100px; padding: 16px 24px 48px; background: #fff; }
+h1 { font-size: 22px; margin: 8px 0 4px; }
+h2 { font-size: 18px; margin: 28px 0 8px; border-bottom: 2px solid var(--line); padding-bottom: 4px; }
+h3 { font-size: 15px; margin: 18px 0 6px; }
+.made-by, .caption .made-by { color: var(--muted); font-size: 12px; }
+code, .num, pre { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 12.5px; }
+.verdict { margin: 12px 0; padding: 10px 14px; border-radius: 6px; color: #fff; font-weight: 600; font-size: 16px; }
+.verdict.pass { background: var(--pass); } .verdict.fail { background: var(--fail); } .verdict.none { background: var(--none); }
+.verdict small { display: block; font-weight: 400; font-size: 13px; opacity: 0.95; }
+table { border-collapse: collapse; margin: 6px 0 10px; }
+th, td { border: 1px solid var(--line); padding: 3px 8px; text-align: left; vertical-align: top; }
+th { background: #f3f4f6; font-weight: 600; }
+td.num { text-align: right; white-space: nowrap; }
+td.pass { color: var(--pass); font-weight: 600; } td.fail { color: var(--fail); font-weight: 600; }
+table.matrix td { border: none; padding: 0 6px; text-align: right; }
+table.matrix { border-left: 2px solid var(--ink); border-right: 2px solid var(--ink); margin: 2px 0; }
+.transforms { display: flex; flex-wrap: wrap; gap: 12px 28px; }
+.transform { min-width: 300px; }
+figure { margin: 10px 0 14px; display: inline-block; vertical-align: top; max-width: 100%; }
+figure img { max-width: 100%; height: auto; border: 1px solid var(--line); display: block; }
+figcaption { font-size: 12.5px; max-width: 660px; }
+nav { font-size: 13px; } nav a { margin-right: 12px; }
+.note { color: var(--muted); }
+@media print {
+  body { max-width: none; padding: 0; font-size: 10.5pt; }
+  nav { display: none; }
+  h2 { break-after: avoid; }
+  section.camera, section#rig, section#changes { break-before: page; }
+  figure, table, .transform { break-inside: avoid; }
+  .verdict { -webkit-print-color-adjust: exact; print-color-adjust: exact; }
+  a { color: inherit; text-decoration: none; }
+}
+"""
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _format(value: Any, digits: int) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "pass" if value else "FAIL"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def number(key: str, value: Any, digits: int = 3, unit: str = "") -> str:
+    """A table cell holding one number of the report, readable back by ``data-key``."""
+    data = json.dumps(value) if not isinstance(value, str) else value
+    classes = "num"
+    if isinstance(value, bool):
+        classes += " pass" if value else " fail"
+    text = _format(value, digits) + (f" {unit}" if unit and value is not None else "")
+    return f'<td class="{classes}" data-key="{_e(key)}" data-value="{_e(data)}">{_e(text)}</td>'
+
+
+def _matrix(key: str, matrix: Sequence[Sequence[float]]) -> str:
+    rows = "".join("<tr>" + "".join(number(f"{key}[{i}][{j}]", float(v), 6) for j, v in enumerate(row)) + "</tr>"
+                   for i, row in enumerate(matrix))
+    return f'<table class="matrix">{rows}</table>'
+
+
+def _transform(key: str, title: str, transform: dict, origin_label: str = "") -> str:
+    axis = ", ".join(f"{v:+.4f}" for v in transform["rotation_axis"])
+    parts = [f'<div class="transform"><h3>{_e(title)}</h3>', _matrix(f"{key}.matrix", transform["matrix"]),
+             "<table>",
+             f"<tr><th>rotation</th>{number(f'{key}.rotation_degrees', transform['rotation_degrees'], 4, 'deg')}"
+             f'<td class="num">axis ({_e(axis)})</td></tr>',
+             "<tr><th>translation</th>" + "".join(number(f"{key}.translation_mm[{i}]", v, 3, "mm")
+                                                   for i, v in enumerate(transform["translation_mm"])) + "</tr>"]
+    if origin_label:
+        parts.append(f"<tr><th>{_e(origin_label)}</th>" + "".join(
+            number(f"{key}.origin_in_source_mm[{i}]", v, 3, "mm") for i, v in enumerate(transform["origin_in_source_mm"]))
+            + "</tr>")
+    parts.append("</table></div>")
+    return "".join(parts)
+
+
+def _figure(figure: Figure, made_by: str) -> str:
+    data = base64.b64encode(figure.png).decode("ascii")
+    caption = f"<b>{_e(figure.title)}</b>" + (f". {_e(figure.caption)}" if figure.caption else "")
+    return (f'<figure id="fig-{_e(figure.key)}"><img alt="{_e(figure.title)}" src="data:image/png;base64,{data}">'
+            f'<figcaption>{caption}<br><span class="made-by">made by <code>{_e(made_by)}</code></span>'
+            "</figcaption></figure>")
+
+
+def _verdict(report: dict) -> str:
+    changes = report.get("changes")
+    if changes is None:
+        return ('<div class="verdict none" data-key="passed" data-value="true">No base calibration: nothing to '
+                "check<small>give <code>--base</code> (the as-designed CAD export, last month's calibration) to "
+                "check the changes against the manual's limits</small></div>")
+    if changes["passed"]:
+        return (f'<div class="verdict pass" data-key="passed" data-value="true">PASS against {_e(changes["base"])}'
+                "<small>every camera's imuToCamera and the stereo extrinsic within the limits</small></div>")
+    failed = "; ".join(changes["failed"])
+    return (f'<div class="verdict fail" data-key="passed" data-value="false">FAIL against {_e(changes["base"])}'
+            f"<small>out of the limits: {_e(failed)}</small></div>")
+
+
+def _limits_text(check: dict) -> str:
+    if not check["limits"]:
+        return '<span class="note">no limit (the manual gives none; see the options)</span>'
+    return "; ".join(f"&lt; {limit['limit']:.3f} ({_e(limit['source'])})" for limit in check["limits"])
+
+
+def _check_cell(key: str, check: dict) -> str:
+    if not check["checked"]:
+        return f'<td class="note" data-key="{_e(key)}.passed" data-value="true">not checked</td>'
+    return number(key + ".passed", check["passed"])
+
+
+def _changes(changes: dict) -> str:
+    rows = []
+    for group, entries in (("cameras", changes["cameras"]), ("pairs", changes["pairs"])):
+        for i, entry in enumerate(entries):
+            key = f"changes.{group}[{i}]"
+            rotation, translation = entry["rotation_degrees"], entry["translation_mm"]
+            rows.append(
+                f"<tr><th>{_e(entry['name'])} <span class='note'>{_e(entry['what'])}</span></th>"
+                f"{number(key + '.rotation_degrees.value', rotation['value'], 4, 'deg')}"
+                f"<td>{_limits_text(rotation)}</td>{_check_cell(key + '.rotation_degrees', rotation)}"
+                f"{number(key + '.translation_mm.value', translation['value'], 3, 'mm')}"
+                f"<td>{_limits_text(translation)}</td>{_check_cell(key + '.translation_mm', translation)}"
+                f"{number(key + '.passed', entry['passed'])}</tr>")
+    pair_rows = "".join(
+        f"<tr><th>{_e(p['name'])}</th>{number(f'changes.pairs[{i}].baseline_change_mm', p['baseline_change_mm'], 3, 'mm')}"
+        f"{number(f'changes.pairs[{i}].vergence_change_degrees', p['vergence_change_degrees'], 4, 'deg')}</tr>"
+        for i, p in enumerate(changes["pairs"]))
+    indoor = " (indoor limits)" if changes["indoor"] else ""
+    out = [f'<section id="changes"><h2>Changes against {_e(changes["base"])}{indoor}</h2>',
+           "<p class='note'>Rotation: the angle of <code>R · R_base^T</code>. Translation: for a camera, how far its "
+           "centre moved in the IMU frame (the lever arm the manual's 5 % refers to); for the pair, the change of "
+           "<code>T_0-&gt;1</code>'s translation. Limits are strict (&lt;), as the manual's \"less than\".</p>",
+           "<table><tr><th></th><th>rotation</th><th>limits</th><th></th><th>translation</th><th>limits</th><th></th>"
+           "<th>verdict</th></tr>", *rows, "</table>"]
+    if pair_rows:
+        out += ["<table><tr><th></th><th>baseline change</th><th>vergence change</th></tr>", pair_rows, "</table>"]
+    out.append("</section>")
+    return "".join(out)
+
+
+def _rig(report: dict, figures: Sequence[Figure], made_by: str) -> str:
+    rig = report["rig"]
+    out = ['<section id="rig"><h2>The rig</h2>']
+    out += [_figure(f, made_by) for f in figures]
+    out.append("<table>")
+    out.append(f"<tr><th>cameras</th>{number('rig.cameras', rig['cameras'])}</tr>")
+    if rig["baseline_mm"] is not None:
+        out.append(f"<tr><th>baseline (|t| of T_0-&gt;1)</th>{number('rig.baseline_mm', rig['baseline_mm'], 3, 'mm')}</tr>")
+        out.append(f"<tr><th>vergence (cam0 Z vs cam1 Z, IMU frame)</th>"
+                   f"{number('rig.vergence_degrees', rig['vergence_degrees'], 4, 'deg')}</tr>")
+    out.append("</table><div class='transforms'>")
+    if rig["T_0_to_1"] is not None:
+        out.append(_transform("rig.T_0_to_1", "T_0->1 (cam0 to cam1)", rig["T_0_to_1"], "cam0 centre in cam1"))
+    for i, camera in enumerate(report["cameras"]):
+        out.append(_transform(f"cameras[{i}].imu_to_camera", f"imuToCamera, {camera['name']}", camera["imu_to_camera"],
+                              "camera centre in IMU"))
+    if rig["imu_to_output"] is not None:
+        out.append(_transform("rig.imu_to_output", "imuToOutput", rig["imu_to_output"], "output origin in IMU"))
+    else:
+        out.append("<div class='transform'><h3>imuToOutput</h3><p class='note'>none: the SDK reports IMU poses "
+                   "(or the primary camera's, with <code>outputCameraPose: true</code>)</p></div>")
+    out.append("</div></section>")
+    return "".join(out)
+
+
+def _camera(i: int, camera: dict, figures: Sequence[Figure], made_by: str) -> str:
+    key = f"cameras[{i}]"
+    fov = camera["field_of_view"]
+    coefficients = "".join(number(f"{key}.coefficients[{j}]", float(v), 8) for j, v in enumerate(camera["coefficients"]))
+    limited = [name for name, flag in fov["limited_by_valid_region"].items() if flag]
+    out = [f'<section class="camera" id="{_e(camera["name"])}"><h2>{_e(camera["name"])}: {_e(camera["model"])}</h2>',
+           "<table>",
+           f"<tr><th>model</th><td data-key='{key}.model' data-value='{_e(camera['model'])}'>{_e(camera['model'])}</td></tr>",
+           f"<tr><th>image</th>{number(key + '.image_width', camera['image_width'])}"
+           f"{number(key + '.image_height', camera['image_height'])}</tr>",
+           f"<tr><th>focal length fx, fy</th>{number(key + '.fx', camera['fx'], 4, 'px')}{number(key + '.fy', camera['fy'], 4, 'px')}</tr>",
+           f"<tr><th>principal point cx, cy</th>{number(key + '.cx', camera['cx'], 4, 'px')}{number(key + '.cy', camera['cy'], 4, 'px')}</tr>",
+           f"<tr><th>coefficients</th>{coefficients or '<td class=note>none</td>'}</tr>",
+           "</table><h3>Field of view</h3><table>",
+           f"<tr><th>horizontal</th>{number(key + '.field_of_view.horizontal_degrees', fov['horizontal_degrees'], 2, 'deg')}</tr>",
+           f"<tr><th>vertical</th>{number(key + '.field_of_view.vertical_degrees', fov['vertical_degrees'], 2, 'deg')}</tr>",
+           f"<tr><th>diagonal</th>{number(key + '.field_of_view.diagonal_degrees', fov['diagonal_degrees'], 2, 'deg')}</tr>",
+           f"<tr><th>widest ray of the image, doubled</th>"
+           f"{number(key + '.field_of_view.widest_field_degrees', fov['widest_field_degrees'], 2, 'deg')}</tr>",
+           f"<tr><th>the lens's valid field (camera model)</th>"
+           f"{number(key + '.field_of_view.valid_field_degrees', fov['valid_field_degrees'], 2, 'deg')}</tr>",
+           f"<tr><th>valid region</th><td>{_e(fov['valid_region'])}</td></tr>",
+           "</table>",
+           "<p class='note'>Horizontal: from the left image edge to the right one along the principal point's row; "
+           "vertical: top to bottom along its column; diagonal: top-left to bottom-right corner; at pixel edges, "
+           "the angle swept through the optical axis."
+           + (f" Limited by the valid region (an edge has no ray): {_e(', '.join(limited))}." if limited else "")
+           + "</p>"]
+    distortion = camera["distortion"]
+    if distortion["max_px"] is not None:
+        out.append("<table><tr><th>displacement from the pinhole part</th><th>max</th><th>mean</th></tr><tr><td></td>"
+                   f"{number(key + '.distortion.max_px', distortion['max_px'], 2, 'px')}"
+                   f"{number(key + '.distortion.mean_px', distortion['mean_px'], 2, 'px')}</tr></table>")
+    out += [_figure(f, made_by) for f in figures]
+    out.append("</section>")
+    return "".join(out)
+
+
+def _images(report: dict, figures: Sequence[Figure], made_by: str) -> str:
+    images = report["images"]
+    out = ['<section id="images"><h2>Images</h2><table><tr><th>file</th><th>camera</th><th>size</th>'
+           "<th>target corners found</th></tr>"]
+    for i, item in enumerate(images["images"]):
+        out.append(f"<tr><td>{_e(item['file'])}</td>{number(f'images.images[{i}].camera', item['camera'])}"
+                   f"<td class='num'>{item['width']} x {item['height']}</td>"
+                   f"{number(f'images.images[{i}].corners', item['corners'])}</tr>")
+    out.append("</table>")
+    if images["coverage"]:
+        out.append("<h3>Target-corner coverage</h3><table><tr><th>camera</th><th>frames with the target</th>"
+                   "<th>corners</th><th>buckets covered</th><th>of usable buckets</th><th>covered</th></tr>")
+        for name, cover in images["coverage"].items():
+            key = f"images.coverage.{name}"
+            out.append(f"<tr><th>{_e(name)}</th>{number(key + '.frames_with_target', cover['frames_with_target'])}"
+                       f"{number(key + '.corners', cover['corners'])}{number(key + '.covered_buckets', cover['covered_buckets'])}"
+                       f"{number(key + '.usable_buckets', cover['usable_buckets'])}"
+                       f"{number(key + '.covered_fraction', cover['covered_fraction'] * 100.0, 1, '%')}</tr>")
+        out.append("</table><p class='note'>The image is cut into square buckets; a bucket is usable when its "
+                   "centre has a ray (inside the lens's valid region). Corners: AprilTag 36h11 corners, or the "
+                   "inner corners of the checkerboard given with <code>--target</code>.</p>")
+    else:
+        out.append("<p class='note'>No calibration target found in the images: no coverage.</p>")
+    out += [_figure(f, made_by) for f in figures]
+    out.append("</section>")
+    return "".join(out)
+
+
+def _stereo(stereo: dict, figures: Sequence[Figure], made_by: str) -> str:
+    out = ['<section id="stereo"><h2>Stereo check</h2>']
+    numbers = stereo.get("numbers", {})
+    if numbers:
+        out.append("<table>")
+        for name, value in numbers.items():
+            out.append(f"<tr><th>{_e(name)}</th>{number(f'stereo_check.numbers.{name}', value, 3)}</tr>")
+        out.append("</table>")
+    out += [_figure(f, stereo.get("made_by") or made_by) for f in figures]
+    out.append("</section>")
+    return "".join(out)
+
+
+def render(report: dict, figures: dict[str, Sequence[Figure]]) -> str:
+    """The page. ``figures`` by section: ``"rig"``, ``"cam0"``, ``"cam1"``, ..., ``"images"``,
+    ``"stereo"``."""
+    made_by = report["made_by"]["text"]
+    title = f"Calibration report: {report['calibration']}"
+    sections = [f"<header><h1>{_e(title)}</h1>", _verdict(report),
+                f"<div class='made-by'>made by <code>{_e(made_by)}</code>, {_e(report['made_by']['time'])}</div>",
+                "<nav>" + "".join(f"<a href='#{_e(a)}'>{_e(t)}</a>" for a, t in
+                                  ([("changes", "changes")] if report["changes"] else []) + [("rig", "rig")]
+                                  + [(c["name"], c["name"]) for c in report["cameras"]]
+                                  + ([("images", "images")] if report["images"] else [])
+                                  + ([("stereo", "stereo check")] if report.get("stereo_check") else [])) + "</nav>",
+                "</header><main>"]
+    if report["changes"] is not None:
+        sections.append(_changes(report["changes"]))
+    sections.append(_rig(report, figures.get("rig", ()), made_by))
+    for i, camera in enumerate(report["cameras"]):
+        sections.append(_camera(i, camera, figures.get(camera["name"], ()), made_by))
+    if report["images"] is not None:
+        sections.append(_images(report, figures.get("images", ()), made_by))
+    if report.get("stereo_check"):
+        sections.append(_stereo(report["stereo_check"], figures.get("stereo", ()), made_by))
+    sections.append("</main>")
+    return ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>{_e(title)}</title><style>{STYLE}</style></head><body>"
+            + "".join(sections) + "</body></html>\n")
