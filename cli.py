@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import json
 import os
+import shlex
 import sys
 from typing import Sequence
 
@@ -125,6 +126,24 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--orientation-only", action="store_true",
                    help="R_Out->NED = R_ENU->NED . R_Out->ENU, positions kept (default: the whole pose)")
 
+    p = add("report", "one self-contained HTML page reviewing a calibration: per camera the model, field of view and "
+            "distortion plots; the rig's picture, extrinsics, baseline and vergence; changes against --base with the "
+            "verdict (exit 1 when it fails)")
+    p.add_argument("input", metavar="CALIB", help="the calibration (any format validate reads)")
+    p.add_argument("-o", "--output", required=True, help="the page to write (.html)")
+    p.add_argument("--base", help="the base calibration to check the changes against (as-designed, last month's)")
+    p.add_argument("--images", nargs="+", default=[], metavar="IMAGE",
+                   help="frames or distortion previews, each for the camera its name says (cam1_...), else in turn")
+    p.add_argument("--target", help="a Kalibr target YAML: a checkerboard's corners are found (default: AprilTag 36h11)")
+    p.add_argument("--indoor", action="store_true", help="the manual's indoor limit: 3 degrees instead of 1")
+    for name, what in (("max-rotation-deg", "each camera's imuToCamera rotation change, degrees"),
+                       ("max-translation-mm", "each camera's position change, mm"),
+                       ("max-pair-rotation-deg", "T_0->1's rotation change, degrees (the manual gives no limit)"),
+                       ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
+        p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
+    p.add_argument("--picture-size", type=_size, default=(640, 400), metavar="WxH",
+                   help="the rig picture's size in pixels (default 640x400)")
+
     p = add("import", "import calibrations into a new scene and save it as a .blend")
     p.add_argument("inputs", nargs="+", metavar="IN")
     p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
@@ -148,6 +167,16 @@ def _colour(text: str) -> tuple[float, ...]:
     return values + (1.0,) * (4 - len(values))
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WxH") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise argparse.ArgumentTypeError(f"{text!r}: 16 to 4096 pixels each way")
+    return width, height
+
+
 def main(argv: Sequence[str]) -> int:
     """Exit 0 when every file passed, 1 when any failed or any check did not pass, 2 for a usage
     error. With ``--json``, stdout holds one JSON document and nothing else: whatever Blender or
@@ -161,6 +190,7 @@ def main(argv: Sequence[str]) -> int:
     except _UsageError as err:
         return _usage_failure(err, as_json, f"{err.usage}{COMMAND}")
     batch.DEBUG = args.debug
+    args.command_line = " ".join([COMMAND, *(shlex.quote(a) for a in argv)])  # what made a report's figures
     files.MAX_INPUT_BYTES = int(args.max_size * 1e6)
     try:
         with _stdout_to_stderr():
@@ -235,6 +265,10 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
+    if args.command == "report":
+        from . import report_render
+
+        return [report_render.report_command(args)]
     if args.command == "poses":
         return batch.run_each([args.input], lambda path: _poses(path, args.output, args.orientation_only))
     if args.command == "import":

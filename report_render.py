@@ -116,7 +116,8 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
             matrix = obj.matrix_world.normalized()
             drawn += _axes(bars, matrix, size * scale, thickness * 1.4)
             name = "output" if obj in outputs else "imu"
-            _label(picture, name, matrix.translation - view_up * size * 0.4 - view.col[0].xyz * size * 0.3,
+            below = -0.4 if obj is imu else 0.25  # the output frame often sits near the IMU: labels apart
+            _label(picture, name, matrix.translation + view_up * size * below - view.col[0].xyz * size * 0.3,
                    size * 0.3, view.to_euler())
         bars.objects(picture)
         to_view = view.transposed()
@@ -143,6 +144,7 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
         picture.render.resolution_x, picture.render.resolution_y = int(width), int(height)
         picture.render.resolution_percentage = 100
         picture.render.film_transparent = False
+        picture.view_settings.view_transform = "Standard"  # the background as given, not tone-mapped grey
         picture.render.image_settings.file_format = "PNG"
         picture.render.image_settings.color_mode = "RGB"
         picture.render.filepath = path
@@ -187,3 +189,18 @@ def rig_picture_of(calibration, name: str, width: int = 640, height: int = 400) 
         return rig_picture(bpy.context.scene, imu, width, height)
     finally:
         bpy.ops.wm.read_homefile(use_empty=True)
+
+
+def report_command(args):
+    """The command line's ``report`` (``cli.py`` parses the options)."""
+    from .addon import report, report_page
+
+    thresholds = report.Thresholds(indoor=args.indoor, max_rotation_deg=args.max_rotation_deg,
+                                   max_translation_mm=args.max_translation_mm,
+                                   max_pair_rotation_deg=args.max_pair_rotation_deg,
+                                   max_pair_translation_mm=args.max_pair_translation_mm)
+    width, height = args.picture_size
+    return report_page.report_file(
+        args.input, args.output, command=args.command_line, base_path=args.base, image_paths=args.images,
+        target_path=args.target, thresholds=thresholds, blender=bpy.app.version_string,
+        picture=lambda calibration, name: rig_picture_of(calibration, name, width, height))

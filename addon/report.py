@@ -453,7 +453,7 @@ def image_numbers(calibration: Calibration, images: Sequence[CameraImage], targe
     for item in images:
         cam = calibration.cameras[item.camera]
         scale = cam.image_width / item.image.shape[1]
-        corners = find_target_corners(item.image, target) * scale
+        corners = (find_target_corners(item.image, target) + 0.5) * scale - 0.5  # pixel centres, OpenCV's
         per_image.append({"file": os.path.basename(item.path), "camera": item.camera,
                           "width": int(item.image.shape[1]), "height": int(item.image.shape[0]),
                           "corners": int(len(corners)), "corner_pixels": corners})

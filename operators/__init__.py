@@ -1,8 +1,8 @@
 """Operators: parse arguments, call the core and the scene binding, report."""
 
-from . import field_of_view, identities, io_json, occlusion, output, preview, rig
+from . import field_of_view, identities, io_json, occlusion, output, preview, report, rig
 
-modules = (io_json, rig, preview, identities, output, field_of_view, occlusion)
+modules = (io_json, rig, preview, identities, output, field_of_view, occlusion, report)
 
 
 def register():

@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration, identities, output
+from . import calibration, identities, output, report
 
-modules = (calibration, identities, output)
+modules = (calibration, identities, output, report)
 
 
 def register():

@@ -929,7 +929,7 @@ def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scen
     bpy = bpy_scene
     package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
     operators = [cls for module in package.operators.modules for cls in module.classes if issubclass(cls, bpy.types.Operator)]
-    assert len(operators) == 8 + sum(len(getattr(package.operators, m).classes) for m in ("identities", "output", "field_of_view", "occlusion"))
+    assert len(operators) == 8 + sum(len(getattr(package.operators, m).classes) for m in ("identities", "output", "field_of_view", "occlusion", "report"))
     structs = [getattr(getattr(bpy.ops, cls.bl_idname.split(".")[0]), cls.bl_idname.split(".")[1]).get_rna_type()
                for cls in operators]
     prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences

@@ -1,0 +1,80 @@
+"""Write the review report of the active object's rig: one self-contained HTML page."""
+
+from __future__ import annotations
+
+import os
+
+import bpy
+from bpy.props import BoolProperty, StringProperty
+
+from .. import binding
+from ..addon.errors import CalibrationError
+from . import polls
+
+
+class CALIBRATION_OT_write_report(bpy.types.Operator):
+    """Write a review report of the active object's rig: one self-contained HTML page (field of view, distortion plots, the rig's picture, extrinsics, baseline, vergence, and the changes against a base calibration with a verdict)"""
+
+    bl_idname = "calibration.write_report"
+    bl_label = "Write Report"
+    bl_options = {"REGISTER", "UNDO"}  # one undo step, though the scene is left as it was
+
+    filepath: StringProperty(name="File", description="The page to write (.html)", default="", subtype="FILE_PATH")
+    filter_glob: StringProperty(default="*.html", options={"HIDDEN"})
+    base: StringProperty(name="Base Calibration",
+                         description="Check the changes against this calibration (as-designed, last month's); empty: none",
+                         default="", subtype="FILE_PATH")
+    indoor: BoolProperty(name="Indoor", description="The manual's indoor limit: 3 degrees instead of 1", default=False)
+
+    @classmethod
+    def poll(cls, context):
+        return polls.answer(cls, polls.rig(context) or polls.not_rendering(context))
+
+    def invoke(self, context, _event):
+        if not self.filepath:
+            imu = binding.imu_of(context.active_object, context.scene)
+            self.filepath = f"{imu.users_collection[0].name if imu and imu.users_collection else 'calibration'}-report.html"
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from .. import report_render
+        from ..addon import batch, files, report, report_page
+
+        scene = context.scene
+        imu = binding.imu_of(context.active_object, scene)
+        if imu is None:
+            self.report({"ERROR"}, "the active object is not part of a calibration rig")
+            return {"CANCELLED"}
+        path = bpy.path.abspath(self.filepath)
+        if not path:
+            self.report({"ERROR"}, "give the file to write the report to")
+            return {"CANCELLED"}
+        try:
+            calibration = binding.read_rig(imu, scene)
+            base = None
+            if self.base:
+                base, _format = batch.load_any(bpy.path.abspath(self.base))
+            picture = report_render.rig_picture(scene, imu, 640, 400)
+            name = imu.users_collection[0].name if imu.users_collection else imu.name
+            numbers, page = report_page.make(
+                calibration, source=f"rig {name!r} in {os.path.basename(bpy.data.filepath) or 'an unsaved scene'}",
+                command=f"Blender: Sidebar > Calibration > Report > {self.bl_label} ({self.bl_idname})",
+                blender=bpy.app.version_string, base=base,
+                base_name=os.path.basename(self.base) if self.base else "",
+                thresholds=report.Thresholds(indoor=self.indoor), rig_picture=picture)
+            files.write_text_atomic(path, page)
+        except CalibrationError as err:
+            self.report({"ERROR"}, f"no report: {err}")
+            return {"CANCELLED"}
+        except OSError as err:
+            self.report({"ERROR"}, f"{path}: cannot write: {err.strerror or err}")
+            return {"CANCELLED"}
+        self.report({"WARNING"} if not numbers["passed"] else {"INFO"},
+                    f"Report written to {path}: {report_page.verdict_text(numbers)}")
+        return {"FINISHED"}
+
+
+classes = (CALIBRATION_OT_write_report,)
+
+register, unregister = bpy.utils.register_classes_factory(classes)

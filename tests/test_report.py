@@ -1,0 +1,252 @@
+"""The report's numbers (``addon/report.py``), checked against independent computations and
+OpenCV, and its figures' hook for the stereo check; no Blender here (``test_report_page.py``
+runs the command, the operator and the browser)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from addon import document, extrinsics, report, report_figures, report_page
+from addon.camera_models import camera_model_from_json
+from addon.errors import CalibrationError
+from samples import example, rotation
+
+WIDE = dict(model="kannala-brandt4", imageWidth=1280, imageHeight=800, focalLengthX=230.0, focalLengthY=230.0,
+            principalPointX=639.5, principalPointY=399.5, distortionCoefficients=[0.0, 0.0, 0.0, 0.0])
+
+
+def _calibration(doc: dict) -> document.Calibration:
+    return document.parse_calibration(doc)
+
+
+def rotated_rig(doc: dict, degrees: float, axis=(0.3, -0.5, 0.8), cameras=None) -> dict:
+    """The same rig with its cameras turned by ``degrees`` about ``axis`` (in the IMU frame) about
+    the IMU's origin: each ``imuToCamera`` becomes ``imuToCamera . R^-1``. With ``cameras``, only
+    those are turned."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    turn, _ = cv2.Rodrigues(axis * math.radians(degrees))
+    out = json.loads(json.dumps(doc))
+    for index, camera in enumerate(out["cameras"]):
+        if cameras is None or index in cameras:
+            matrix = np.array(camera["imuToCamera"], float)
+            moved = np.eye(4)
+            moved[:3, :3] = turn
+            camera["imuToCamera"] = (matrix @ np.linalg.inv(moved)).tolist()
+    return out
+
+
+def test_baseline_and_vergence_are_the_sdk_definitions():
+    calibration = _calibration(example())
+    first, second = (c.imu_to_camera_matrix for c in calibration.cameras)
+    rig = report.rig_numbers(calibration)
+    t01 = second @ np.linalg.inv(first)
+    assert rig["baseline_mm"] == pytest.approx(np.linalg.norm(t01[:3, 3]) * 1000.0, abs=1e-9)
+    assert 100 < rig["baseline_mm"] < 150  # the manual's example: about 13 cm
+    z0 = np.linalg.inv(first)[:3, :3] @ [0, 0, 1]  # each camera's Z axis in the IMU frame
+    z1 = np.linalg.inv(second)[:3, :3] @ [0, 0, 1]
+    assert rig["vergence_degrees"] == pytest.approx(math.degrees(math.acos(np.dot(z0, z1))), abs=1e-6)
+    assert np.array_equal(rig["T_0_to_1"]["matrix"], extrinsics.camera_to_camera(first, second))
+    # turning cam1 by 2 degrees about its own Y axis (toe-in) changes the vergence by 2 degrees
+    doc = example()
+    toe = np.eye(4)
+    toe[:3, :3] = rotation(0.0, math.radians(2.0), 0.0)
+    doc["cameras"][1]["imuToCamera"] = (toe @ np.array(doc["cameras"][1]["imuToCamera"])).tolist()
+    turned = report.rig_numbers(_calibration(doc))
+    z1 = np.linalg.inv(np.array(doc["cameras"][1]["imuToCamera"]))[:3, :3] @ [0, 0, 1]
+    assert turned["vergence_degrees"] == pytest.approx(math.degrees(math.acos(np.dot(z0, z1))), abs=1e-6)
+    assert turned["baseline_mm"] == pytest.approx(rig["baseline_mm"], abs=1e-9)  # a turn about cam1's centre
+
+
+def test_angle_axis_round_trips_through_opencv():
+    rng = np.random.default_rng(3)
+    for vector in list(rng.normal(size=(20, 3))) + [np.array([math.pi, 0, 0]), np.array([0, 0, 1e-9])]:
+        matrix, _ = cv2.Rodrigues(vector)
+        angle, axis = report.angle_axis(matrix)
+        back, _ = cv2.Rodrigues(np.radians(angle) * np.asarray(axis))
+        assert np.abs(back - matrix).max() < 1e-9
+    assert report.angle_axis(np.eye(3)) == (0.0, [0.0, 0.0, 0.0])
+
+
+def test_field_of_view_of_a_pinhole_and_of_opencvs_fisheye():
+    doc = example()
+    camera = dict(doc["cameras"][0], model="pinhole", distortionCoefficients=[])
+    model = camera_model_from_json(camera)
+    fov = report.field_of_view_numbers(model, "cameras[0]")
+    fx, fy, cx, cy, w, h = (camera[k] for k in ("focalLengthX", "focalLengthY", "principalPointX", "principalPointY",
+                                                 "imageWidth", "imageHeight"))
+    assert fov["horizontal_degrees"] == pytest.approx(math.degrees(math.atan((cx + 0.5) / fx) + math.atan((w - 0.5 - cx) / fx)), abs=1e-9)
+    assert fov["vertical_degrees"] == pytest.approx(math.degrees(math.atan((cy + 0.5) / fy) + math.atan((h - 0.5 - cy) / fy)), abs=1e-9)
+    assert fov["valid_field_degrees"] == pytest.approx(180.0)
+    # the manual's kannala-brandt4 camera: the edge rays from cv2.fisheye.undistortPoints
+    camera = doc["cameras"][0]
+    model = camera_model_from_json(camera)
+    fov = report.field_of_view_numbers(model, "cameras[0]")
+    k = model.camera_matrix
+    d = np.array(camera["distortionCoefficients"], float)
+
+    def angles(points):
+        normalised = cv2.fisheye.undistortPoints(np.array([points], float), k, d).reshape(-1, 2)
+        return np.degrees(np.arctan(np.hypot(normalised[:, 0], normalised[:, 1])))
+
+    w, h, cx, cy = model.width, model.height, model.cx, model.cy
+    assert fov["horizontal_degrees"] == pytest.approx(angles([(-0.5, cy), (w - 0.5, cy)]).sum(), abs=1e-6)
+    assert fov["vertical_degrees"] == pytest.approx(angles([(cx, -0.5), (cx, h - 0.5)]).sum(), abs=1e-6)
+    assert fov["diagonal_degrees"] == pytest.approx(angles([(-0.5, -0.5), (w - 0.5, h - 0.5)]).sum(), abs=1e-6)
+    assert not any(fov["limited_by_valid_region"].values())
+
+
+def test_field_of_view_past_180_degrees_and_limited_by_the_image_circle():
+    camera = dict(example()["cameras"][0], **WIDE)
+    model = camera_model_from_json(camera)
+    fov = report.field_of_view_numbers(model, "cameras[0]")
+    # an equidistant fisheye: theta = r / f, so the row through the centre spans 2 * 640 / 230 radians
+    assert fov["horizontal_degrees"] == pytest.approx(math.degrees(2 * 640 / 230), abs=1e-6)
+    assert fov["horizontal_degrees"] > 300
+    assert fov["vertical_degrees"] == pytest.approx(math.degrees(2 * 400 / 230), abs=1e-6)
+    # the corners lie outside the image circle (theta up to 180 degrees): the diagonal ends there
+    assert fov["limited_by_valid_region"] == {"horizontal": False, "vertical": False, "diagonal": True}
+    assert fov["diagonal_degrees"] == pytest.approx(2 * math.degrees(model.valid_region.max_ray_angle), abs=1e-3)
+    assert fov["widest_field_degrees"] == pytest.approx(fov["diagonal_degrees"], abs=1e-3)
+
+
+def test_distortion_field_is_the_displacement_from_the_pinhole_part():
+    camera = example()["cameras"][0]
+    model = camera_model_from_json(camera)
+    field = report.distortion_field(model)
+    assert field["field"].shape == (800, 1280) and field["step"] == 1
+    assert field["field"][int(round(model.cy)), int(round(model.cx))] < 0.5  # no displacement at the centre
+    # a corner pixel, by hand: its ray's pinhole image, against the pixel
+    ray = model.unproject(np.array([[0.0, 0.0]]))[0]
+    pinhole = np.array([model.fx * ray[0] / ray[2] + model.cx, model.fy * ray[1] / ray[2] + model.cy])
+    assert field["field"][0, 0] == pytest.approx(np.linalg.norm(pinhole), rel=1e-9)
+    numbers = report.camera_numbers(_calibration(example()), 0)
+    assert numbers["distortion"]["max_px"] == pytest.approx(np.nanmax(field["field"]))
+    # brown-conrady k1 < 0 (barrel): corner pixels sit nearer the centre than their pinhole image
+    barrel = camera_model_from_json(dict(camera, model="brown-conrady", distortionCoefficients=[-0.2, 0, 0, 0]))
+    arrows = report.distortion_field(barrel)
+    outward = np.einsum("ij,ij->i", arrows["vectors"], arrows["points"] - [barrel.cx, barrel.cy])
+    assert (outward[np.isfinite(outward)] <= 1e-9).all()
+
+
+def test_radial_curve_follows_the_model():
+    model = camera_model_from_json(example()["cameras"][0])
+    curve = report.radial_curve(model)
+    theta = np.radians(curve["theta_degrees"])
+    k0, k1, k2, k3 = model.coefficients
+    radius = theta * (1 + k0 * theta**2 + k1 * theta**4 + k2 * theta**6 + k3 * theta**8)  # the manual's r(theta)
+    assert np.abs(curve["model_x_px"] - model.fx * radius).max() < 1e-9
+    assert np.abs(curve["model_y_px"] - model.fy * radius).max() < 1e-9
+    assert np.nanmax(np.abs(curve["pinhole_px"] - model.fx * np.tan(theta))) < 1e-9
+
+
+@pytest.mark.parametrize("degrees, passed", [(0.5, True), (1.5, False)])
+def test_a_rotation_change_of_1_5_degrees_fails_where_0_5_passes(degrees, passed):
+    doc = example()
+    checks = report.change_checks(_calibration(doc), _calibration(rotated_rig(doc, degrees)), base_name="base.json")
+    assert checks["passed"] is passed
+    for camera in checks["cameras"]:
+        assert camera["rotation_degrees"]["value"] == pytest.approx(degrees, abs=1e-9)
+        assert camera["rotation_degrees"]["limits"] == [{"source": "manual", "limit": 1.0, "passed": passed}]
+        assert camera["passed"] is passed
+    pair = checks["pairs"][0]  # the whole rig turned: the stereo extrinsic did not change
+    assert pair["rotation_degrees"]["value"] < 1e-6 and pair["translation_mm"]["value"] < 1e-9
+    assert pair["rotation_degrees"]["checked"] is False
+    assert len(checks["failed"]) == (0 if passed else 2)
+    # the same against the core's own tolerance check
+    tolerance = extrinsics.tolerance_report([c.imu_to_camera_matrix for c in _calibration(doc).cameras],
+                                            [c.imu_to_camera_matrix for c in _calibration(rotated_rig(doc, degrees)).cameras])
+    assert [c["ok"] for c in tolerance] == [c["passed"] for c in checks["cameras"]]
+    # indoors, 1.5 degrees passes (the limit is 3)
+    assert report.change_checks(_calibration(doc), _calibration(rotated_rig(doc, degrees)),
+                                report.Thresholds(indoor=True))["passed"]
+
+
+def test_thresholds_given_as_options_tighten_the_manuals():
+    doc = example()
+    base = _calibration(rotated_rig(doc, 0.5, cameras=[1]))  # only cam1 turned: T_0->1 changes too
+    checks = report.change_checks(_calibration(doc), base)
+    assert checks["passed"] and checks["pairs"][0]["rotation_degrees"]["value"] == pytest.approx(0.5, abs=1e-9)
+    strict = report.change_checks(_calibration(doc), base, report.Thresholds(max_rotation_deg=0.3))
+    assert not strict["passed"] and [c["passed"] for c in strict["cameras"]] == [True, False]
+    pair = report.change_checks(_calibration(doc), base, report.Thresholds(max_pair_rotation_deg=0.4))
+    assert not pair["passed"] and pair["failed"] == ["T_0->1 T_0->1 rotation 0.5000 deg, not < 0.4 (--max-pair-rotation-deg)"]
+    assert report.change_checks(_calibration(doc), base, report.Thresholds(max_pair_rotation_deg=0.6))["passed"]
+    with pytest.raises(CalibrationError, match="--max-rotation-deg: must be a positive number"):
+        report.Thresholds(max_rotation_deg=-1.0)
+    one = dict(doc, cameras=doc["cameras"][:1])
+    with pytest.raises(CalibrationError, match="base.json: cameras: has 2 cameras, the calibration 1"):
+        report.change_checks(_calibration(doc), _calibration(one), base_name="base.json")
+
+
+def _target_frame(size=(1280, 800), at=(300, 100), side=500) -> np.ndarray:
+    """An AprilGrid (6 x 6 tags of 36h11, Kalibr's family) on a white frame."""
+    board = cv2.aruco.GridBoard((6, 6), 0.04, 0.012, cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11))
+    frame = np.full((size[1], size[0]), 255, np.uint8)
+    frame[at[1]:at[1] + side, at[0]:at[0] + side] = board.generateImage((side, side), marginSize=20)
+    return cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+
+
+def test_target_corner_coverage_in_buckets(tmp_path):
+    calibration = _calibration(example())
+    frame = _target_frame()
+    cv2.imwrite(str(tmp_path / "cam0_a.png"), frame)
+    cv2.imwrite(str(tmp_path / "cam0_half.png"), cv2.resize(frame, (640, 400), interpolation=cv2.INTER_AREA))
+    cv2.imwrite(str(tmp_path / "cam1_empty.png"), np.full((800, 1280, 3), 255, np.uint8))
+    images = report.assign_images(calibration, [str(tmp_path / n) for n in ("cam0_a.png", "cam0_half.png", "cam1_empty.png")])
+    assert [i.camera for i in images] == [0, 0, 1]
+    numbers = report.image_numbers(calibration, images)
+    assert [i["corners"] for i in numbers["images"]] == [144, 144, 0]
+    # the half-size frame's corners are in calibrated pixels: where the full frame's are, to one of its pixels
+    full, half = (np.asarray(i["corner_pixels"]) for i in numbers["images"][:2])
+    assert np.abs(np.sort(full, axis=0) - np.sort(half, axis=0)).max() <= 2.0
+    cover = numbers["coverage"]["cam0"]
+    assert list(numbers["coverage"]) == ["cam0"] and cover["corners"] == 288 and cover["frames_with_target"] == 2
+    counts = np.array(cover["counts"])
+    assert cover["buckets"] == [8, 5] and counts.sum() == 288
+    # the grid spans x 300..800, y 100..600 in 160 px buckets: columns 1..4 and rows 0..3 at most
+    rows, cols = np.nonzero(counts)
+    assert set(cols) <= {1, 2, 3, 4} and set(rows) <= {0, 1, 2, 3}
+    assert cover["covered_buckets"] == len(rows) and cover["usable_buckets"] == 40
+    assert cover["covered_fraction"] == pytest.approx(len(rows) / 40)
+    figures = report_figures.image_figures(calibration, images, numbers)
+    assert [f.key for f in figures] == ["image-0", "image-1", "image-2", "coverage-cam0"]
+    assert all(cv2.imdecode(np.frombuffer(f.png, np.uint8), cv2.IMREAD_COLOR) is not None for f in figures)
+
+
+def test_bad_images_are_refused_naming_the_file(tmp_path):
+    calibration = _calibration(example())
+    (tmp_path / "cam0_text.png").write_text("not a picture")
+    cv2.imwrite(str(tmp_path / "cam0_square.png"), np.zeros((100, 100, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "cam5.png"), np.zeros((800, 1280, 3), np.uint8))
+    for name, message in (("cam0_text.png", "cam0_text.png: --images: not an image OpenCV can read"),
+                          ("cam0_square.png", "cam0_square.png: --images: is 100x100, camera 0 is 1280x800"),
+                          ("cam5.png", "cam5.png: --images: names camera 5, the calibration has 2")):
+        with pytest.raises(CalibrationError, match=message):
+            report.assign_images(calibration, [str(tmp_path / name)])
+
+
+def test_stereo_check_hook_takes_figures_paths_and_numbers(tmp_path):
+    """The shape issue 9's ``stereo_check(...)`` returns: numbers at the top, figures as arrays
+    or image paths (nested), and ``passed``."""
+    pair = np.full((120, 320, 3), 200, np.uint8)
+    cv2.imwrite(str(tmp_path / "matches.png"), pair)
+    result = {"vertical_disparity_rms_px": 0.07, "vertical_disparity_median_px": 0.05, "matches": 812,
+              "passed": False, "figures": {"pair": pair, "histogram": str(tmp_path / "matches.png")},
+              "images": {"left_rectified": tmp_path / "matches.png"}, "per_match_dy": [0.1, -0.2]}
+    section, figures = report_figures.stereo_section(result)
+    assert section["numbers"] == {"vertical_disparity_rms_px": 0.07, "vertical_disparity_median_px": 0.05,
+                                  "matches": 812, "passed": False}
+    assert section["figures"] == ["pair", "histogram", "left rectified"] and section["passed"] is False
+    assert all(cv2.imdecode(np.frombuffer(f.png, np.uint8), cv2.IMREAD_COLOR).shape == (120, 320, 3) for f in figures)
+    calibration = _calibration(example())
+    numbers, page = report_page.make(calibration, source="calibration.json", command="calibration report test",
+                                     stereo_check=result)
+    assert numbers["passed"] is False and numbers["stereo_check"]["numbers"]["matches"] == 812
+    assert page.count('id="fig-stereo-') == 3 and 'data-key="stereo_check.numbers.matches" data-value="812"' in page
+    with pytest.raises(CalibrationError, match="stereo_check.figures.broken: cannot read the image"):
+        report_figures.stereo_section({"figures": {"broken": str(tmp_path / "missing.png")}})
