@@ -15,7 +15,7 @@ VENV := $(if $(filter 5.2,$(BLENDER)),.venv,.venv-$(BLENDER))
 PY := $(VENV)/bin/python
 REQUIREMENTS := requirements/blender-$(BLENDER).txt
 
-.PHONY: venv demo test test-all build bench clean
+.PHONY: venv browser demo test test-all build bench clean
 
 venv: $(VENV)/.installed
 
@@ -29,10 +29,18 @@ $(VENV)/.installed: $(REQUIREMENTS)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r $(REQUIREMENTS)
 	touch $@
 
+# The report's test (tests/test_report_page.py) loads pages in headless Chromium: Debian's
+# package, installed here when it is missing (as root, else with sudo).
+browser:
+	@[ -x /usr/bin/chromium ] || command -v chromium >/dev/null 2>&1 || { \
+		echo "installing Debian's chromium (the report's browser test)"; \
+		sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+		$$sudo apt-get install -y chromium || { $$sudo apt-get update && $$sudo apt-get install -y chromium; }; }
+
 demo: venv
 	$(PY) tools/demo.py
 
-test: venv
+test: venv browser
 	@echo "== tests on Blender $(BLENDER) ($$($(PY) -c 'import bpy; print(bpy.app.version_string)'), Python $(PYTHON_VERSION))"
 	$(PY) -m pytest -q tests
 

@@ -92,6 +92,8 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
     view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
     view_up = (up - view_direction * up.dot(view_direction)).normalized()
     view = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
+    had_render_result = "Render Result" in bpy.data.images
+    fonts_before = set(bpy.data.fonts)
     picture = bpy.data.scenes.new("rig report picture")
     handle, path = tempfile.mkstemp(suffix=".png", prefix="rig-report-")
     os.close(handle)
@@ -155,6 +157,12 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
         return image
     finally:
         _remove_scene(picture)
+        # what the render and the labels added: the Render Result, Blender's built-in font
+        if not had_render_result and "Render Result" in bpy.data.images:
+            bpy.data.images.remove(bpy.data.images["Render Result"])
+        for font in set(bpy.data.fonts) - fonts_before:
+            if not font.users:
+                bpy.data.fonts.remove(font)
         try:
             os.unlink(path)
         except FileNotFoundError:

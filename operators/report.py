@@ -59,7 +59,7 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
             name = imu.users_collection[0].name if imu.users_collection else imu.name
             numbers, page = report_page.make(
                 calibration, source=f"rig {name!r} in {os.path.basename(bpy.data.filepath) or 'an unsaved scene'}",
-                command=f"Blender: Sidebar > Calibration > Report > {self.bl_label} ({self.bl_idname})",
+                command="Blender: Sidebar > Calibration > Report > Write Report (calibration.write_report)",
                 blender=bpy.app.version_string, base=base,
                 base_name=os.path.basename(self.base) if self.base else "",
                 thresholds=report.Thresholds(indoor=self.indoor), rig_picture=picture)

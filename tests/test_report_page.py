@@ -1,0 +1,139 @@
+"""The report end to end: ``bin/calibration report`` and the sidebar's ``calibration.write_report``
+write one self-contained page, which headless Chromium (Debian's package) loads with no console
+error and no request beyond the file, every image decoding, a screenshot that is not blank, and
+the numbers the core computes."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import browser
+from addon import document, report
+from blender_helpers import data_snapshot, import_file
+from samples import EXAMPLE, example
+from test_cli import run_launcher
+from test_report import _target_frame, rotated_rig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _write(path: Path, doc: dict) -> Path:
+    path.write_text(json.dumps(doc, indent=1))
+    return path
+
+
+def _displayed(value, digits: int) -> str:
+    return f"{value:.{digits}f}"
+
+
+def _check_page(page: browser.Page, numbers: dict, figures: int) -> None:
+    """What every report page must do in the browser."""
+    assert page.errors == [], page.errors
+    assert page.console == [], page.console
+    assert [u for u in page.requests if not u.startswith(("file:", "data:image/png;base64"))] == []
+    assert len(page.images) == figures
+    for image in page.images:  # each figure decoded, at its full size
+        assert image["complete"] and image["width"] > 100 and image["height"] > 80, image
+        assert image["src_kind"] == "data:image/png;base64"
+    shot = cv2.imdecode(np.frombuffer(page.screenshot, np.uint8), cv2.IMREAD_COLOR)
+    assert shot is not None and shot.shape[1] == 1200 and shot.shape[0] > 2000
+    grey = cv2.cvtColor(shot, cv2.COLOR_BGR2GRAY)
+    assert grey.std() > 20 and (grey < 100).mean() > 0.005  # text and figures, not a blank page
+    assert len(np.unique(shot.reshape(-1, 3)[::97], axis=0)) > 200  # colour figures, not only text
+    # every number shown is the report's, as its text and its full value
+    shown = page.numbers
+    rig = numbers["rig"]
+    assert shown["rig.baseline_mm"] == [f"{_displayed(rig['baseline_mm'], 3)} mm", json.dumps(rig["baseline_mm"])]
+    assert shown["rig.vergence_degrees"] == [f"{_displayed(rig['vergence_degrees'], 4)} deg",
+                                             json.dumps(rig["vergence_degrees"])]
+    for i, camera in enumerate(numbers["cameras"]):
+        for key in ("horizontal_degrees", "vertical_degrees", "diagonal_degrees", "valid_field_degrees"):
+            text, value = shown[f"cameras[{i}].field_of_view.{key}"]
+            assert float(value) == camera["field_of_view"][key]
+            assert text == f"{_displayed(camera['field_of_view'][key], 2)} deg"
+    assert shown["passed"][1] == json.dumps(numbers["passed"])
+
+
+@pytest.mark.parametrize("degrees", [0.5, 1.5])
+def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, degrees):
+    doc = example()
+    base = _write(tmp_path / "base.json", rotated_rig(doc, degrees))
+    frame = tmp_path / "cam0_frame.png"
+    cv2.imwrite(str(frame), _target_frame())
+    output = tmp_path / "report.html"
+    job = run_launcher("report", EXAMPLE, "--base", base, "--images", frame, "-o", output, "--json",
+                       "--picture-size", "200x125")
+    passed = degrees < 1.0
+    assert job.returncode == (0 if passed else 1), job.stdout + job.stderr
+    out = json.loads(job.stdout)  # stdout is the one JSON document
+    assert out["passed"] is passed and out["files"][0]["passed"] is passed
+    numbers = out["files"][0]["report"]
+    # the JSON's numbers are the core's
+    calibration = document.load(EXAMPLE)
+    core = report.json_ready(report.compute(calibration, base=document.load(base), source="calibration.json",
+                                            base_name="base.json"))
+    assert numbers["rig"] == core["rig"] and numbers["changes"] == core["changes"]
+    assert [c["field_of_view"] for c in numbers["cameras"]] == [c["field_of_view"] for c in core["cameras"]]
+    assert numbers["rig"]["baseline_mm"] == pytest.approx(132.66, abs=0.01)
+    assert [c["rotation_degrees"]["value"] for c in numbers["changes"]["cameras"]] == pytest.approx([degrees] * 2, abs=1e-9)
+    assert numbers["images"]["coverage"]["cam0"]["corners"] == 144
+    page = browser.load(output)
+    # 1 rig picture, 3 figures per camera, the frame with its corners and its coverage
+    _check_page(page, numbers, figures=1 + 3 * 2 + 2)
+    shown = page.numbers
+    for i, camera in enumerate(numbers["changes"]["cameras"]):
+        text, value = shown[f"changes.cameras[{i}].rotation_degrees.value"]
+        assert (text, float(value)) == (f"{degrees:.4f} deg", camera["rotation_degrees"]["value"])
+        assert shown[f"changes.cameras[{i}].rotation_degrees.passed"] == ["pass" if passed else "FAIL", json.dumps(passed)]
+    assert shown["changes.pairs[0].rotation_degrees.passed"][0] == "not checked"
+    verdict = page.text.split("\n")[1]
+    assert verdict.startswith("PASS against base.json" if passed else "FAIL against base.json")
+    if not passed:
+        assert "cam0 imuToCamera rotation 1.5000 deg, not < 1 (manual)" in page.text
+    # the page and each of its 9 figures name the command and the versions that made them
+    made_by = (f"made by calibration report {EXAMPLE} --base {base} --images {frame} -o {output} --json "
+               f"--picture-size 200x125 (Camera-IMU Calibration 0.1.0, OpenCV {cv2.__version__}, Blender ")
+    assert page.text.count(made_by) == 1 + 9
+
+
+def test_command_errors_name_the_file_and_keep_an_old_page(tmp_path):
+    output = tmp_path / "report.html"
+    output.write_text("the old report")
+    one_camera = _write(tmp_path / "one.json", dict(example(), cameras=example()["cameras"][:1]))
+    job = run_launcher("report", EXAMPLE, "--base", one_camera, "-o", output, "--json")
+    assert job.returncode == 1
+    error = json.loads(job.stdout)["files"][0]["error"]
+    assert error == {"file": "one.json", "path": "cameras", "message": "has 2 cameras, the calibration 1"}
+    assert output.read_text() == "the old report"
+    job = run_launcher("report", EXAMPLE, "-o", output, "--picture-size", "10x10", "--json")
+    assert job.returncode == 2 and "--picture-size" in json.loads(job.stdout)["usage_error"]
+
+
+def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_path):
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    cam1 = bpy.data.objects["cam1"]
+    bpy.context.view_layer.objects.active = cam1
+    before = data_snapshot(bpy)
+    operator = bpy.ops.calibration.write_report
+    assert operator.poll()
+    output = tmp_path / "rig-report.html"
+    assert operator(filepath=str(output), base=str(ROOT / "examples" / "as-designed.json")) == {"FINISHED"}
+    assert data_snapshot(bpy) == before  # the picture's stand-ins and scene are gone again
+    page = browser.load(output)
+    calibration = document.load(EXAMPLE)
+    numbers = report.json_ready(report.compute(calibration, base=document.load(ROOT / "examples" / "as-designed.json")))
+    assert numbers["passed"] is False  # the as-designed cam0 is 1.67 degrees off
+    numbers["made_by"] = {}
+    _check_page(page, numbers, figures=1 + 3 * 2)
+    assert "made by Blender: Sidebar > Calibration > Report > Write Report (calibration.write_report)" in page.text
+    assert page.text.split("\n")[1].startswith("FAIL against as-designed.json")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    assert not operator.poll()
