@@ -332,7 +332,7 @@ def change_checks(calibration: Calibration, base: Calibration, thresholds: Thres
         pairs.append({
             "cameras": [0, 1],
             "name": "T_0->1",
-            "what": "T_0->1",
+            "what": "stereo extrinsic",
             "rotation_degrees": rotation,
             "translation_mm": translation,
             "baseline_change_mm": pair["baseline_mm"] - base_pair["baseline_mm"],

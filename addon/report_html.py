@@ -224,8 +224,8 @@ def _camera(i: int, camera: dict, figures: Sequence[Figure], made_by: str) -> st
            f"{number(key + '.field_of_view.widest_field_degrees', fov['widest_field_degrees'], 2, 'deg')}</tr>",
            f"<tr><th>the lens's valid field (camera model)</th>"
            f"{number(key + '.field_of_view.valid_field_degrees', fov['valid_field_degrees'], 2, 'deg')}</tr>",
-           f"<tr><th>valid region</th><td>{_e(fov['valid_region'])}</td></tr>",
            "</table>",
+           f"<p data-key='{key}.field_of_view.valid_region'>Valid region: {_e(fov['valid_region'])}.</p>",
            "<p class='note'>Horizontal: from the left image edge to the right one along the principal point's row; "
            "vertical: top to bottom along its column; diagonal: top-left to bottom-right corner; at pixel edges, "
            "the angle swept through the optical axis."

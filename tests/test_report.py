@@ -174,7 +174,7 @@ def test_thresholds_given_as_options_tighten_the_manuals():
     strict = report.change_checks(_calibration(doc), base, report.Thresholds(max_rotation_deg=0.3))
     assert not strict["passed"] and [c["passed"] for c in strict["cameras"]] == [True, False]
     pair = report.change_checks(_calibration(doc), base, report.Thresholds(max_pair_rotation_deg=0.4))
-    assert not pair["passed"] and pair["failed"] == ["T_0->1 T_0->1 rotation 0.5000 deg, not < 0.4 (--max-pair-rotation-deg)"]
+    assert not pair["passed"] and pair["failed"] == ["T_0->1 stereo extrinsic rotation 0.5000 deg, not < 0.4 (--max-pair-rotation-deg)"]
     assert report.change_checks(_calibration(doc), base, report.Thresholds(max_pair_rotation_deg=0.6))["passed"]
     with pytest.raises(CalibrationError, match="--max-rotation-deg: must be a positive number"):
         report.Thresholds(max_rotation_deg=-1.0)
