@@ -20,7 +20,7 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}  # one undo step, though the scene is left as it was
 
     filepath: StringProperty(name="File", description="The page to write (.html)", default="", subtype="FILE_PATH")
-    filter_glob: StringProperty(default="*.html", options={"HIDDEN"})
+    filter_glob: StringProperty(default="*.html", options={"HIDDEN"}, description="The files the file browser lists")
     base: StringProperty(name="Base Calibration",
                          description="Check the changes against this calibration (as-designed, last month's); empty: none",
                          default="", subtype="FILE_PATH")

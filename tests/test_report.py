@@ -4,8 +4,10 @@ runs the command, the operator and the browser)."""
 
 from __future__ import annotations
 
+import base64
 import json
 import math
+import re
 
 import cv2
 import numpy as np
@@ -14,7 +16,7 @@ import pytest
 from addon import document, extrinsics, report, report_figures, report_page
 from addon.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
-from samples import example, rotation
+from samples import MODELS, example, model_document, rotation
 
 WIDE = dict(model="kannala-brandt4", imageWidth=1280, imageHeight=800, focalLengthX=230.0, focalLengthY=230.0,
             principalPointX=639.5, principalPointY=399.5, distortionCoefficients=[0.0, 0.0, 0.0, 0.0])
@@ -250,3 +252,31 @@ def test_stereo_check_hook_takes_figures_paths_and_numbers(tmp_path):
     assert page.count('id="fig-stereo-') == 3 and 'data-key="stereo_check.numbers.matches" data-value="812"' in page
     with pytest.raises(CalibrationError, match="stereo_check.figures.broken: cannot read the image"):
         report_figures.stereo_section({"figures": {"broken": str(tmp_path / "missing.png")}})
+
+
+@pytest.mark.parametrize("model, count", MODELS, ids=[f"{m}-{n}" for m, n in MODELS])
+def test_every_model_makes_a_whole_page(model, count):
+    """One camera of each model and coefficient count: the numbers, three figures that decode,
+    and a page without a stereo pair (no baseline, no vergence)."""
+    doc = model_document(model, count)
+    doc["cameras"] = doc["cameras"][:1]
+    numbers, page = report_page.make(_calibration(doc), source="one.json", command="calibration report one.json")
+    camera = numbers["cameras"][0]
+    assert camera["model"] == model and len(camera["coefficients"]) == count
+    fov = camera["field_of_view"]
+    spans = [fov[f"{k}_degrees"] for k in ("horizontal", "vertical", "diagonal")]
+    assert 0 < fov["vertical_degrees"] < fov["horizontal_degrees"] and max(spans) <= fov["widest_field_degrees"] + 1e-6
+    assert fov["widest_field_degrees"] <= fov["valid_field_degrees"] + 1e-6
+    # a corner past the fold-back of the radial polynomial (brown-conrady 5 here) has no ray: the
+    # diagonal then ends at the valid region's edge, else it is the widest span
+    if fov["limited_by_valid_region"]["diagonal"]:
+        assert fov["widest_field_degrees"] == pytest.approx(fov["valid_field_degrees"], abs=1e-3)
+    else:
+        assert fov["diagonal_degrees"] > fov["horizontal_degrees"]
+    assert numbers["rig"]["baseline_mm"] is None and numbers["rig"]["vergence_degrees"] is None
+    assert numbers["passed"] is True and numbers["changes"] is None
+    figures = re.findall(r'<figure id="fig-([^"]+)"><img alt="[^"]*" src="data:image/png;base64,([^"]+)"', page)
+    assert [key for key, _ in figures] == ["cam0-distortion", "cam0-radial", "cam0-valid-region"]
+    for _key, data in figures:
+        assert cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR).shape[1] >= 640
+    assert "No base calibration: nothing to check" in page and "baseline" not in page
