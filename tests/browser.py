@@ -3,7 +3,8 @@ through the DevTools protocol over a pipe (``--remote-debugging-pipe``: JSON mes
 NUL byte on file descriptors 3 and 4), so that nothing but the standard library is needed.
 
 ``load(path)`` opens a page offline and returns what the tests look at: every console message
-and uncaught exception, each image's decoded size, the page's text and a full-page screenshot.
+and uncaught exception, each image's decoded size, the page's text, a full-page screenshot and
+the page printed to PDF.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class Page:
     text: str = ""
     numbers: dict = field(default_factory=dict)         # data-key -> (text, data-value)
     screenshot: bytes = b""
+    pdf: bytes = b""                                    # the page printed (its print stylesheet)
 
     @property
     def errors(self) -> list[str]:
@@ -161,6 +163,8 @@ def load(path, width: int = 1200) -> Page:
         shot = tools.send("Page.captureScreenshot", session, format="png", captureBeyondViewport=True,
                           clip={"x": 0, "y": 0, "width": width, "height": min(found["height"], 16000), "scale": 1})
         page.screenshot = base64.b64decode(shot["data"])
+        printed = tools.send("Page.printToPDF", session, printBackground=True, preferCSSPageSize=True)
+        page.pdf = base64.b64decode(printed["data"])
         for event in tools.events:
             if event.get("sessionId") != session:
                 continue

@@ -59,6 +59,10 @@ def _check_page(page: browser.Page, numbers: dict, figures: int) -> None:
             assert float(value) == camera["field_of_view"][key]
             assert text == f"{_displayed(camera['field_of_view'][key], 2)} deg"
     assert shown["passed"][1] == json.dumps(numbers["passed"])
+    # printable: the print stylesheet starts the rig and each camera on a page of its own
+    assert page.pdf.startswith(b"%PDF-")
+    pages = len(re.findall(rb"/Type\s*/Page[^s]", page.pdf))
+    assert pages >= 1 + len(numbers["cameras"]) + (numbers.get("changes") is not None), pages
 
 
 @pytest.mark.parametrize("degrees", [0.5, 1.5])
@@ -135,5 +139,17 @@ def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_pat
     _check_page(page, numbers, figures=1 + 3 * 2)
     assert "made by Blender: Sidebar > Calibration > Report > Write Report (calibration.write_report)" in page.text
     assert page.text.split("\n")[1].startswith("FAIL against as-designed.json")
+    # Sidebar > Calibration > Report: its two buttons, for any object of the rig
+    from types import SimpleNamespace
+
+    from test_scene import _Layout
+
+    panel = bpy.types.Panel.bl_rna_get_subclass_py("CALIBRATION_PT_report")
+    for name in ("imu", "cam0", "output"):
+        context = SimpleNamespace(scene=bpy.context.scene, active_object=bpy.data.objects[name])
+        assert panel.bl_parent_id == "CALIBRATION_PT_sidebar" and panel.poll(context)
+        log = []
+        panel.draw(SimpleNamespace(layout=_Layout(log)), context)
+        assert [entry for entry in log if entry[0] == "operator"] == [("operator", "calibration.write_report")] * 2
     bpy.ops.wm.read_homefile(use_empty=True)
     assert not operator.poll()
