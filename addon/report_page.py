@@ -82,6 +82,19 @@ def verdict_text(numbers: dict) -> str:
     return "; ".join(parts)
 
 
+def _failed_path(numbers: dict) -> str:
+    """The JSON path of the first thing that failed: ``cameras[1].imuToCamera``, the pair, or
+    the stereo check."""
+    changes = numbers["changes"]
+    if changes is not None:
+        for camera in changes["cameras"]:
+            if not camera["passed"]:
+                return f"cameras[{camera['camera']}].imuToCamera"
+        if any(not pair["passed"] for pair in changes["pairs"]):
+            return "cameras[1].imuToCamera"  # T_0->1 = imuToCamera_1 . imuToCamera_0^-1
+    return "stereo_check"
+
+
 def report_file(path: str, output: str, *, command: str, base_path: str | None = None,
                 image_paths: Sequence[str] = (), target_path: str | None = None,
                 thresholds: report.Thresholds = report.Thresholds(),
@@ -114,9 +127,7 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
                                   details={"summary": verdict_text(numbers), "passed": bool(numbers["passed"]),
                                            "report": for_json(numbers)})
         if not numbers["passed"]:
-            failed = numbers["changes"]["failed"] if numbers["changes"] and not numbers["changes"]["passed"] else []
-            where = "stereo_check" if not failed else "cameras" if failed[0].startswith("cam") else "T_0->1"
-            result.error = CalibrationError(f"verdict FAIL: {verdict_text(numbers)}", where, name)
+            result.error = CalibrationError(f"verdict FAIL: {verdict_text(numbers)}", _failed_path(numbers), name)
         return result
 
     return batch.run_each([path], work)[0]

@@ -280,3 +280,28 @@ def test_every_model_makes_a_whole_page(model, count):
     for _key, data in figures:
         assert cv2.imdecode(np.frombuffer(base64.b64decode(data), np.uint8), cv2.IMREAD_COLOR).shape[1] >= 640
     assert "No base calibration: nothing to check" in page and "baseline" not in page
+
+
+def test_checkerboard_corners_from_a_kalibr_target(tmp_path):
+    from addon.formats import kalibr_target
+
+    target_path = tmp_path / "checkerboard.yaml"
+    kalibr_target.dump(kalibr_target.Checkerboard(7, 5, 0.03, 0.03), target_path)  # 7 x 5 inner corners
+    frame = np.full((800, 1280), 255, np.uint8)
+    for row in range(6):
+        for col in range(8):
+            if (row + col) % 2 == 0:
+                frame[200 + row * 60:260 + row * 60, 400 + col * 60:460 + col * 60] = 0
+    cv2.imwrite(str(tmp_path / "cam1_board.png"), frame)
+    calibration = _calibration(example())
+    images = report.assign_images(calibration, [str(tmp_path / "cam1_board.png")])
+    numbers = report.image_numbers(calibration, images, kalibr_target.load(target_path))
+    corners = np.asarray(numbers["images"][0]["corner_pixels"])
+    assert len(corners) == 35 and list(numbers["coverage"]) == ["cam1"]
+    # inner corners where the squares meet, at pixel edges (x = 460 + 60 i - 0.5), to a tenth of a pixel
+    xs, ys = np.unique(np.round(corners[:, 0], 0)), np.unique(np.round(corners[:, 1], 0))
+    assert np.abs(np.sort(corners[:, 0]).reshape(7, 5) - (459.5 + 60 * np.arange(7))[:, None]).max() < 0.1
+    assert np.abs(np.sort(corners[:, 1]).reshape(5, 7) - (259.5 + 60 * np.arange(5))[:, None]).max() < 0.1
+    assert len(xs) == 7 and len(ys) == 5
+    # without the target file, a checkerboard holds no AprilTag
+    assert report.image_numbers(calibration, images)["images"][0]["corners"] == 0

@@ -78,6 +78,9 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     assert job.returncode == (0 if passed else 1), job.stdout + job.stderr
     out = json.loads(job.stdout)  # stdout is the one JSON document
     assert out["passed"] is passed and out["files"][0]["passed"] is passed
+    if not passed:
+        assert out["files"][0]["error"]["path"] == "cameras[0].imuToCamera"
+        assert out["files"][0]["error"]["message"].startswith("verdict FAIL: FAIL against base.json: cam0 imuToCamera rotation 1.5000 deg")
     numbers = out["files"][0]["report"]
     # the JSON's numbers are the core's
     calibration = document.load(EXAMPLE)
