@@ -149,6 +149,9 @@ def field_of_view_numbers(model: CameraModel, path: str) -> dict:
     }
 
 
+_FIELDS: dict[tuple, dict] = {}  # the last few fields: the numbers and the figures use the same
+
+
 def distortion_field(model: CameraModel, max_samples: int = FIELD_SAMPLES) -> dict:
     """The displacement of each pixel from where the pinhole part of the model (the same fx, fy,
     cx, cy) puts its ray: ``field`` (height, width) in px, NaN where there is no ray or the ray
@@ -156,6 +159,16 @@ def distortion_field(model: CameraModel, max_samples: int = FIELD_SAMPLES) -> di
     ``max_samples`` pixels is sampled every k-th pixel and each sample stands for its k x k
     block); ``points`` and ``vectors`` (N, 2): arrows on a coarse grid, from the pinhole position
     to the real one; ``step`` the sampling."""
+    key = (type(model).__name__, model.model, model.width, model.height, model.fx, model.fy, model.cx, model.cy,
+           model.skew, model.coefficients, max_samples)
+    if key not in _FIELDS:
+        while len(_FIELDS) >= 4:
+            _FIELDS.pop(next(iter(_FIELDS)))
+        _FIELDS[key] = _distortion_field(model, max_samples)
+    return _FIELDS[key]
+
+
+def _distortion_field(model: CameraModel, max_samples: int) -> dict:
     import cv2
 
     step = max(1, int(math.ceil(math.sqrt(model.width * model.height / float(max_samples)))))

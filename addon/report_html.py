@@ -182,6 +182,8 @@ def _rig(report: dict, figures: Sequence[Figure], made_by: str) -> str:
     rig = report["rig"]
     out = ['<section id="rig"><h2>The rig</h2>']
     out += [_figure(f, made_by) for f in figures]
+    if rig.get("no_picture"):
+        out.append(f"<p class='note'>No picture of the rig: {_e(rig['no_picture'])}.</p>")
     out.append("<table>")
     out.append(f"<tr><th>cameras</th>{number('rig.cameras', rig['cameras'])}</tr>")
     if rig["baseline_mm"] is not None:

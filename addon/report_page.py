@@ -31,11 +31,13 @@ def made_by(command: str, blender: str = "") -> dict:
 def make(calibration: Calibration, *, source: str, command: str, blender: str = "", base: Calibration | None = None,
          base_name: str = "", thresholds: report.Thresholds = report.Thresholds(),
          images: Sequence[report.CameraImage] = (), target=None, rig_picture: np.ndarray | None = None,
-         stereo_check: dict | None = None) -> tuple[dict, str]:
-    """``(numbers, page)``: the report's numbers (JSON-ready, what ``--json`` prints) and the HTML."""
+         no_picture: str = "", stereo_check: dict | None = None) -> tuple[dict, str]:
+    """``(numbers, page)``: the report's numbers (JSON-ready, what ``--json`` prints) and the HTML.
+    ``no_picture`` says why there is no ``rig_picture``."""
     numbers = report.compute(calibration, base=base, thresholds=thresholds, images=images, target=target,
                              source=source, base_name=base_name)
     numbers["made_by"] = made_by(command, blender)
+    numbers["rig"]["no_picture"] = no_picture or None
     figures: dict[str, list[report_html.Figure]] = {}
     if rig_picture is not None:
         figures["rig"] = [report_html.Figure(
@@ -115,10 +117,15 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
 
             target = kalibr_target.load(target_path)
         images = report.assign_images(calibration, list(image_paths))
-        rig_picture = picture(calibration, os.path.splitext(name)[0]) if picture is not None else None
+        rig_picture, no_picture = None, ""
+        if picture is not None:
+            try:
+                rig_picture = picture(calibration, os.path.splitext(name)[0])
+            except CalibrationError as err:  # what a Blender rig cannot hold: the rest of the report still holds
+                no_picture = err.message if not err.path else f"{err.path}: {err.message}"
         numbers, page = make(calibration, source=name, command=command, blender=blender, base=base,
                              base_name=base_name or "", thresholds=thresholds, images=images, target=target,
-                             rig_picture=rig_picture, stereo_check=stereo_check)
+                             rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo_check)
         folder = os.path.dirname(os.path.abspath(output))
         if not os.path.isdir(folder):
             raise CalibrationError(f"no folder {folder!r} to write the report into", "-o")

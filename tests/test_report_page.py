@@ -121,6 +121,16 @@ def test_command_errors_name_the_file_and_keep_an_old_page(tmp_path):
     assert output.read_text() == "the old report"
     job = run_launcher("report", EXAMPLE, "-o", output, "--picture-size", "10x10", "--json")
     assert job.returncode == 2 and "--picture-size" in json.loads(job.stdout)["usage_error"]
+    # what a Blender rig cannot hold (an output frame 2000 km away) has no picture; the rest holds
+    far = example()
+    far["imuToOutput"][0][3] = 2.0e6
+    job = run_launcher("report", _write(tmp_path / "far.json", far), "-o", output, "--json")
+    assert job.returncode == 0, job.stdout + job.stderr
+    numbers = json.loads(job.stdout)["files"][0]["report"]
+    assert numbers["rig"]["no_picture"].startswith("imuToOutput: a translation of 2e+06 m is beyond what a Blender")
+    page = browser.load(output)
+    assert page.errors == [] and len(page.images) == 3 * 2
+    assert "No picture of the rig: imuToOutput: a translation of 2e+06 m" in page.text
 
 
 def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_path):
