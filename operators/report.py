@@ -11,6 +11,8 @@ from .. import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
+NOT_IN_RIG = "the active object is not part of a calibration rig: make an object of the rig active"
+
 
 class CALIBRATION_OT_write_report(bpy.types.Operator):
     """Write a review report of the active object's rig: one self-contained HTML page (field of view, distortion plots, the rig's picture, extrinsics, baseline, vergence, and the changes against a base calibration with a verdict)"""
@@ -28,7 +30,10 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        return polls.answer(cls, polls.rig(context) or polls.not_rendering(context))
+        reason = polls.rig(context) or polls.not_rendering(context)
+        if not reason and binding.imu_of(context.active_object, context.scene) is None:
+            reason = NOT_IN_RIG
+        return polls.answer(cls, reason)
 
     def invoke(self, context, _event):
         if not self.filepath:
@@ -44,7 +49,7 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
         scene = context.scene
         imu = binding.imu_of(context.active_object, scene)
         if imu is None:
-            self.report({"ERROR"}, "the active object is not part of a calibration rig")
+            self.report({"ERROR"}, NOT_IN_RIG)
             return {"CANCELLED"}
         path = bpy.path.abspath(self.filepath)
         if not path:

@@ -164,5 +164,9 @@ def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_pat
         log = []
         panel.draw(SimpleNamespace(layout=_Layout(log)), context)
         assert [entry for entry in log if entry[0] == "operator"] == [("operator", "calibration.write_report")] * 2
+    bpy.context.view_layer.objects.active = None
+    with pytest.raises(RuntimeError, match="the active object is not part of a calibration rig"):
+        operator(filepath=str(output))
     bpy.ops.wm.read_homefile(use_empty=True)
-    assert not operator.poll()
+    with pytest.raises(RuntimeError, match="no calibration rig in the scene"):
+        operator(filepath=str(output))
