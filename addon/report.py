@@ -104,7 +104,7 @@ def describe_transform(matrix) -> dict:
 
 
 def _edge_angle(model: CameraModel, pixel, path: str) -> tuple[float, bool]:
-    """The signed angle (degrees) from the optical axis of the ray of an image-edge point, and
+    """The angle (degrees) between the optical axis and the ray of an image-edge point, and
     whether the point had to be pulled into the lens's valid region."""
     pixel = np.asarray([pixel], dtype=np.float64)
     limited = not bool(model.is_valid_pixel(pixel)[0])
