@@ -85,6 +85,7 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     calibration = document.load(EXAMPLE)
     core = report.json_ready(report.compute(calibration, base=document.load(base), source="calibration.json",
                                             base_name="base.json"))
+    assert numbers["rig"].pop("no_picture") is None  # the page has its rig picture
     assert numbers["rig"] == core["rig"] and numbers["changes"] == core["changes"]
     assert [c["field_of_view"] for c in numbers["cameras"]] == [c["field_of_view"] for c in core["cameras"]]
     assert numbers["rig"]["baseline_mm"] == pytest.approx(132.66, abs=0.01)
