@@ -32,8 +32,10 @@ from .document import Calibration
 from .errors import CalibrationError
 from .transforms import invert_rigid, rotation_angle
 
-#: the distortion field is computed at every pixel up to this many pixels (else every k-th)
-FIELD_SAMPLES = 2_000_000
+#: the distortion field is computed at every pixel up to this many pixels, else at every k-th
+#: pixel across and down (k = 2 for 1280 x 800): the figure is 560 px wide, and a fold-back
+#: region makes unprojection slow
+FIELD_SAMPLES = 500_000
 #: arrows of the distortion field across the image's longer side
 ARROWS_ACROSS = 16
 #: rays further than this from the optical axis have no pinhole image worth comparing with

@@ -120,7 +120,9 @@ def test_distortion_field_is_the_displacement_from_the_pinhole_part():
     camera = example()["cameras"][0]
     model = camera_model_from_json(camera)
     field = report.distortion_field(model)
-    assert field["field"].shape == (800, 1280) and field["step"] == 1
+    assert field["field"].shape == (800, 1280) and field["step"] == 2 and field["samples"].shape == (400, 640)
+    assert np.array_equal(field["field"][::2, ::2], field["samples"])  # each sample stands for its 2 x 2 block
+    assert np.array_equal(field["field"][1::2, 1::2], field["samples"])
     assert field["field"][int(round(model.cy)), int(round(model.cx))] < 0.5  # no displacement at the centre
     # a corner pixel, by hand: its ray's pinhole image, against the pixel
     ray = model.unproject(np.array([[0.0, 0.0]]))[0]
@@ -128,6 +130,7 @@ def test_distortion_field_is_the_displacement_from_the_pinhole_part():
     assert field["field"][0, 0] == pytest.approx(np.linalg.norm(pinhole), rel=1e-9)
     numbers = report.camera_numbers(_calibration(example()), 0)
     assert numbers["distortion"]["max_px"] == pytest.approx(np.nanmax(field["field"]))
+    assert numbers["distortion"]["sampled_every_px"] == 2
     # brown-conrady k1 < 0 (barrel): corner pixels sit nearer the centre than their pinhole image
     barrel = camera_model_from_json(dict(camera, model="brown-conrady", distortionCoefficients=[-0.2, 0, 0, 0]))
     arrows = report.distortion_field(barrel)

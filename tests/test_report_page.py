@@ -17,7 +17,7 @@ import browser
 from addon import document, report
 from blender_helpers import data_snapshot, import_file
 from samples import EXAMPLE, example
-from test_cli import run_launcher
+from test_cli import _json_run, run_launcher
 from test_report import _target_frame, rotated_rig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,23 +110,24 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     assert page.text.count(made_by) == 1 + 9
 
 
-def test_command_errors_name_the_file_and_keep_an_old_page(tmp_path):
+def test_command_errors_name_the_file_and_keep_an_old_page(extension, tmp_path, capfd):
+    """In this process, through the handler ``blender -b -c calibration`` calls."""
+    handler = extension.cli.cli_handler
     output = tmp_path / "report.html"
     output.write_text("the old report")
     one_camera = _write(tmp_path / "one.json", dict(example(), cameras=example()["cameras"][:1]))
-    job = run_launcher("report", EXAMPLE, "--base", one_camera, "-o", output, "--json")
-    assert job.returncode == 1
-    error = json.loads(job.stdout)["files"][0]["error"]
-    assert error == {"file": "one.json", "path": "cameras", "message": "has 2 cameras, the calibration 1"}
+    code, out, _err = _json_run(handler, capfd, "report", EXAMPLE, "--base", one_camera, "-o", output)
+    assert code == 1
+    assert out["files"][0]["error"] == {"file": "one.json", "path": "cameras", "message": "has 2 cameras, the calibration 1"}
     assert output.read_text() == "the old report"
-    job = run_launcher("report", EXAMPLE, "-o", output, "--picture-size", "10x10", "--json")
-    assert job.returncode == 2 and "--picture-size" in json.loads(job.stdout)["usage_error"]
+    code, out, _err = _json_run(handler, capfd, "report", EXAMPLE, "-o", output, "--picture-size", "10x10")
+    assert code == 2 and "--picture-size" in out["usage_error"]
     # what a Blender rig cannot hold (an output frame 2000 km away) has no picture; the rest holds
     far = example()
     far["imuToOutput"][0][3] = 2.0e6
-    job = run_launcher("report", _write(tmp_path / "far.json", far), "-o", output, "--json")
-    assert job.returncode == 0, job.stdout + job.stderr
-    numbers = json.loads(job.stdout)["files"][0]["report"]
+    code, out, err = _json_run(handler, capfd, "report", _write(tmp_path / "far.json", far), "-o", output)
+    assert code == 0, (out, err)
+    numbers = out["files"][0]["report"]
     assert numbers["rig"]["no_picture"].startswith("imuToOutput: a translation of 2e+06 m is beyond what a Blender")
     page = browser.load(output)
     assert page.errors == [] and len(page.images) == 3 * 2
