@@ -160,7 +160,9 @@ def _changes(changes: dict) -> str:
                 f"<td>{_limits_text(rotation)}</td>{_check_cell(key + '.rotation_degrees', rotation)}"
                 f"{number(key + '.translation_mm.value', translation['value'], 3, 'mm')}"
                 f"<td>{_limits_text(translation)}</td>{_check_cell(key + '.translation_mm', translation)}"
-                f"{number(key + '.passed', entry['passed'])}</tr>")
+                + (number(key + ".passed", entry["passed"]) if rotation["checked"] or translation["checked"]
+                   else f'<td class="note" data-key="{_e(key)}.passed" data-value="true">not checked</td>')
+                + "</tr>")
     pair_rows = "".join(
         f"<tr><th>{_e(p['name'])}</th>{number(f'changes.pairs[{i}].baseline_change_mm', p['baseline_change_mm'], 3, 'mm')}"
         f"{number(f'changes.pairs[{i}].vergence_change_degrees', p['vergence_change_degrees'], 4, 'deg')}</tr>"

@@ -99,7 +99,8 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
         text, value = shown[f"changes.cameras[{i}].rotation_degrees.value"]
         assert (text, float(value)) == (f"{degrees:.4f} deg", camera["rotation_degrees"]["value"])
         assert shown[f"changes.cameras[{i}].rotation_degrees.passed"] == ["pass" if passed else "FAIL", json.dumps(passed)]
-    assert shown["changes.pairs[0].rotation_degrees.passed"][0] == "not checked"
+        assert shown[f"changes.cameras[{i}].passed"] == ["pass" if passed else "FAIL", json.dumps(passed)]
+    assert shown["changes.pairs[0].rotation_degrees.passed"][0] == shown["changes.pairs[0].passed"][0] == "not checked"
     verdict = page.text.split("\n")[1]
     assert verdict.startswith("PASS against base.json" if passed else "FAIL against base.json")
     if not passed:
