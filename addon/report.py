@@ -381,6 +381,8 @@ def assign_images(calibration: Calibration, paths: Sequence[str]) -> list[Camera
     the cameras in turn. An image whose aspect ratio is not its camera's is refused."""
     import cv2
 
+    from .files import read_input
+
     out = []
     for number, path in enumerate(paths):
         name = os.path.basename(path)
@@ -389,9 +391,10 @@ def assign_images(calibration: Calibration, paths: Sequence[str]) -> list[Camera
         if camera >= len(calibration.cameras):
             raise CalibrationError(f"names camera {camera}, the calibration has {len(calibration.cameras)}",
                                    "--images", name)
-        from .files import read_input
-
-        data = np.frombuffer(read_input(path, limit=256 * 1024 * 1024), np.uint8)
+        try:
+            data = np.frombuffer(read_input(path, limit=256 * 1024 * 1024), np.uint8)
+        except CalibrationError as err:
+            raise CalibrationError(err.message, "--images", name) from None
         image = cv2.imdecode(data, cv2.IMREAD_COLOR)
         if image is None:
             raise CalibrationError("not an image OpenCV can read", "--images", name)

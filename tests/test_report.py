@@ -230,7 +230,8 @@ def test_bad_images_are_refused_naming_the_file(tmp_path):
     cv2.imwrite(str(tmp_path / "cam5.png"), np.zeros((800, 1280, 3), np.uint8))
     for name, message in (("cam0_text.png", "cam0_text.png: --images: not an image OpenCV can read"),
                           ("cam0_square.png", "cam0_square.png: --images: is 100x100, camera 0 is 1280x800"),
-                          ("cam5.png", "cam5.png: --images: names camera 5, the calibration has 2")):
+                          ("cam5.png", "cam5.png: --images: names camera 5, the calibration has 2"),
+                          ("cam0_missing.png", "cam0_missing.png: --images: cannot read: No such file")):
         with pytest.raises(CalibrationError, match=message):
             report.assign_images(calibration, [str(tmp_path / name)])
 
