@@ -411,8 +411,10 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
       ``matches``, ``threshold_px``, ``method``, ``rectification`` (``rectification_figures``),
       ``pairs`` (the same figures and the image paths of each pair), ``images`` (paths written),
       ``seconds``;
-    * ``figures``: ``histogram`` (all matches) and, per pair, in ``pairs[k]``: ``left_rectified``,
-      ``right_rectified``, ``pair`` (with the lines), ``matches`` (images as uint8 / uint16 BGR arrays);
+    * ``passed`` and ``numbers`` (the report's main figures), for a report page;
+    * ``figures``: ``histogram`` (all matches), ``pair`` and ``matches`` (``pair_001_pair`` ... for
+      several pairs); per pair, in ``pairs[k]["figures"]``: ``left_rectified``, ``right_rectified``,
+      ``pair`` (with the lines), ``matches`` (images as uint8 / uint16 BGR arrays);
     * ``rectification``: the ``StereoRectification``.
 
     With ``out_dir`` it writes there ``left_rectified.png``, ``right_rectified.png``,
@@ -514,7 +516,16 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
         images["report"] = os.path.join(out_dir, "report.json")
         report["seconds"] = time.perf_counter() - started
         files.write_text_atomic(images["report"], json.dumps(report, indent=2) + "\n")
-    return {"report": report, "figures": figures, "pairs": pairs, "rectification": result}
+    # the figures of every pair by name too, and the verdict and numbers at the top: what a
+    # report page takes (addon.report_figures.stereo_section)
+    for k, pair in enumerate(pairs):
+        prefix = "" if count == 1 else f"{_pair_names(count, k)}_"
+        figures[f"{prefix}pair"] = pair["figures"]["pair"]
+        figures[f"{prefix}matches"] = pair["figures"]["matches"]
+    numbers = {key: report[key] for key in ("matches", "vertical_disparity_rms_px", "vertical_disparity_median_px",
+                                            "vertical_disparity_p95_px", "threshold_px", "method", "epipolar_lines")}
+    return {"passed": report["passed"], "numbers": numbers, "report": report, "figures": figures, "pairs": pairs,
+            "rectification": result}
 
 
 def _images_in(patterns: Sequence[str], field: str, sort: bool = True) -> list[str]:

@@ -1,8 +1,8 @@
 """Panels: they only draw."""
 
-from . import calibration, identities, output, review
+from . import calibration, identities, output, report, review
 
-modules = (calibration, identities, output, review)
+modules = (calibration, identities, output, review, report)
 
 
 def register():

@@ -232,6 +232,13 @@ def test_stereo_check_of_traced_pairs(tmp_path, model_name):
     pair = checked["pairs"][0]["figures"]["pair"]
     assert pair.shape == (300, 2 * 480 + 8, 3)
     assert (pair[16, :, 1] > 200).mean() > 0.9 and (pair[16 + 32, :, 1] > 200).mean() > 0.9  # the lines
+    # what the review report takes of it
+    from addon import report_figures
+
+    section, pictures = report_figures.stereo_section(checked)
+    assert section["passed"] is True
+    assert section["numbers"]["vertical_disparity_rms_px"] == report["vertical_disparity_rms_px"]
+    assert {"histogram", "pair", "matches"} <= {p.title for p in pictures}
     # the same images, T_0->1 turned 0.2 degrees about the baseline: rows 1.4 px apart
     wrong = stereo_check.stereo_check(rotated_about_baseline(calibration, 0.2), [left], [right])["report"]
     assert wrong["vertical_disparity_rms_px"] > 1.0 and not wrong["passed"]
