@@ -5,7 +5,10 @@ Run from the repository root:
     .venv/bin/python benchmarks/camera_models.py
 
 Prints one Markdown table: project 1M rays, unproject every pixel of a 1280x800 image, and build
-a full-image remap table, per camera model, ours against OpenCV's function for the model.
+a full-image remap table, per camera model, ours against OpenCV's function for the model. Remap
+tables twice: the core's own ``remap_table``, and ``addon.maps.undistort_rectify_map`` (what the
+add-on uses: OpenCV's function where it computes the model exactly, the core elsewhere); every
+table is one float32 (H, W, 2) array, OpenCV's included.
 
 Errors: for ``project`` the largest difference between ours and OpenCV (OpenCV is the reference);
 for ``unproject`` the largest round-trip error |project(unproject(p)) - p| in pixels, where the
@@ -26,6 +29,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from addon import maps  # noqa: E402
 from addon.camera_models import camera_model_from_json, pinhole, remap_table  # noqa: E402
 
 W, H = 1280, 800
@@ -139,12 +143,13 @@ def remap_target(m):
 def opencv_remap_fn(m, new_k):
     K, D = k_matrix(m), opencv_dist(m)
     if m.model in ("pinhole", "brown-conrady"):
-        return lambda: np.dstack(cv2.initUndistortRectifyMap(K, D, None, new_k, (W, H), cv2.CV_32FC1))
+        return lambda: cv2.initUndistortRectifyMap(K, D, None, new_k, (W, H), cv2.CV_32FC2)[0]  # one (H, W, 2) table
     if m.model == "kannala-brandt4":
-        return lambda: np.dstack(cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), new_k, (W, H), cv2.CV_32FC1))
+        # cv2.fisheye writes two single-channel maps only: merged into one table, as addon.maps does
+        return lambda: cv2.merge(cv2.fisheye.initUndistortRectifyMap(K, D, np.eye(3), new_k, (W, H), cv2.CV_32FC1))
     if m.model == "omnidir":
         flag = cv2.omnidir.RECTIFY_PERSPECTIVE
-        return lambda: np.dstack(cv2.omnidir.initUndistortRectifyMap(K, D, np.array([m.xi]), np.eye(3), new_k,
+        return lambda: cv2.merge(cv2.omnidir.initUndistortRectifyMap(K, D, np.array([m.xi]), np.eye(3), new_k,
                                                                      (W, H), cv2.CV_32FC1, flag))
     return None
 
@@ -194,18 +199,21 @@ def main():
             rows.append((name, label, ours_ms, None, fmt_err(ours_err, ours_nan), "-"))
 
         target, new_k = remap_target(m)
-        ours_ms, ours_map = best_ms(lambda: remap_table(m, target))
         exact = m.project(target.unproject(target.pixel_grid())).reshape(H, W, 2)
         inside = (np.isfinite(exact).all(axis=2) & (exact[..., 0] > -0.5) & (exact[..., 0] < W - 0.5)
                   & (exact[..., 1] > -0.5) & (exact[..., 1] < H - 0.5))
-        ours_err = float(np.abs(ours_map - exact)[inside].max())
         cv_fn = opencv_remap_fn(m, new_k)
+        cv_ms, cv_err = None, "-"
         if cv_fn is not None:
             cv_ms, cv_map = best_ms(cv_fn)
-            cv_err = float(np.abs(cv_map - exact)[inside].max())
-            rows.append((name, "remap table 1280x800", ours_ms, cv_ms, fmt_err(ours_err), fmt_err(cv_err)))
-        else:
-            rows.append((name, "remap table 1280x800", ours_ms, None, fmt_err(ours_err), "-"))
+            cv_err = fmt_err(float(np.abs(cv_map - exact)[inside].max()))
+        # the core's own table, and what the add-on uses (addon.maps: OpenCV where it computes the model)
+        for label, build in (("remap table 1280x800, core", lambda: remap_table(m, target)),
+                             ("remap table 1280x800, addon.maps" + (" (OpenCV)" if maps.opencv_builds(m, target) else " (core)"),
+                              lambda: maps.undistort_rectify_map(m, target))):
+            ours_ms, ours_map = best_ms(build)
+            ours_err = float(np.abs(ours_map - exact)[inside].max())
+            rows.append((name, label, ours_ms, cv_ms, fmt_err(ours_err), cv_err))
 
     print(f"numpy {np.__version__}, OpenCV {cv2.__version__} ({cv2.getNumThreads()} threads); ours: numpy, one thread; "
           f"best of {REPEATS} (OpenCV point functions: best of 3)\n")
