@@ -155,6 +155,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--images", nargs="+", default=[], metavar="IMAGE",
                    help="frames or distortion previews, each for the camera its name says (cam1_...), else in turn")
     p.add_argument("--target", help="a Kalibr target YAML: a checkerboard's corners are found (default: AprilTag 36h11)")
+    p.add_argument("--left", nargs="+", default=[], metavar="IMAGE",
+                   help="left images (files or globs) of cameras 0 and 1: the page shows their stereo check "
+                   "(a failed check fails the verdict)")
+    p.add_argument("--right", nargs="+", default=[], metavar="IMAGE", help="the right images, paired with --left by sorted name")
     p.add_argument("--indoor", action="store_true", help="the manual's indoor limit: 3 degrees instead of 1")
     for name, what in (("max-rotation-deg", "each camera's imuToCamera rotation change, degrees"),
                        ("max-translation-mm", "each camera's position change, mm"),

@@ -210,5 +210,6 @@ def report_command(args):
     width, height = args.picture_size
     return report_page.report_file(
         args.input, args.output, command=args.command_line, base_path=args.base, image_paths=args.images,
-        target_path=args.target, thresholds=thresholds, blender=bpy.app.version_string,
+        target_path=args.target, thresholds=thresholds, stereo_left=args.left, stereo_right=args.right,
+        blender=bpy.app.version_string,
         picture=lambda calibration, name: rig_picture_of(calibration, name, width, height))

@@ -123,17 +123,31 @@ def _figure(figure: Figure, made_by: str) -> str:
 
 
 def _verdict(report: dict) -> str:
+    """The banner at the top: the changes against the base and the stereo check, together."""
     changes = report.get("changes")
-    if changes is None:
+    stereo = report.get("stereo_check") or {}
+    stereo_passed = stereo.get("passed")
+    if changes is None and stereo_passed is None:
         return ('<div class="verdict none" data-key="passed" data-value="true">No base calibration: nothing to '
                 "check<small>give <code>--base</code> (the as-designed CAD export, last month's calibration) to "
                 "check the changes against the manual's limits</small></div>")
-    if changes["passed"]:
-        return (f'<div class="verdict pass" data-key="passed" data-value="true">PASS against {_e(changes["base"])}'
-                "<small>every camera's imuToCamera and the stereo extrinsic within the limits</small></div>")
-    failed = "; ".join(changes["failed"])
-    return (f'<div class="verdict fail" data-key="passed" data-value="false">FAIL against {_e(changes["base"])}'
-            f"<small>out of the limits: {_e(failed)}</small></div>")
+    heads, details = [], []
+    if changes is not None:
+        heads.append(("PASS" if changes["passed"] else "FAIL") + f" against {_e(changes['base'])}")
+        details.append("every camera's imuToCamera and the stereo extrinsic within the limits" if changes["passed"]
+                       else f"out of the limits: {_e('; '.join(changes['failed']))}")
+    if stereo_passed is not None:
+        if changes is None:
+            heads.append("PASS" if stereo_passed else "FAIL")
+        heads.append("stereo check " + ("passed" if stereo_passed else "FAILED"))
+        rms = (stereo.get("numbers") or {}).get("vertical_disparity_rms_px")
+        threshold = (stereo.get("numbers") or {}).get("threshold_px")
+        if isinstance(rms, (int, float)) and isinstance(threshold, (int, float)):
+            details.append(f"vertical disparity RMS {rms:.3f} px, threshold {threshold:g} px")
+    passed = bool(report["passed"])
+    return (f'<div class="verdict {"pass" if passed else "fail"}" data-key="passed" '
+            f'data-value="{"true" if passed else "false"}">{"; ".join(heads)}'
+            f"<small>{'; '.join(details)}</small></div>")
 
 
 def _limits_text(check: dict) -> str:

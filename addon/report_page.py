@@ -101,9 +101,12 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
                 image_paths: Sequence[str] = (), target_path: str | None = None,
                 thresholds: report.Thresholds = report.Thresholds(),
                 picture: Callable[[Calibration, str], np.ndarray] | None = None, blender: str = "",
-                stereo_check: dict | None = None) -> batch.FileResult:
+                stereo_check: dict | None = None, stereo_left: Sequence[str] = (),
+                stereo_right: Sequence[str] = ()) -> batch.FileResult:
     """The command line's ``report``: read everything, write the page to ``output``; the result
-    is ok when the verdict passed (the page is written either way)."""
+    is ok when the verdict passed (the page is written either way). ``stereo_left`` and
+    ``stereo_right`` (files or globs, paired by sorted name) are checked with
+    ``stereo_check.stereo_check`` and the check's figures and numbers shown on the page."""
     def work(_):
         calibration, _fmt = batch.load_any(path)
         name = os.path.basename(path)
@@ -117,6 +120,9 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
 
             target = kalibr_target.load(target_path)
         images = report.assign_images(calibration, list(image_paths))
+        stereo = stereo_check
+        if stereo_left or stereo_right:
+            stereo = _stereo_check_of(calibration, stereo_left, stereo_right)
         rig_picture, no_picture = None, ""
         if picture is not None:
             try:
@@ -125,7 +131,7 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
                 no_picture = err.message if not err.path else f"{err.path}: {err.message}"
         numbers, page = make(calibration, source=name, command=command, blender=blender, base=base,
                              base_name=base_name or "", thresholds=thresholds, images=images, target=target,
-                             rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo_check)
+                             rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo)
         folder = os.path.dirname(os.path.abspath(output))
         if not os.path.isdir(folder):
             raise CalibrationError(f"no folder {folder!r} to write the report into", "-o")
@@ -138,4 +144,21 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
         return result
 
     return batch.run_each([path], work)[0]
+
+
+def _stereo_check_of(calibration: Calibration, lefts: Sequence[str], rights: Sequence[str]) -> dict:
+    """What the page shows of a stereo check of these image pairs: its verdict, main numbers
+    and the figures over all pairs (the rectified pair with its lines, the matches, the
+    histogram)."""
+    from . import stereo_check as check
+
+    left_files, right_files = check.images_in(lefts, "--left"), check.images_in(rights, "--right")
+    if len(left_files) != len(right_files):
+        raise CalibrationError(f"{len(left_files)} left and {len(right_files)} right images: they are paired "
+                               "by sorted name", "--right")
+    checked = check.stereo_check(calibration, left_files, right_files)
+    shown = {"passed": checked["passed"], "numbers": checked["numbers"]}
+    shown["figures"] = {name: checked["figures"][name] for name in ("pair", "matches", "histogram")
+                        if name in checked["figures"]}
+    return shown
 

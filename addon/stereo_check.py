@@ -176,7 +176,7 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
         camera = _camera(calibration, camera_index)
         camera_path = join_path("cameras", int(camera_index))
         table = undistort_map(camera, camera_path)
-        paths = _images_in(image_paths, "IMAGE", sort=False)
+        paths = images_in(image_paths, "IMAGE", sort=False)
     except CalibrationError as err:
         return [batch.FileResult(os.fspath(calibration_path), False,
                                  error=err.with_file(os.path.basename(os.fspath(calibration_path))))]
@@ -528,7 +528,7 @@ def stereo_check(calibration: Calibration, left_images: Sequence, right_images: 
             "rectification": result}
 
 
-def _images_in(patterns: Sequence[str], field: str, sort: bool = True) -> list[str]:
+def images_in(patterns: Sequence[str], field: str, sort: bool = True) -> list[str]:
     """Files of a ``--left`` / ``--right`` argument: globs expanded, folders' images; all sorted
     (the pairing order), or with ``sort=False`` in the order given (each glob sorted)."""
     import glob
@@ -559,7 +559,7 @@ def stereo_check_files(calibration_path: str, left_patterns: Sequence[str], righ
     name = os.path.basename(calibration_path)
     try:
         calibration, found = batch.load_any(calibration_path)
-        lefts, rights = _images_in(left_patterns, "--left"), _images_in(right_patterns, "--right")
+        lefts, rights = images_in(left_patterns, "--left"), images_in(right_patterns, "--right")
         if len(lefts) != len(rights):
             raise CalibrationError(f"{len(lefts)} left and {len(rights)} right images: they are paired by sorted name",
                                    "--right")

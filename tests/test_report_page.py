@@ -172,3 +172,43 @@ def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_pat
     bpy.ops.wm.read_homefile(use_empty=True)
     with pytest.raises(RuntimeError, match="no calibration rig in the scene"):
         operator(filepath=str(output))
+
+
+def test_command_with_a_stereo_pair_shows_its_check_and_fails_a_turned_calibration(tmp_path):
+    """``--left``/``--right``: the page holds the stereo check of the pair (its numbers are the
+    check's own; the rectified pair, the matches and the histogram as figures), and a calibration
+    whose cam1 is turned 0.2 degrees about the baseline fails the verdict on it."""
+    from addon import stereo_check
+
+    stereo = ROOT / "examples" / "stereo"
+    calibration_path = stereo / "calibration.json"
+    lefts, rights = [stereo / "left.png"], [stereo / "right.png"]
+    output = tmp_path / "report.html"
+    job = run_launcher("report", calibration_path, "--left", *lefts, "--right", *rights, "-o", output, "--json",
+                       "--picture-size", "200x125")
+    assert job.returncode == 0, job.stdout + job.stderr
+    numbers = json.loads(job.stdout)["files"][0]["report"]
+    direct = stereo_check.stereo_check(document.load(calibration_path), lefts, rights)
+    assert numbers["stereo_check"]["passed"] is True
+    assert numbers["stereo_check"]["numbers"] == {**json.loads(json.dumps(direct["numbers"])), "passed": True}
+    assert numbers["stereo_check"]["numbers"]["vertical_disparity_rms_px"] < 0.1
+    page = browser.load(output)
+    _check_page(page, numbers, figures=1 + 3 * 2 + 3)
+    assert page.text.split("\n")[1].startswith("PASS")
+    shown = page.numbers["stereo_check.numbers.vertical_disparity_rms_px"]
+    assert float(shown[1]) == direct["numbers"]["vertical_disparity_rms_px"]
+
+    doc = json.loads(calibration_path.read_text())
+    centres = [np.linalg.inv(np.array(c["imuToCamera"], float))[:3, 3] for c in doc["cameras"]]
+    turned = _write(tmp_path / "turned.json", rotated_rig(doc, 0.2, axis=centres[1] - centres[0], cameras=[1]))
+    job = run_launcher("report", turned, "--left", *lefts, "--right", *rights, "-o", output, "--json",
+                       "--picture-size", "200x125")
+    assert job.returncode == 1, job.stdout + job.stderr
+    out = json.loads(job.stdout)
+    check = out["files"][0]["report"]["stereo_check"]
+    assert out["passed"] is False and check["passed"] is False
+    assert check["numbers"]["vertical_disparity_rms_px"] > 1.0
+    assert out["files"][0]["error"]["path"] == "stereo_check"
+    assert "stereo check FAILED" in browser.load(output).text
+    job = run_launcher("report", calibration_path, "--left", *lefts, "--right", *rights, *rights, "-o", output, "--json")
+    assert job.returncode == 1 and json.loads(job.stdout)["files"][0]["error"]["path"] == "--right"
