@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import json
 import os
+import shlex
 import sys
 from typing import Sequence
 
@@ -84,6 +85,26 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
+    p = add("undistort", "undistort photos of one camera to its Blender camera's pinhole (the calibration's fx, fy, cx, cy)")
+    p.add_argument("input", metavar="CALIB", help="the calibration")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="8- or 16-bit PNG, JPEG or TIFF files or globs, at the calibrated size")
+    p.add_argument("--camera", type=int, required=True, help="the camera that took them")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the undistorted images (same names)")
+
+    p = add("stereo-check", "rectify image pairs of a stereo camera and measure the vertical disparity of matched features")
+    p.add_argument("input", metavar="CALIB", help="the calibration")
+    p.add_argument("--left", nargs="+", required=True, metavar="L", help="left images (files, globs, folders; sorted)")
+    p.add_argument("--right", nargs="+", required=True, metavar="R", help="right images, paired with the left ones in sorted order")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the rectified images, figures, "
+                   "calibration.json (rectified) and report.json")
+    p.add_argument("--left-camera", type=int, default=0, help="the left camera of the calibration (default 0)")
+    p.add_argument("--right-camera", type=int, default=1, help="the right camera (default 1)")
+    p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
+    p.add_argument("--method", choices=("SIFT", "ORB"), default="SIFT", help="feature detector (default SIFT)")
+    p.add_argument("--threshold", type=float, default=0.5, metavar="PX",
+                   help="pass when the RMS vertical disparity is at most PX pixels (default 0.5)")
+    p.add_argument("--ratio", type=float, default=0.75, help="Lowe's ratio test (default 0.75)")
+
     p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, CPU)")
     p.add_argument("input", metavar="IN", help="the calibration")
     p.add_argument("--camera", type=int, default=0, help="which camera (default 0)")
@@ -129,6 +150,28 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--orientation-only", action="store_true",
                    help="R_Out->NED = R_ENU->NED . R_Out->ENU, positions kept (default: the whole pose)")
 
+    p = add("report", "one self-contained HTML page reviewing a calibration: per camera the model, field of view and "
+            "distortion plots; the rig's picture, extrinsics, baseline and vergence; changes against --base with the "
+            "verdict (exit 1 when it fails)")
+    p.add_argument("input", metavar="CALIB", help="the calibration (any format validate reads)")
+    p.add_argument("-o", "--output", required=True, help="the page to write (.html)")
+    p.add_argument("--base", help="the base calibration to check the changes against (as-designed, last month's)")
+    p.add_argument("--images", nargs="+", default=[], metavar="IMAGE",
+                   help="frames or distortion previews, each for the camera its name says (cam1_...), else in turn")
+    p.add_argument("--target", help="a Kalibr target YAML: a checkerboard's corners are found (default: AprilTag 36h11)")
+    p.add_argument("--left", nargs="+", default=[], metavar="IMAGE",
+                   help="left images (files or globs) of cameras 0 and 1: the page shows their stereo check "
+                   "(a failed check fails the verdict)")
+    p.add_argument("--right", nargs="+", default=[], metavar="IMAGE", help="the right images, paired with --left by sorted name")
+    p.add_argument("--indoor", action="store_true", help="the manual's indoor limit: 3 degrees instead of 1")
+    for name, what in (("max-rotation-deg", "each camera's imuToCamera rotation change, degrees"),
+                       ("max-translation-mm", "each camera's position change, mm"),
+                       ("max-pair-rotation-deg", "T_0->1's rotation change, degrees (the manual gives no limit)"),
+                       ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
+        p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
+    p.add_argument("--picture-size", type=_size, default=(640, 400), metavar="WxH",
+                   help="the rig picture's size in pixels (default 640x400)")
+
     p = add("import", "import calibrations into a new scene and save it as a .blend")
     p.add_argument("inputs", nargs="+", metavar="IN")
     p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
@@ -171,6 +214,16 @@ def _colour(text: str) -> tuple[float, ...]:
     return values + (1.0,) * (4 - len(values))
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WxH") from None
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise argparse.ArgumentTypeError(f"{text!r}: 16 to 4096 pixels each way")
+    return width, height
+
+
 def main(argv: Sequence[str]) -> int:
     """Exit 0 when every file passed, 1 when any failed or any check did not pass, 2 for a usage
     error. With ``--json``, stdout holds one JSON document and nothing else: whatever Blender or
@@ -184,6 +237,7 @@ def main(argv: Sequence[str]) -> int:
     except _UsageError as err:
         return _usage_failure(err, as_json, f"{err.usage}{COMMAND}")
     batch.DEBUG = args.debug
+    args.command_line = " ".join([COMMAND, *(shlex.quote(a) for a in argv)])  # what made a report's figures
     files.MAX_INPUT_BYTES = int(args.max_size * 1e6)
     try:
         with _stdout_to_stderr():
@@ -194,7 +248,7 @@ def main(argv: Sequence[str]) -> int:
         results = [batch.FileResult("", False, error=err)]
     except Exception as err:  # noqa: BLE001  (a bug of ours: one line, not a traceback)
         results = [batch.FileResult("", False, error=batch.internal_error(err))]
-    _print(results, args.json)
+    _print(results, args.json, results[0].details if args.command == "stereo-check" and results else None)
     return 0 if results and all(r.ok for r in results) else 1
 
 
@@ -245,6 +299,16 @@ def _dispatch(args) -> list[batch.FileResult]:
         return batch.run_each(paths, lambda path: rectification.rectify_file(
             path, batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
             args.left, args.right, args.alpha, args.to))
+    if args.command == "undistort":
+        from .addon import stereo_check
+
+        return stereo_check.undistort_files(args.input, args.camera, args.images, args.output)
+    if args.command == "stereo-check":
+        from .addon import stereo_check
+
+        return [stereo_check.stereo_check_files(args.input, args.left, args.right, args.output, left=args.left_camera,
+                                                right=args.right_camera, alpha=args.alpha, method=args.method,
+                                                threshold_px=args.threshold, ratio=args.ratio)]
     if args.command == "preview":
         from . import preview_render
 
@@ -264,6 +328,10 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
+    if args.command == "report":
+        from . import report_render
+
+        return [report_render.report_command(args)]
     if args.command == "poses":
         return batch.run_each([args.input], lambda path: _poses(path, args.output, args.orientation_only))
     if args.command == "import":
@@ -284,11 +352,13 @@ def _inputs_and_output(args) -> tuple[list[str], str, bool]:
     return batch.expand_inputs(inputs), output, batch.names_many(inputs)
 
 
-def _print(results: list[batch.FileResult], as_json: bool) -> None:
+def _print(results: list[batch.FileResult], as_json: bool, top: dict | None = None) -> None:
+    """``top``: a report's figures for the top level of the JSON too (stereo-check's)."""
     if as_json:
         passed = bool(results) and all(r.ok for r in results)
-        report = {"passed": passed, "ok": passed, "failed": sum(not r.ok for r in results),
-                  "files": [r.to_json() for r in results]}
+        report = {"passed": passed, "ok": passed, "failed": sum(not r.ok for r in results)}
+        report.update({k: v for k, v in (top or {}).items() if k not in ("summary", "passed")})
+        report["files"] = [r.to_json() for r in results]
         print(json.dumps(report, indent=2))
         return
     for result in results:

@@ -430,6 +430,9 @@ def test_sidebar_panel_draws_each_role(bpy_scene, tmp_path):
     labels = [entry[1] for entry in log if entry[0] == "label"]
     assert any("fx/(1+xi)" in text for text in labels) and any("no skew" in text for text in labels)
     assert "imuToCamera" in labels and "as imported" in labels
+    buttons = [entry[1] for entry in log if entry[0] == "operator"]
+    for operator in ("calibration.render_preview", "calibration.show_field_of_view", "calibration.occlusion_check"):
+        assert operator in buttons
     objects["cam0"].data.lens = 10.0
     objects["cam0"].location.x += 0.1
     bpy.context.view_layer.update()
@@ -929,7 +932,7 @@ def test_every_option_has_a_tooltip_and_scene_changes_are_one_undo_step(bpy_scen
     bpy = bpy_scene
     package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
     operators = [cls for module in package.operators.modules for cls in module.classes if issubclass(cls, bpy.types.Operator)]
-    assert len(operators) == 8 + sum(len(getattr(package.operators, m).classes) for m in ("identities", "output", "field_of_view", "occlusion", "record"))
+    assert len(operators) == 8 + sum(len(getattr(package.operators, m).classes) for m in ("identities", "output", "field_of_view", "occlusion", "review", "report", "record"))
     structs = [getattr(getattr(bpy.ops, cls.bl_idname.split(".")[0]), cls.bl_idname.split(".")[1]).get_rna_type()
                for cls in operators]
     prefs = bpy.context.preferences.addons["bl_ext.user_default.camera_imu_calibration"].preferences
