@@ -84,15 +84,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
-    p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, CPU)")
+    p = add("preview", "render what a calibrated camera sees, with its distortion (Cycles, Workbench or EEVEE)")
     p.add_argument("input", metavar="IN", help="the calibration")
     p.add_argument("--camera", type=int, default=0, help="which camera (default 0)")
     p.add_argument("--scene", help="the .blend to render in (default: an empty scene); its rig is used if it has one")
     p.add_argument("-o", "--output", required=True, help="the image to write (.png)")
-    p.add_argument("--samples", type=int, default=32, help="Cycles samples per pixel")
-    p.add_argument("--scale", type=float, default=1.0, help="scale the calibrated resolution (0.5: half size)")
-    p.add_argument("--supersample", type=float, default=1.5,
-                   help="ideal-render pixels per preview pixel, at least, everywhere (sharpness; default 1.5)")
+    p.add_argument("--engine", choices=("CYCLES", "WORKBENCH", "EEVEE"), default="CYCLES",
+                   help="render engine (default CYCLES; WORKBENCH: geometry only, in about a second; EEVEE needs a GPU)")
+    p.add_argument("--device", choices=("AUTO", "CPU", "GPU"), default="AUTO",
+                   help="Cycles device (default AUTO: the GPU when Cycles has one in the preferences)")
+    p.add_argument("--quick", action="store_true",
+                   help="a quick look: half size, 4 samples, denoised (OpenImageDenoise); explicit options win")
+    p.add_argument("--samples", type=int, help="samples per pixel (Cycles, EEVEE; default 32, 4 with --quick)")
+    p.add_argument("--scale", type=float, help="scale the calibrated resolution (0.5: half size; default 1, 0.5 with --quick)")
+    p.add_argument("--supersample", type=float,
+                   help="ideal-render pixels per preview pixel, at least, everywhere (sharpness; default 1)")
     p.add_argument("--fill", type=_colour, default=(0.0, 0.0, 0.0, 1.0), metavar="R,G,B[,A]",
                    help="colour of pixels that see nothing (beyond the lens' valid region), 0..1 (default 0,0,0,1)")
 
@@ -226,7 +232,8 @@ def _dispatch(args) -> list[batch.FileResult]:
         from . import preview_render
 
         return [preview_render.preview_file(args.input, args.camera, args.scene, args.output, args.samples, args.scale,
-                                            args.supersample, args.fill, progress=_progress_on_stderr)]
+                                            args.supersample, args.fill, progress=_progress_on_stderr,
+                                            engine=args.engine, quick=args.quick, device=args.device)]
     if args.command == "occlusion":
         from . import occlusion_render
 

@@ -23,3 +23,31 @@ def set_still_image_format(image_settings: bpy.types.ImageFormatSettings, file_f
     if _has_media_type(image_settings):
         image_settings.media_type = "IMAGE"
     image_settings.file_format = file_format
+
+
+def _engine_ids() -> set[str]:
+    render = bpy.types.RenderSettings.bl_rna.properties["engine"]
+    return {item.identifier for item in render.enum_items}
+
+
+def eevee_engine() -> str:
+    """EEVEE's engine id: ``BLENDER_EEVEE_NEXT`` on 4.2 to 4.5, ``BLENDER_EEVEE`` from 5.0."""
+    return "BLENDER_EEVEE_NEXT" if "BLENDER_EEVEE_NEXT" in _engine_ids() else "BLENDER_EEVEE"
+
+
+def gpu_device() -> tuple[str, str] | None:
+    """(device type, renderer) of the GPU module's OpenGL/Vulkan/Metal device, e.g.
+    ``("SOFTWARE", "llvmpipe ...")`` or ``("NVIDIA", "NVIDIA GeForce ...")``; None when this
+    Blender cannot tell. In background mode 5.x initialises the GPU module on request
+    (``gpu.init``); 4.x offers no GPU information there."""
+    import gpu
+
+    if bpy.app.background and hasattr(gpu, "init"):
+        try:
+            gpu.init()
+        except (SystemError, RuntimeError):
+            return None
+    try:
+        return gpu.platform.device_type_get(), gpu.platform.renderer_get()
+    except (SystemError, RuntimeError, AttributeError):
+        return None

@@ -4,7 +4,14 @@ extension's package name as Blender requires for extensions."""
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, FloatProperty, IntProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+
+#: the render engines of distortion previews (preview_render.ENGINES), for the operator too
+PREVIEW_ENGINES = (
+    ("CYCLES", "Cycles", "Path traced: every lens, panoramas included (on the GPU when Cycles has one in the preferences)"),
+    ("WORKBENCH", "Workbench", "Geometry only, in about a second: a field of view against CAD parts (perspective views)"),
+    ("EEVEE", "EEVEE", "Rasterised on the GPU, from perspective views (refused without a GPU)"),
+)
 
 
 class CalibrationPreferences(bpy.types.AddonPreferences):
@@ -32,9 +39,15 @@ class CalibrationPreferences(bpy.types.AddonPreferences):
     preview_supersample: FloatProperty(
         name="Preview Supersample",
         description="Ideal render pixels per preview pixel, at least (sharper, slower)",
-        default=1.5,
+        default=1.0,
         min=1.0,
         max=4.0,
+    )
+    preview_engine: EnumProperty(
+        name="Preview Engine",
+        description="Render engine of distortion previews",
+        items=PREVIEW_ENGINES,
+        default="CYCLES",
     )
 
     def draw(self, context):
@@ -44,6 +57,7 @@ class CalibrationPreferences(bpy.types.AddonPreferences):
         row.prop(self, "preview_scale")
         row.prop(self, "preview_samples")
         row.prop(self, "preview_supersample")
+        layout.prop(self, "preview_engine")
 
 
 def get(context=None) -> CalibrationPreferences | None:

@@ -48,6 +48,11 @@ from .intrinsics import Pinhole, pinhole_to_blender
 PERSPECTIVE = "PERSP"
 FISHEYE = "FISHEYE_EQUIDISTANT"
 EQUIRECTANGULAR = "EQUIRECTANGULAR"
+#: perspective views on the faces of a cube around the camera (for rasterisers, which have
+#: no panoramic cameras: Workbench, EEVEE), each only as large as the pixels it serves
+CUBE = "CUBE"
+ALL_KINDS = (PERSPECTIVE, EQUIRECTANGULAR, FISHEYE, CUBE)
+IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 #: ideal pixels kept around the needed region, for the bilinear lookup and Cycles' pixel filter
 MARGIN_PX = 3
@@ -80,12 +85,58 @@ class IdealCamera:
     fov: float = 0.0  # fisheye: fisheye_fov
     longitude: tuple[float, float] = (0.0, 0.0)  # equirectangular: (min, max)
     latitude: tuple[float, float] = (0.0, 0.0)
+    #: ``view_from_camera``, row by row: a ray of the calibrated camera's OpenCV frame in this
+    #: view's OpenCV frame (a cube face looks another way); identity for a single view
+    rotation: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    #: (x0, y0, x1, y1): only these columns and rows (from the top) are rendered (Blender's
+    #: border, cropped); None: the whole image
+    crop: tuple[int, int, int, int] | None = None
+    #: what this view is, for progress reports ("front", "left", ...)
+    name: str = ""
+
+    @property
+    def view_from_camera(self) -> np.ndarray:
+        return np.asarray(self.rotation, dtype=np.float64).reshape(3, 3)
+
+    @property
+    def window(self) -> tuple[int, int, int, int]:
+        """The rendered window (x0, y0, x1, y1) of the full ideal image."""
+        return self.crop if self.crop is not None else (0, 0, self.width, self.height)
+
+    @property
+    def rendered_size(self) -> tuple[int, int]:
+        x0, y0, x1, y1 = self.window
+        return x1 - x0, y1 - y0
+
+    @property
+    def rendered_pixels(self) -> int:
+        width, height = self.rendered_size
+        return width * height
 
     def project(self, rays) -> np.ndarray:
-        """(N, 3) rays in the OpenCV camera frame -> (N, 2) pixels of the ideal render; NaN where
-        this camera does not see the ray."""
+        """(N, 3) rays in the OpenCV camera frame -> (N, 2) pixels of the full ideal image (not
+        of its crop); NaN where this camera does not see the ray."""
         rays = np.asarray(rays, dtype=np.float64).reshape(-1, 3)
+        if self.rotation != IDENTITY:
+            rays = rays @ self.view_from_camera.T
         return _g(self.kind, rays) * self.focal + np.array([self.cx, self.cy])
+
+    def blender_rotation(self) -> np.ndarray:
+        """The view's orientation in the calibrated Blender camera's own axes (-Z forward, Y
+        up): ``camera_obj.matrix_world @ this`` is the view's camera object. (OpenCV and Blender
+        camera axes differ by diag(1, -1, -1), which is its own inverse.)"""
+        flip = np.diag([1.0, -1.0, -1.0])
+        return flip @ self.view_from_camera.T @ flip
+
+    def blender_border(self) -> dict | None:
+        """The render border for ``crop`` (Blender counts rows from the bottom, in fractions
+        that it truncates to pixels: half a pixel in, so that rounding cannot move an edge)."""
+        if self.crop is None:
+            return None
+        x0, y0, x1, y1 = self.crop
+        return {"border_min_x": (x0 + 0.5) / self.width, "border_max_x": min(1.0, (x1 + 0.5) / self.width),
+                "border_min_y": (self.height - y1 + 0.5) / self.height,
+                "border_max_y": min(1.0, (self.height - y0 + 0.5) / self.height)}
 
     def blender_settings(self) -> dict:
         """What to set on a Blender camera (``data``) and the render (``resolution_x`` ...)."""
@@ -124,7 +175,10 @@ class IdealCamera:
         elif self.kind == EQUIRECTANGULAR:
             extra = (f", longitude {math.degrees(self.longitude[0]):.1f}..{math.degrees(self.longitude[1]):.1f} deg,"
                      f" latitude {math.degrees(self.latitude[0]):.1f}..{math.degrees(self.latitude[1]):.1f} deg")
-        return f"{what} {self.width}x{self.height}{extra}, {self.density:.2f} px per output px"
+        if self.crop is not None:
+            extra += f", {self.rendered_size[0]}x{self.rendered_size[1]} of it rendered"
+        name = f"{self.name} " if self.name else ""
+        return f"{name}{what} {self.width}x{self.height}{extra}, {self.density:.2f} px per output px"
 
 
 def _g(kind: str, rays: np.ndarray) -> np.ndarray:
@@ -277,7 +331,13 @@ def _candidate(kind: str, rays: _Rays, supersample: float, max_pixels: int) -> I
     if kind == FISHEYE:
         fov = min(width / focal, 2.0 * math.pi)
         focal = width / fov  # Cycles' equidistant fisheye: side = fov * f
-        return IdealCamera(FISHEYE, width, height, focal, (width - 1) / 2.0, (height - 1) / 2.0, focal * stretch, fov=fov)
+        centre = (width - 1) / 2.0
+        # the circle is centred; only the window the image needs is rendered
+        px = g * focal + centre
+        x0, y0 = (max(0, int(math.floor(v)) - MARGIN_PX) for v in px.min(axis=0))
+        x1, y1 = (min(width, int(math.ceil(v)) + 1 + MARGIN_PX) for v in px.max(axis=0))
+        crop = None if (x0, y0, x1, y1) == (0, 0, width, height) else (x0, y0, x1, y1)
+        return IdealCamera(FISHEYE, width, height, focal, centre, centre, focal * stretch, fov=fov, crop=crop)
     # the needed window in the middle of the render
     gx0 = 0.5 * (lo[0] + hi[0]) - 0.5 * width / focal
     gy0 = 0.5 * (lo[1] + hi[1]) - 0.5 * height / focal
@@ -303,7 +363,7 @@ def choose_ideal_camera(model: CameraModel, supersample: float = 1.5, max_pixels
     found = [c for c in (_candidate(k, rays, supersample, max_pixels) for k in kinds) if c is not None]
     if not found:
         raise CalibrationError(f"no ideal camera ({', '.join(kinds)}) can see every ray of this image")
-    return min(found, key=lambda c: (c.width * c.height, -c.density))
+    return min(found, key=lambda c: (c.rendered_pixels, -c.density))
 
 
 # --------------------------------------------------------------------------------------------
@@ -320,11 +380,17 @@ class RemapTable:
 
 
 def remap_table(model: CameraModel, ideal: IdealCamera) -> RemapTable:
+    """Where each calibrated pixel samples the ideal render (its rendered crop)."""
     rays = model.unproject(model.pixel_grid())
-    pixels = ideal.project(rays)
-    valid = np.isfinite(pixels).all(axis=1)
-    pixels[~valid] = -1.0
+    return _view_table(model, ideal, rays, np.isfinite(rays[:, 0]))
+
+
+def _view_table(model: CameraModel, ideal: IdealCamera, rays: np.ndarray, served: np.ndarray) -> RemapTable:
     h, w = model.height, model.width
+    pixels = np.full((rays.shape[0], 2), -1.0)
+    pixels[served] = ideal.project(rays[served]) - np.array(ideal.window[:2], dtype=np.float64)
+    valid = served & np.isfinite(pixels).all(axis=1)
+    pixels[~valid] = -1.0
     return RemapTable(
         pixels[:, 0].reshape(h, w).astype(np.float32),
         pixels[:, 1].reshape(h, w).astype(np.float32),
@@ -332,18 +398,230 @@ def remap_table(model: CameraModel, ideal: IdealCamera) -> RemapTable:
     )
 
 
+#: how the ideal render is sampled: bicubic keeps a preview at 1 ideal pixel per output pixel
+#: sharp (bilinear blurs by about half a pixel); its overshoot is clipped
+INTERPOLATION = "cubic"
+
+
+def _sample(image: np.ndarray, table: RemapTable) -> np.ndarray:
+    import cv2
+
+    flags = cv2.INTER_CUBIC if INTERPOLATION == "cubic" else cv2.INTER_LINEAR
+    out = cv2.remap(image, table.map_x, table.map_y, flags, borderMode=cv2.BORDER_REPLICATE)
+    if flags == cv2.INTER_CUBIC:
+        np.clip(out, min(0.0, float(image.min())), max(1.0, float(image.max())), out=out)
+    return out[:, :, None] if out.ndim == 2 else out
+
+
+def _fill(out: np.ndarray, valid: np.ndarray, fill) -> np.ndarray:
+    channels = out.shape[2]
+    colour = np.asarray(tuple(fill) + (1.0,) * max(0, channels - len(fill)), dtype=out.dtype)[:channels]
+    out[~valid] = colour
+    return out
+
+
 def distort(ideal_image: np.ndarray, table: RemapTable, fill=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
     """The calibrated camera's image from the ideal render (rows top to bottom, any channels).
 
-    Bilinear; at the ideal render's own edge the edge pixels are repeated (the needed region
-    lies ``MARGIN_PX`` inside it anyway); pixels without a ray get ``fill``.
+    Bicubic (``INTERPOLATION``); at the ideal render's own edge the edge pixels are repeated
+    (the needed region lies ``MARGIN_PX`` inside it anyway); pixels without a ray get ``fill``.
     """
-    import cv2
+    return _fill(_sample(ideal_image, table), table.valid, fill)
 
-    out = cv2.remap(ideal_image, table.map_x, table.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    if out.ndim == 2:
-        out = out[:, :, None]
-    channels = out.shape[2]
-    colour = np.asarray(tuple(fill) + (1.0,) * max(0, channels - len(fill)), dtype=out.dtype)[:channels]
-    out[~table.valid] = colour
-    return out
+
+# --------------------------------------------------------------------------------------------
+# layouts: one ideal view, or several perspective views (cube faces)
+
+
+@dataclass(frozen=True)
+class IdealLayout:
+    """What is rendered for a preview: one or more ideal views, each serving the calibrated
+    pixels whose ray it holds (``LayoutTable.owner``)."""
+
+    views: tuple[IdealCamera, ...]
+
+    @property
+    def rendered_pixels(self) -> int:
+        return sum(v.rendered_pixels for v in self.views)
+
+    @property
+    def density(self) -> float:
+        return min(v.density for v in self.views)
+
+    @property
+    def kind(self) -> str:
+        return self.views[0].kind if len(self.views) == 1 and self.views[0].rotation == IDENTITY else CUBE
+
+    def describe(self) -> str:
+        if self.kind != CUBE:
+            return self.views[0].describe()
+        faces = ", ".join(f"{v.name} {v.width}x{v.height}" for v in self.views)
+        return f"{len(self.views)} perspective cube faces ({faces}), {self.density:.2f} px per output px"
+
+
+@dataclass(frozen=True)
+class LayoutTable:
+    """For each view, where the calibrated pixels it serves sample its render."""
+
+    tables: tuple[RemapTable, ...]
+    valid: np.ndarray  # (H, W) bool: the pixel has a ray
+
+    @property
+    def owner(self) -> np.ndarray:
+        """(H, W) index of the view each pixel samples, -1 for none."""
+        out = np.full(self.valid.shape, -1, dtype=np.int16)
+        for i, table in enumerate(self.tables):
+            out[table.valid] = i
+        return out
+
+
+#: the six faces: (name, the face's forward axis, its down axis), in the OpenCV camera frame
+_FACES = (("front", (0, 0, 1), (0, 1, 0)), ("right", (1, 0, 0), (0, 1, 0)), ("left", (-1, 0, 0), (0, 1, 0)),
+          ("bottom", (0, 1, 0), (0, 0, -1)), ("top", (0, -1, 0), (0, 0, 1)), ("back", (0, 0, -1), (0, 1, 0)))
+#: the cost of one more render, in rendered pixels per output pixel (scene sync, start-up):
+#: a layout of more views must save more than that to be chosen
+VIEW_COST = 0.08
+
+
+def _face_rotation(forward, down) -> np.ndarray:
+    z, y = np.asarray(forward, dtype=np.float64), np.asarray(down, dtype=np.float64)
+    return np.array([np.cross(y, z), y, z])  # rows: the face's x (right), y (down), z (forward)
+
+
+def _cube_views(model: CameraModel, rays: np.ndarray, supersample: float, max_pixels: int) -> list[IdealCamera]:
+    """A perspective view per cube face that some pixel's ray falls on, each cropped to the
+    pixels it serves, with its focal from the Jacobian over those pixels (one-pixel steps)."""
+    h, w = model.height, model.width
+    ok = np.isfinite(rays[:, 0])
+    axes = np.array([f[1] for f in _FACES], dtype=np.float64)
+    face_of = np.full(rays.shape[0], -1)
+    face_of[ok] = np.argmax(rays[ok] @ axes.T, axis=1)
+    grid_rays = rays.reshape(h, w, 3)
+    found = []
+    for index, (name, forward, down) in enumerate(_FACES):
+        served = face_of == index
+        if not served.any():
+            continue
+        rotation = _face_rotation(forward, down)
+        with np.errstate(all="ignore"):
+            local = grid_rays @ rotation.T
+            g = local[:, :, :2] / np.where(local[:, :, 2:] > 1e-9, local[:, :, 2:], np.nan)
+        mask = served.reshape(h, w)
+        stretch = _pixel_stretch(g, mask)
+        found.append((name, rotation, g[mask], stretch))
+    if not found:
+        raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
+    scale = 1.0
+    while True:
+        views = []
+        for name, rotation, g, stretch in found:
+            focal = scale * supersample / stretch
+            lo, hi = g.min(axis=0), g.max(axis=0)
+            width, height = (int(v) for v in np.ceil(focal * (hi - lo) + 2 * MARGIN_PX + 1))
+            gx0 = 0.5 * (lo[0] + hi[0]) - 0.5 * width / focal
+            gy0 = 0.5 * (lo[1] + hi[1]) - 0.5 * height / focal
+            views.append(IdealCamera(PERSPECTIVE, width, height, focal, -focal * gx0 - 0.5, -focal * gy0 - 0.5,
+                                     focal * stretch, rotation=tuple(float(v) for v in rotation.ravel()), name=name))
+        if sum(v.rendered_pixels for v in views) <= max_pixels and max(max(v.width, v.height) for v in views) <= MAX_SIDE:
+            return views
+        scale *= 0.9
+
+
+def _pixel_stretch(g: np.ndarray, mask: np.ndarray) -> float:
+    """The smallest singular value of d g / d p over the pixels of ``mask`` (central
+    differences of the per-pixel map ``g``, (H, W, 2); one-sided at the image edge)."""
+    du = np.gradient(g, axis=1) if g.shape[1] > 1 else np.full_like(g, np.nan)
+    dv = np.gradient(g, axis=0) if g.shape[0] > 1 else np.full_like(g, np.nan)
+    a, c = du[mask].T
+    b, d = dv[mask].T
+    p, q, r = a * a + c * c, b * b + d * d, a * b + c * d
+    with np.errstate(all="ignore"):
+        smallest = np.sqrt(np.maximum(0.0, 0.5 * (p + q) - np.sqrt(0.25 * (p - q) ** 2 + r * r)))
+    smallest = smallest[np.isfinite(smallest) & (smallest > 0)]
+    if smallest.size == 0:
+        raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
+    return float(smallest.min())
+
+
+def choose_layout(model: CameraModel, supersample: float = 1.0, max_pixels: int = DEFAULT_MAX_PIXELS,
+                  kinds=ALL_KINDS) -> IdealLayout:
+    """The cheapest layout of ``kinds`` that sees every ray of ``model``'s image: one ideal camera
+    (``choose_ideal_camera``) or perspective cube faces (``CUBE``), whichever renders the fewest
+    pixels, counting ``VIEW_COST`` for each render beyond the first. Rasterisers take
+    ``(PERSPECTIVE, CUBE)``."""
+    if not (math.isfinite(supersample) and supersample > 0):
+        raise CalibrationError(f"supersample must be a positive number, got {supersample!r}")
+    candidates = []
+    single = [k for k in kinds if k != CUBE]
+    if single:
+        try:
+            candidates.append(IdealLayout((choose_ideal_camera(model, supersample, max_pixels, single),)))
+        except CalibrationError:
+            if CUBE not in kinds:
+                raise
+    if CUBE in kinds:
+        rays = model.unproject(model.pixel_grid())
+        candidates.append(IdealLayout(tuple(_cube_views(model, rays, supersample, max_pixels))))
+    overhead = VIEW_COST * model.width * model.height
+    return min(candidates, key=lambda c: c.rendered_pixels + overhead * (len(c.views) - 1))
+
+
+def layout_table(model: CameraModel, layout: IdealLayout) -> LayoutTable:
+    """Each calibrated pixel's ray goes to one view: the one it was assigned to (cube faces: the
+    face its ray falls on), else the only one."""
+    rays = model.unproject(model.pixel_grid())
+    ok = np.isfinite(rays[:, 0])
+    if len(layout.views) == 1:
+        table = _view_table(model, layout.views[0], rays, ok)
+        return LayoutTable((table,), table.valid.copy())
+    forwards = np.array([v.view_from_camera[2] for v in layout.views])
+    face_of = np.full(rays.shape[0], -1)
+    face_of[ok] = np.argmax(rays[ok] @ forwards.T, axis=1)
+    tables = tuple(_view_table(model, view, rays, face_of == i) for i, view in enumerate(layout.views))
+    valid = np.zeros((model.height, model.width), dtype=bool)
+    for table in tables:
+        valid |= table.valid
+    return LayoutTable(tables, valid)
+
+
+def distort_layout(images, table: LayoutTable, fill=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:
+    """The calibrated camera's image from the renders of a layout's views (in its order)."""
+    images = list(images)
+    if len(images) != len(table.tables):
+        raise ValueError(f"{len(table.tables)} view(s), {len(images)} image(s)")
+    out = None
+    for image, view in zip(images, table.tables):
+        sampled = _sample(image, view)
+        if out is None:
+            out = sampled
+        else:
+            out[view.valid] = sampled[view.valid]
+    return _fill(out, table.valid, fill)
+
+
+# --------------------------------------------------------------------------------------------
+# reuse: the same camera at the same settings has the same layout (a moving rig, frame after
+# frame, renders it again and again)
+
+_CACHE: dict = {}
+_CACHE_SIZE = 8
+
+
+def cached_layout(camera: dict, scale: float, supersample: float, max_pixels: int, kinds,
+                  path: str = "") -> tuple[CameraModel, IdealLayout, LayoutTable]:
+    """``preview_model``, ``choose_layout`` and ``layout_table`` for a ``cameras[]`` entry, from
+    a small cache keyed by the entry's values and the settings (a changed coefficient is
+    another key). The tables are shared: treat them as read-only."""
+    import json
+
+    key = (json.dumps(camera, sort_keys=True, default=str), float(scale), float(supersample), int(max_pixels),
+           tuple(kinds))
+    hit = _CACHE.pop(key, None)
+    if hit is None:
+        model = preview_model(camera, scale, path)
+        layout = choose_layout(model, supersample, max_pixels, kinds)
+        hit = (model, layout, layout_table(model, layout))
+    _CACHE[key] = hit  # the most recent last
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    return hit

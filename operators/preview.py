@@ -1,8 +1,9 @@
 """Render a distortion preview: what a calibrated camera sees, with its lens distortion.
 
-From the UI (the sidebar's button, F3) a dialog, then the ideal render runs as Blender's render
-job: the UI stays responsive, the status bar shows how it goes, Esc or right mouse cancels, and
-the preview opens in an Image Editor. A script's call, a redo and background mode render
+From the UI (the sidebar's button, F3) a dialog, then the ideal renders (one per view of the
+layout: a panorama, or cube faces for a rasteriser) run as Blender's render jobs, one after the
+other: the UI stays responsive, the status bar and the progress bar show which view renders,
+Esc or right mouse cancels, and the preview opens in an Image Editor. A script's call, a redo and background mode render
 blocking and return when the image is made.
 """
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 import time
 
 import bpy
-from bpy.props import FloatProperty, FloatVectorProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
 from .. import binding, preferences
 from ..addon.errors import CalibrationError
@@ -59,7 +60,7 @@ def show_image(context: bpy.types.Context, image: bpy.types.Image) -> str:
 
 
 class CALIBRATION_OT_render_preview(bpy.types.Operator):
-    """Render what this calibration camera sees with its distortion (Cycles), into the image "<camera> preview\""""
+    """Render what this calibration camera sees with its distortion (Cycles, Workbench or EEVEE), into the image "<camera> preview\""""
 
     bl_idname = "calibration.render_preview"
     bl_label = "Render Distortion Preview"
@@ -72,6 +73,18 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         options={"HIDDEN"},
     )
     # the dialog shows these, in this order
+    engine: EnumProperty(
+        name="Engine",
+        description="Render engine of the preview (the add-on preferences' Preview Engine by default)",
+        items=preferences.PREVIEW_ENGINES,
+        default="CYCLES",
+    )
+    quick: BoolProperty(
+        name="Quick",
+        description="A quick look: half size, 4 samples, denoised (OpenImageDenoise); overrides Scale, Samples "
+                    "and Supersample",
+        default=False,
+    )
     scale: FloatProperty(
         name="Scale",
         description="Preview size relative to the calibrated resolution (e.g. 0.5 for a quick look)",
@@ -81,7 +94,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
     )
     samples: IntProperty(
         name="Samples",
-        description="Cycles samples per pixel of the ideal render",
+        description="Samples per pixel of the ideal render (Cycles, EEVEE)",
         default=32,
         min=1,
         soft_max=1024,
@@ -89,7 +102,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
     supersample: FloatProperty(
         name="Supersample",
         description="Ideal render pixels per preview pixel, at least, everywhere in the image (sharper, slower)",
-        default=1.5,
+        default=1.0,
         min=1.0,
         max=4.0,
     )
@@ -124,13 +137,13 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
 
     def invoke(self, context, event):
         # from the sidebar: a dialog, with a quick preview's scale by default
-        self._user_defaults(context, ("scale", "samples", "supersample"))
+        self._user_defaults(context, ("scale", "samples", "supersample", "engine"))
         return context.window_manager.invoke_props_dialog(self, confirm_text="Render")
 
     def execute(self, context):
         from .. import preview_render  # heavy (OpenCV): only when used
 
-        self._user_defaults(context, ("samples", "supersample"))  # a script's scale is its own: 1 unless given
+        self._user_defaults(context, ("samples", "supersample", "engine"))  # a script's scale is its own: 1 unless given
 
         scene = context.scene
         obj = bpy.data.objects.get(self.camera) if self.camera else context.active_object
@@ -167,7 +180,10 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
                 and context.window is not None and not bpy.app.background)
 
     def _options(self) -> dict:
-        return dict(samples=self.samples, scale=self.scale, supersample=self.supersample, fill=tuple(self.fill))
+        if self.quick:  # the preset's scale, samples and supersample (preview_render.QUICK)
+            return dict(engine=self.engine, quick=True, fill=tuple(self.fill))
+        return dict(samples=self.samples, scale=self.scale, supersample=self.supersample, fill=tuple(self.fill),
+                    engine=self.engine)
 
     def _report_failure(self, name: str, err: Exception) -> None:
         if isinstance(err, OSError):
@@ -226,7 +242,12 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             return {"RUNNING_MODAL"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        status = job.render_status()
+        try:
+            status = job.render_status()  # starts the next view when one has rendered
+        except CalibrationError as err:
+            self._end(context, wait_for_the_render=True)
+            self._report_failure(self._camera_name, err)
+            return {"CANCELLED"}
         if status == preview_render.RENDERING:
             self._show_status()
             return {"PASS_THROUGH"}
@@ -256,9 +277,8 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             text = (f"Distortion preview of {self._camera_name}: cancelled, waiting for Blender's render to end"
                     " (Esc stops it)")
         else:
-            ideal = job.ideal.describe().split(",")[0]
             seconds = time.perf_counter() - job.started
-            text = (f"Distortion preview of {self._camera_name}: rendering the ideal {ideal} image, {seconds:.0f} s"
+            text = (f"Distortion preview of {self._camera_name}: rendering {job.progress_text()}, {seconds:.0f} s"
                     "  (Esc or right mouse: cancel)")
         try:
             self._workspace.status_text_set(text)
