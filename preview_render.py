@@ -49,6 +49,7 @@ class PreviewResult:
     seconds: float = 0.0
     details: dict = field(default_factory=dict)
     layout: core.IdealLayout | None = None
+    valid: np.ndarray | None = None  # (H, W) bool: the pixels with a ray (the others have the fill colour)
 
     def summary(self) -> str:
         ideal = self.layout.describe() if self.layout is not None else self.ideal.describe()
@@ -106,6 +107,11 @@ def check_engine(engine: str) -> None:
                                "software): render with CYCLES or WORKBENCH", "engine")
 
 
+def _workbench_aa(samples: int) -> str:
+    choices = (5, 8, 11, 16, 32)
+    return str(next((c for c in choices if c >= samples), choices[-1]))
+
+
 def _cycles_device(device: str) -> str:
     if device not in DEVICES:
         raise CalibrationError(f"unknown Cycles device {device!r} (one of {', '.join(DEVICES)})", "device")
@@ -135,7 +141,7 @@ def _render_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
                                       "use_file_extension")]
     pairs += [("render.image_settings", a)
               for a in compat.image_format_attributes(image) + ("color_mode", "color_depth", "compression")]
-    pairs += [("eevee", "taa_render_samples")]
+    pairs += [("eevee", "taa_render_samples"), ("display", "render_aa")]
     return [(path, name, getattr(_owner(scene, path), name)) for path, name in pairs]
 
 
@@ -251,6 +257,8 @@ class _IdealRender:
                 scene.cycles.denoiser = "OPENIMAGEDENOISE"
         elif options.engine == EEVEE:
             scene.eevee.taa_render_samples = max(1, int(options.samples))
+        else:  # Workbench's anti-aliasing samples: the fewest of its choices that are at least ``samples``
+            scene.display.render_aa = _workbench_aa(options.samples)
         scene.camera = obj
         render.resolution_percentage = 100
         render.pixel_aspect_x = render.pixel_aspect_y = 1.0
@@ -546,7 +554,7 @@ class PreviewJob:
                                          "rendered": list(v.rendered_size)} for v in layout.views],
                               "renderedPixels": layout.rendered_pixels, "density": layout.density,
                               "engine": options.engine, "samples": options.samples, "denoised": options.denoise},
-                             layout)
+                             layout, self.layout_table.valid)
 
     def cleanup(self) -> None:
         """Every scene setting back, the temporary camera, files and Render Result gone, the

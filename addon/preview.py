@@ -51,7 +51,12 @@ EQUIRECTANGULAR = "EQUIRECTANGULAR"
 #: perspective views on the faces of a cube around the camera (for rasterisers, which have
 #: no panoramic cameras: Workbench, EEVEE), each only as large as the pixels it serves
 CUBE = "CUBE"
-ALL_KINDS = (PERSPECTIVE, EQUIRECTANGULAR, FISHEYE, CUBE)
+#: Cycles' polynomial fisheye, fitted to the lens' own radial profile: about one ideal pixel per
+#: output pixel everywhere, so the cheapest render of a radially symmetric lens
+POLYNOMIAL = "FISHEYE_LENS_POLYNOMIAL"
+ALL_KINDS = (PERSPECTIVE, EQUIRECTANGULAR, FISHEYE, POLYNOMIAL, CUBE)
+#: the sensor width of a polynomial ideal camera (any: its coefficients are scaled to it)
+POLYNOMIAL_SENSOR_MM = 36.0
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 #: ideal pixels kept around the needed region, for the bilinear lookup and Cycles' pixel filter
@@ -93,6 +98,9 @@ class IdealCamera:
     crop: tuple[int, int, int, int] | None = None
     #: what this view is, for progress reports ("front", "left", ...)
     name: str = ""
+    #: polynomial fisheye: theta = p1 rho + p2 rho^2 + p3 rho^3 + p4 rho^4, rho the radius in
+    #: units of ``focal`` pixels from the centre (cx, cy)
+    poly: tuple[float, ...] = ()
 
     @property
     def view_from_camera(self) -> np.ndarray:
@@ -119,7 +127,7 @@ class IdealCamera:
         rays = np.asarray(rays, dtype=np.float64).reshape(-1, 3)
         if self.rotation != IDENTITY:
             rays = rays @ self.view_from_camera.T
-        return _g(self.kind, rays) * self.focal + np.array([self.cx, self.cy])
+        return _g(self.kind, rays, self.poly) * self.focal + np.array([self.cx, self.cy])
 
     def blender_rotation(self) -> np.ndarray:
         """The view's orientation in the calibrated Blender camera's own axes (-Z forward, Y
@@ -154,6 +162,15 @@ class IdealCamera:
             }
         elif self.kind == FISHEYE:
             data = {"type": "PANO", "panorama_type": FISHEYE, "fisheye_fov": self.fov, "shift_x": 0.0, "shift_y": 0.0}
+        elif self.kind == POLYNOMIAL:
+            # Cycles: theta = -(k0 + k1 r + ... + k4 r^4), r in millimetres on a sensor of this width
+            # (horizontal fit: sensor_width / width millimetres per pixel both ways)
+            mm_to_rho = self.width / (POLYNOMIAL_SENSOR_MM * self.focal)
+            data = {"type": "PANO", "panorama_type": POLYNOMIAL, "sensor_fit": "HORIZONTAL",
+                    "sensor_width": POLYNOMIAL_SENSOR_MM, "fisheye_fov": 2.0 * math.pi, "shift_x": 0.0, "shift_y": 0.0,
+                    "fisheye_polynomial_k0": 0.0}
+            for k, p in enumerate(self.poly, 1):
+                data[f"fisheye_polynomial_k{k}"] = -p * mm_to_rho ** k
         else:
             data = {
                 "type": "PANO",
@@ -168,7 +185,8 @@ class IdealCamera:
         return {"data": data, "resolution": (self.width, self.height)}
 
     def describe(self) -> str:
-        what = {PERSPECTIVE: "perspective", FISHEYE: "equidistant fisheye", EQUIRECTANGULAR: "equirectangular"}[self.kind]
+        what = {PERSPECTIVE: "perspective", FISHEYE: "equidistant fisheye", EQUIRECTANGULAR: "equirectangular",
+                POLYNOMIAL: "polynomial fisheye"}[self.kind]
         extra = ""
         if self.kind == FISHEYE:
             extra = f", {math.degrees(self.fov):.1f} deg"
@@ -181,12 +199,34 @@ class IdealCamera:
         return f"{name}{what} {self.width}x{self.height}{extra}, {self.density:.2f} px per output px"
 
 
-def _g(kind: str, rays: np.ndarray) -> np.ndarray:
+def _poly_inverse(poly, theta: np.ndarray) -> np.ndarray:
+    """rho with sum(p_k rho^k) = theta (Newton; the polynomial rises over the range used)."""
+    p = np.asarray(poly, dtype=np.float64)
+    rho = theta / p[0]
+    for _ in range(30):
+        value = ((((p[3] * rho + p[2]) * rho + p[1]) * rho + p[0]) * rho) - theta
+        slope = ((4 * p[3] * rho + 3 * p[2]) * rho + 2 * p[1]) * rho + p[0]
+        step = value / slope
+        rho = rho - step
+        if not np.nanmax(np.abs(step), initial=0.0) > 1e-14:
+            break
+    residual = sum(c * rho ** (k + 1) for k, c in enumerate(p)) - theta
+    return np.where(np.abs(residual) < 1e-10, rho, np.nan)
+
+
+def _g(kind: str, rays: np.ndarray, poly=()) -> np.ndarray:
     """The ideal camera's map before its focal and centre (see the module docstring)."""
     x, y, z = rays[:, 0], rays[:, 1], rays[:, 2]
     out = np.empty((rays.shape[0], 2))
     with np.errstate(all="ignore"):
-        if kind == PERSPECTIVE:
+        if kind == POLYNOMIAL:
+            rho = np.hypot(x, y)
+            theta = np.arctan2(rho, z)
+            radius = _poly_inverse(poly, theta)
+            k = np.where(rho > 1e-12, radius / np.where(rho > 1e-12, rho, 1.0), 1.0 / (poly[0] * np.where(z > 0, z, 1.0)))
+            out[:, 0] = k * x
+            out[:, 1] = k * y
+        elif kind == PERSPECTIVE:
             ok = z > 0
             out[:, 0] = x / z
             out[:, 1] = y / z
@@ -281,9 +321,9 @@ def _image_rays(model: CameraModel) -> _Rays:
     )
 
 
-def _smallest_stretch(kind: str, rays: _Rays) -> float:
+def _smallest_stretch(kind: str, rays: _Rays, poly=()) -> float:
     """min over the image of the smallest singular value of d g(unproject(p)) / d p."""
-    g0, gu, gv = _g(kind, rays.grid), _g(kind, rays.grid_du), _g(kind, rays.grid_dv)
+    g0, gu, gv = _g(kind, rays.grid, poly), _g(kind, rays.grid_du, poly), _g(kind, rays.grid_dv, poly)
     a, c = (gu - g0).T / _STEP_PX  # first column of the Jacobian: (dgx/du, dgy/du)
     b, d = (gv - g0).T / _STEP_PX
     if kind == EQUIRECTANGULAR:  # a step across the longitude seam is not a stretch
@@ -298,6 +338,52 @@ def _smallest_stretch(kind: str, rays: _Rays) -> float:
     if smallest.size == 0:
         raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
     return float(smallest.min())
+
+
+def _fit_polynomial(model: CameraModel, rays: _Rays) -> tuple[float, ...] | None:
+    """theta = sum(p_k rho^k), k = 1..4, fitted to the lens: rho the pixel's distance from the
+    principal point in units of fx (y in units of fy). None when the fit does not rise over the
+    image (then another ideal camera does it)."""
+    pixels = model.pixel_grid()
+    step = max(1, pixels.shape[0] // 20000)
+    pixels, r = pixels[::step], rays.pixels[::step]
+    ok = np.isfinite(r[:, 0])
+    if ok.sum() < 8:
+        return None
+    rho = np.hypot((pixels[ok, 0] - model.cx) / model.fx, (pixels[ok, 1] - model.cy) / model.fy)
+    theta = np.arctan2(np.hypot(r[ok, 0], r[ok, 1]), r[ok, 2])
+    poly, *_ = np.linalg.lstsq(np.column_stack([rho ** k for k in range(1, 5)]), theta, rcond=None)
+    needed = rays.needed
+    theta_max = float(np.arctan2(np.hypot(needed[:, 0], needed[:, 1]), needed[:, 2]).max())
+    span = np.linspace(0.0, 1.5 * float(rho.max()) + 1e-9, 400)
+    values = sum(c * span ** (k + 1) for k, c in enumerate(poly))
+    slopes = sum((k + 1) * c * span ** k for k, c in enumerate(poly))
+    if poly[0] <= 0 or (slopes <= 0).any() or values[-1] < theta_max * 1.02 or theta_max >= 0.999 * math.pi:
+        return None
+    return tuple(float(c) for c in poly)
+
+
+def _polynomial_candidate(model: CameraModel, rays: _Rays, supersample: float, max_pixels: int) -> IdealCamera | None:
+    poly = _fit_polynomial(model, rays)
+    if poly is None:
+        return None
+    g = _g(POLYNOMIAL, rays.needed, poly)
+    if not np.isfinite(g).all():
+        return None
+    stretch = _smallest_stretch(POLYNOMIAL, rays, poly)
+    focal = supersample / stretch
+    reach = np.abs(g).max(axis=0)
+    while True:  # centred on the optical axis; only the window the image needs is rendered
+        width, height = (2 * int(math.ceil(focal * v + MARGIN_PX + 1)) for v in reach)
+        centre = np.array([(width - 1) / 2.0, (height - 1) / 2.0])
+        px = g * focal + centre
+        x0, y0 = (max(0, int(math.floor(v)) - MARGIN_PX) for v in px.min(axis=0))
+        x1, y1 = (min(n, int(math.ceil(v)) + 1 + MARGIN_PX) for v, n in zip(px.max(axis=0), (width, height)))
+        if (x1 - x0) * (y1 - y0) <= max_pixels and max(width, height) <= MAX_SIDE:
+            break
+        focal *= 0.9
+    return IdealCamera(POLYNOMIAL, width, height, focal, centre[0], centre[1], focal * stretch,
+                       crop=(x0, y0, x1, y1), poly=poly)
 
 
 def _candidate(kind: str, rays: _Rays, supersample: float, max_pixels: int) -> IdealCamera | None:
@@ -360,7 +446,8 @@ def choose_ideal_camera(model: CameraModel, supersample: float = 1.5, max_pixels
     rays = _image_rays(model)
     if rays.needed.shape[0] == 0:
         raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
-    found = [c for c in (_candidate(k, rays, supersample, max_pixels) for k in kinds) if c is not None]
+    found = [c for c in (_polynomial_candidate(model, rays, supersample, max_pixels) if k == POLYNOMIAL
+                         else _candidate(k, rays, supersample, max_pixels) for k in kinds) if c is not None]
     if not found:
         raise CalibrationError(f"no ideal camera ({', '.join(kinds)}) can see every ray of this image")
     return min(found, key=lambda c: (c.rendered_pixels, -c.density))

@@ -25,6 +25,12 @@ BROWN_CONRADY = dict(model="brown-conrady", imageWidth=320, imageHeight=200, foc
                      distortionCoefficients=[-0.3, 0.08, 0.001, -0.0005, -0.01])  # previewed at scale 0.5
 FISHEYE_190 = dict(model="kannala-brandt4", imageWidth=160, imageHeight=100, focalLengthX=48.0, focalLengthY=48.5,
                    principalPointX=81.3, principalPointY=48.2, distortionCoefficients=[-0.01, 0.002, 0.0, 0.0])
+PINHOLE = dict(model="pinhole", imageWidth=160, imageHeight=100, focalLengthX=120.0, focalLengthY=119.0,
+               principalPointX=79.1, principalPointY=50.6, distortionCoefficients=[-0.12, 0.03, 0.0])
+KANNALA_BRANDT18 = dict(model="kannala-brandt18", imageWidth=160, imageHeight=100, focalLengthX=54.0, focalLengthY=54.1,
+                        principalPointX=80.4, principalPointY=49.6,
+                        distortionCoefficients=[0.021, 0.0042, -0.0019, 0.00021, 0.004, -0.001, 0.0002, 0.5, -0.3, 0.2,
+                                                0.1, 0.003, -0.0005, 0.0001, 0.4, 0.2, -0.3, 0.1])
 OMNIDIR = dict(model="omnidir", imageWidth=160, imageHeight=100, focalLengthX=95.0, focalLengthY=96.0,
                principalPointX=78.6, principalPointY=51.4, distortionCoefficients=[-0.1, 0.02, 0.0, 0.9, 0.0003, -0.0002])
 
@@ -32,6 +38,8 @@ OMNIDIR = dict(model="omnidir", imageWidth=160, imageHeight=100, focalLengthX=95
 #: the bound leaves room for Monte Carlo noise at 16 samples and the image of a sphere not being
 #: centred on the image of its centre (second order in its ~2 px size under strong distortion).
 TOLERANCE_PX = 0.3
+#: and the median over the spheres of one image (the issue's 0.15 px)
+MEDIAN_TOLERANCE_PX = 0.15
 
 
 def _camera(entry: dict) -> dict:
@@ -207,11 +215,15 @@ def _spots(entry):
 
 
 CASES = [
+    ("pinhole k1=-0.12", PINHOLE, 1.0, None),
+    ("kannala-brandt18", KANNALA_BRANDT18, 1.0, None),
     ("brown-conrady k1=-0.3, perspective ideal", BROWN_CONRADY, 0.5, (core.PERSPECTIVE,)),
     ("brown-conrady k1=-0.3, equirectangular ideal", BROWN_CONRADY, 0.5, (core.EQUIRECTANGULAR,)),
     ("brown-conrady k1=-0.3, fisheye ideal", BROWN_CONRADY, 0.5, (core.FISHEYE,)),
     ("kannala-brandt4 190 deg", FISHEYE_190, 1.0, None),
+    ("kannala-brandt4 190 deg, equidistant fisheye ideal", FISHEYE_190, 1.0, (core.FISHEYE,)),
     ("omnidir xi=0.9", OMNIDIR, 1.0, None),
+    ("brown-conrady k1=-0.3, polynomial fisheye ideal", BROWN_CONRADY, 0.5, (core.POLYNOMIAL,)),
 ]
 
 
@@ -230,11 +242,53 @@ def test_preview_geometry_matches_the_model(bpy_scene, extension, tmp_path, name
     expected = model.project(centres)
     errors = _errors(_blob_centroids(result.pixels), expected)
     print(f"\n{name}: ideal {result.ideal.describe()}; centroid error max {errors.max():.3f} px, "
-          f"mean {errors.mean():.3f} px; {seconds:.2f} s")
-    assert errors.max() < TOLERANCE_PX
+          f"median {np.median(errors):.3f} px; {seconds:.2f} s")
+    assert errors.max() < TOLERANCE_PX and np.median(errors) < MEDIAN_TOLERANCE_PX
+    if kinds is None and entry in (FISHEYE_190, OMNIDIR, KANNALA_BRANDT18):  # the cheapest for a radial lens
+        assert result.ideal.kind == core.POLYNOMIAL and result.ideal.crop is not None
     if kinds is None and entry is FISHEYE_190:
-        assert result.ideal.kind == core.FISHEYE
         assert (np.arccos(centres[:, 2] / np.linalg.norm(centres, axis=1)) > math.radians(90)).any()
+
+
+#: every lens model, rendered from perspective views only: as a rasteriser must (Workbench
+#: here; EEVEE renders the same layout where there is a GPU), and with Cycles
+RASTER_CASES = [
+    ("pinhole", PINHOLE, 1.0),
+    ("brown-conrady k1=-0.3", BROWN_CONRADY, 0.5),
+    ("kannala-brandt4 190 deg", FISHEYE_190, 1.0),
+    ("kannala-brandt18", KANNALA_BRANDT18, 1.0),
+    ("omnidir xi=0.9", OMNIDIR, 1.0),
+]
+
+
+def _flat_white_on_black(bpy, scene):
+    """Workbench's look for the spheres: flat white on a black world (its background is the
+    world's viewport colour, not its nodes)."""
+    scene.world.color = (0.0, 0.0, 0.0)
+    shading = scene.display.shading
+    shading.light, shading.color_type, shading.single_color = "FLAT", "SINGLE", (1.0, 1.0, 1.0)
+
+
+@pytest.mark.parametrize("engine", ["WORKBENCH", "CYCLES"])
+@pytest.mark.parametrize("name, entry, scale", RASTER_CASES, ids=[c[0] for c in RASTER_CASES])
+def test_perspective_views_geometry_matches_the_model(bpy_scene, extension, tmp_path, name, entry, scale, engine):
+    """The layout a rasteriser renders (one perspective view, or cube faces for a wide lens),
+    with each engine: the spheres land where ``model.project`` says, across the faces' seams."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, centres = _scene_with_blobs(bpy, tmp_path, entry, _spots(entry), blob_px=2.4 / scale)
+    scene = bpy.context.scene
+    _flat_white_on_black(bpy, scene)
+    kinds = None if engine == "WORKBENCH" else (core.PERSPECTIVE, core.CUBE)
+    result = preview_render.render_preview(scene, camera_obj, samples=16, scale=scale, engine=engine, kinds=kinds)
+    views = result.layout.views
+    assert all(v.kind == core.PERSPECTIVE for v in views) and result.details["engine"] == engine
+    if entry in (FISHEYE_190, OMNIDIR):  # wider than a perspective camera sees: several faces
+        assert len(views) >= 3 and result.layout.kind == core.CUBE
+    errors = _errors(_blob_centroids(result.pixels), result.model.project(centres))
+    print(f"\n{engine} {name}: {result.layout.describe()}; centroid error max {errors.max():.3f} px, "
+          f"median {np.median(errors):.3f} px")
+    assert errors.max() < TOLERANCE_PX and np.median(errors) < MEDIAN_TOLERANCE_PX
 
 
 @pytest.mark.parametrize("kind", [core.FISHEYE, core.EQUIRECTANGULAR])
@@ -333,7 +387,7 @@ def _settings(scene) -> dict:
     """Every plain setting of the scene's render, output format and Cycles settings, and the
     scene camera: all that a preview may change."""
     out = {"camera": scene.camera.name if scene.camera else None}
-    for path in ("render", "render.image_settings", "cycles"):
+    for path in ("render", "render.image_settings", "cycles", "eevee", "display", "display.shading"):
         owner = scene.path_resolve(path)
         for prop in owner.bl_rna.properties:
             if prop.identifier == "rna_type" or prop.type in ("POINTER", "COLLECTION"):
@@ -625,3 +679,160 @@ def test_show_image_uses_a_free_image_editor_of_the_window(bpy_scene, image_edit
     painting.use_image_pin = True
     empty.use_image_pin = True
     assert show_image(bpy.context, image) == ""
+
+
+# --------------------------------------------------------------------------------------------
+# engines, the quick preset, reuse, views one after the other
+
+
+def test_eevee_renders_only_where_there_is_a_gpu(bpy_scene, extension, tmp_path):
+    """EEVEE is refused, with nothing changed, on a machine without a GPU (this one: OpenGL on
+    llvmpipe, or a Blender that cannot tell); with a GPU it renders the rasteriser's layout."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    errors = _module(extension, "addon.errors")
+    camera_obj, centres = _scene_with_blobs(bpy, tmp_path, PINHOLE, _spots(PINHOLE))
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings = data_snapshot(bpy), _settings(scene)
+    device = _module(extension, "compat").gpu_device()
+    if device is None or device[0] == "SOFTWARE":
+        with pytest.raises(errors.CalibrationError, match="EEVEE needs a GPU") as refused:
+            preview_render.render_preview(scene, camera_obj, samples=4, engine="EEVEE")
+        assert refused.value.path == "engine"
+        assert data_snapshot(bpy) == before and _settings(scene) == settings
+        return
+    result = preview_render.render_preview(scene, camera_obj, samples=16, engine="EEVEE")
+    errors_px = _errors(_blob_centroids(result.pixels), result.model.project(centres))
+    assert errors_px.max() < TOLERANCE_PX and np.median(errors_px) < MEDIAN_TOLERANCE_PX
+
+
+def test_unknown_engine_and_missing_gpu_are_refused(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    errors = _module(extension, "addon.errors")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, PINHOLE, [])
+    before = data_snapshot(bpy)
+    with pytest.raises(errors.CalibrationError, match="unknown render engine 'LUXCORE'"):
+        preview_render.render_preview(bpy.context.scene, camera_obj, engine="LUXCORE")
+    with pytest.raises(errors.CalibrationError, match="perspective views only"):
+        preview_render.render_preview(bpy.context.scene, camera_obj, engine="WORKBENCH", kinds=(core.FISHEYE,))
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    if prefs.compute_device_type == "NONE":  # this machine: Cycles has no GPU in the preferences
+        with pytest.raises(errors.CalibrationError, match="no GPU is enabled for Cycles") as refused:
+            preview_render.render_preview(bpy.context.scene, camera_obj, device="GPU")
+        assert refused.value.path == "device"
+    assert data_snapshot(bpy) == before
+
+
+def test_quick_preset_is_half_size_few_samples_denoised(bpy_scene, extension, tmp_path):
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, centres = _scene_with_blobs(bpy, tmp_path, PINHOLE, _spots(PINHOLE), blob_px=4.8)
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before = _settings(scene)
+    result = preview_render.render_preview(scene, camera_obj, quick=True)
+    assert result.pixels.shape == (50, 80, 4)
+    assert result.details["denoised"] and result.details["samples"] == preview_render.QUICK["samples"]
+    assert result.pixels[:, :, :3].max() > 0.5  # the spheres, through the denoiser
+    assert _settings(scene) == before  # the denoiser and samples are the user's again
+    # an explicit option wins over the preset
+    assert preview_render.render_preview(scene, camera_obj, quick=True, scale=0.25).pixels.shape == (25, 40, 4)
+
+
+def test_repeated_previews_of_a_camera_reuse_its_layout(bpy_scene, extension, tmp_path):
+    """A moving rig renders the same camera frame after frame: the layout and remap are made
+    once (the same objects come back); a changed coefficient or setting makes new ones."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
+    scene = bpy.context.scene
+    first = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5)
+    camera_obj.location.x += 0.3  # the rig moved: the layout is in the camera's own frame
+    job = preview_render.prepare(scene, camera_obj, samples=1, scale=0.5)
+    try:
+        assert job.layout is first.layout and job.layout_table.tables[0].map_x is job.table.map_x
+    finally:
+        job.cleanup()
+    other = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5, supersample=1.3)
+    assert other.layout is not first.layout and other.layout.density == pytest.approx(1.3)
+    cameras = _module(extension, "binding").camera_entry(camera_obj).to_json()
+    model = _module(extension, "addon.preview")
+    changed = dict(cameras, distortionCoefficients=[-0.02, 0.002, 0.0, 0.0])
+    key_layout = model.cached_layout(changed, 0.5, 1.0, model.DEFAULT_MAX_PIXELS, model.ALL_KINDS)[1]
+    assert key_layout is not first.layout
+
+
+def test_cube_faces_render_one_after_the_other_with_progress(bpy_scene, extension, tmp_path):
+    """A layout of several views, both ways: blocking, with one progress report per view, and
+    as Blender's render jobs (start_render, render_status starting each next view): the same
+    image, and the scene as it was."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:4])
+    scene = bpy.context.scene
+    _flat_white_on_black(bpy, scene)
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    reports = []
+    blocking = preview_render.render_preview(scene, camera_obj, engine="WORKBENCH", samples=5,
+                                             progress=lambda f, text: reports.append((f, text)))
+    views = len(blocking.layout.views)
+    assert views == 5
+    rendering = [text for _f, text in reports if text.startswith("rendering view")]
+    assert rendering == [f"rendering view {i} of 5: {v.name} perspective {v.width}x{v.height}"
+                         for i, v in enumerate(blocking.layout.views, 1)]
+    fractions = [f for f, _text in reports]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    job = preview_render.prepare(scene, camera_obj, engine="WORKBENCH", samples=5)
+    try:
+        job.start_render()  # background mode: each view renders at once
+        assert job.render_status() == preview_render.RENDERED and len(job.images) == views
+        result = job.finish()
+    finally:
+        job.cleanup()
+    assert np.array_equal(result.pixels, blocking.pixels)
+    assert blocking.pixels[:, :, :3].max() > 0.5
+    after = data_snapshot(bpy)
+    after["images"] = [n for n in after["images"] if n != "cam0 preview"]
+    assert after == before and _settings(scene) == settings and _handlers(bpy) == handlers
+
+
+def test_a_cancel_between_views_leaves_the_scene_as_it_was(bpy_scene, extension, tmp_path):
+    """Esc after the first face: the next is not started, and the scene is as it was."""
+    bpy = bpy_scene
+    preview_render = _module(extension, "preview_render")
+    camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, [])
+    scene = bpy.context.scene
+    _users_settings(bpy, scene)
+    before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
+    job = preview_render.prepare(scene, camera_obj, engine="WORKBENCH", samples=5)
+    job.watch()
+    job.setup.render()  # the first face, as Blender's job would
+    _blender_calls(bpy, "render_complete", handlers, scene)
+    job.request_cancel()
+    assert job.render_status() == preview_render.STOPPED and job.images == []
+    job.cleanup_when_render_ended()
+    assert data_snapshot(bpy) == before and _settings(scene) == settings and _handlers(bpy) == handlers
+
+
+def test_operator_takes_the_engine_and_the_quick_preset(bpy_scene, extension, operator, tmp_path):
+    bpy = bpy_scene
+    assert bpy.ops.import_scene.calibration_json(filepath=str(write(tmp_path, example()))) == {"FINISHED"}
+    engine = bpy.context.scene.render.engine
+    assert operator(camera="cam0", engine="WORKBENCH", scale=0.05) == {"FINISHED"}
+    assert tuple(bpy.data.images["cam0 preview"].size) == (64, 40)
+    assert bpy.context.scene.render.engine == engine
+    # the preferences' engine applies when the caller does not choose one
+    prefs = bpy.context.preferences.addons[extension.__name__].preferences
+    assert prefs.preview_engine == "CYCLES" and prefs.preview_supersample == 1.0
+    prefs.preview_engine = "EEVEE"
+    try:
+        if _module(extension, "compat").gpu_device() in (None,) or _module(extension, "compat").gpu_device()[0] == "SOFTWARE":
+            with pytest.raises(RuntimeError, match="EEVEE needs a GPU"):
+                operator(camera="cam0", scale=0.05)
+        assert operator(camera="cam1", quick=True, engine="WORKBENCH") == {"FINISHED"}
+    finally:
+        prefs.preview_engine = "CYCLES"
+    assert tuple(bpy.data.images["cam1 preview"].size) == (640, 400)
