@@ -82,7 +82,7 @@ def layout_kinds(engine: str, kinds=None) -> tuple[str, ...]:
     (Workbench, EEVEE) only perspective ones."""
     if engine not in ENGINES:
         raise CalibrationError(f"unknown render engine {engine!r} (one of {', '.join(ENGINES)})", "engine")
-    allowed = core.ALL_KINDS if engine == CYCLES else (core.PERSPECTIVE, core.CUBE)
+    allowed = core.ALL_KINDS if engine == CYCLES else (core.PERSPECTIVE, core.TILES)
     chosen = tuple(k for k in (kinds or allowed) if k in allowed)
     if not chosen:
         raise CalibrationError(f"{engine} renders none of the ideal cameras {', '.join(kinds)} (a rasteriser renders "
@@ -399,7 +399,7 @@ class PreviewJob:
                  fill, report: Progress, started: float):
         self.setup, self.model, self.layout_table = setup, model, layout_table
         self.layout = setup.layout
-        self.ideal = setup.ideal  # the first view (the only one, but for cube faces)
+        self.ideal = setup.ideal  # the first view (the only one, but for tiles)
         self.table = layout_table.tables[0]
         self.image_name, self.filepath, self.fill = image_name, filepath, tuple(fill)
         self.report, self.started = report, started
@@ -414,8 +414,7 @@ class PreviewJob:
         return len(self.layout.views)
 
     def progress_text(self) -> str:
-        view = self.layout.views[min(len(self.images), self.views - 1)]
-        what = view.describe().split(",")[0]
+        what = self.layout.views[min(len(self.images), self.views - 1)].short()
         return f"view {len(self.images) + 1} of {self.views}: {what}" if self.views > 1 else what
 
     def _report_view(self) -> None:

@@ -48,13 +48,13 @@ from .intrinsics import Pinhole, pinhole_to_blender
 PERSPECTIVE = "PERSP"
 FISHEYE = "FISHEYE_EQUIDISTANT"
 EQUIRECTANGULAR = "EQUIRECTANGULAR"
-#: perspective views on the faces of a cube around the camera (for rasterisers, which have
-#: no panoramic cameras: Workbench, EEVEE), each only as large as the pixels it serves
-CUBE = "CUBE"
+#: perspective views, each serving a tile of the image (for rasterisers, which have no
+#: panoramic cameras: Workbench, EEVEE), each only as large and as dense as its tile needs
+TILES = "TILES"
 #: Cycles' polynomial fisheye, fitted to the lens' own radial profile: about one ideal pixel per
 #: output pixel everywhere, so the cheapest render of a radially symmetric lens
 POLYNOMIAL = "FISHEYE_LENS_POLYNOMIAL"
-ALL_KINDS = (PERSPECTIVE, EQUIRECTANGULAR, FISHEYE, POLYNOMIAL, CUBE)
+ALL_KINDS = (PERSPECTIVE, EQUIRECTANGULAR, FISHEYE, POLYNOMIAL, TILES)
 #: the sensor width of a polynomial ideal camera (any: its coefficients are scaled to it)
 POLYNOMIAL_SENSOR_MM = 36.0
 IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
@@ -91,7 +91,7 @@ class IdealCamera:
     longitude: tuple[float, float] = (0.0, 0.0)  # equirectangular: (min, max)
     latitude: tuple[float, float] = (0.0, 0.0)
     #: ``view_from_camera``, row by row: a ray of the calibrated camera's OpenCV frame in this
-    #: view's OpenCV frame (a cube face looks another way); identity for a single view
+    #: view's OpenCV frame (a tile's view looks another way); identity for a single view
     rotation: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
     #: (x0, y0, x1, y1): only these columns and rows (from the top) are rendered (Blender's
     #: border, cropped); None: the whole image
@@ -101,6 +101,8 @@ class IdealCamera:
     #: polynomial fisheye: theta = p1 rho + p2 rho^2 + p3 rho^3 + p4 rho^4, rho the radius in
     #: units of ``focal`` pixels from the centre (cx, cy)
     poly: tuple[float, ...] = ()
+    #: a view of several: the block (u0, v0, u1, v1) of calibrated pixels it serves
+    serves: tuple[int, int, int, int] | None = None
 
     @property
     def view_from_camera(self) -> np.ndarray:
@@ -183,6 +185,14 @@ class IdealCamera:
                 "shift_y": 0.0,
             }
         return {"data": data, "resolution": (self.width, self.height)}
+
+    def short(self) -> str:
+        """What it is in a few words, for progress: "tile 1,2 perspective 420x300"."""
+        return " ".join(t for t in (self.name, self.describe_kind(), f"{self.width}x{self.height}") if t)
+
+    def describe_kind(self) -> str:
+        return {PERSPECTIVE: "perspective", FISHEYE: "equidistant fisheye", EQUIRECTANGULAR: "equirectangular",
+                POLYNOMIAL: "polynomial fisheye"}[self.kind]
 
     def describe(self) -> str:
         what = {PERSPECTIVE: "perspective", FISHEYE: "equidistant fisheye", EQUIRECTANGULAR: "equirectangular",
@@ -355,10 +365,14 @@ def _fit_polynomial(model: CameraModel, rays: _Rays) -> tuple[float, ...] | None
     poly, *_ = np.linalg.lstsq(np.column_stack([rho ** k for k in range(1, 5)]), theta, rcond=None)
     needed = rays.needed
     theta_max = float(np.arctan2(np.hypot(needed[:, 0], needed[:, 1]), needed[:, 2]).max())
-    span = np.linspace(0.0, 1.5 * float(rho.max()) + 1e-9, 400)
+    if poly[0] <= 0 or theta_max >= 0.999 * math.pi:
+        return None
+    # it must rise from the axis to beyond the widest ray (its inverse is used up to there)
+    span = np.linspace(0.0, 2.0 * float(rho.max()) + 1e-9, 800)
     values = sum(c * span ** (k + 1) for k, c in enumerate(poly))
     slopes = sum((k + 1) * c * span ** k for k, c in enumerate(poly))
-    if poly[0] <= 0 or (slopes <= 0).any() or values[-1] < theta_max * 1.02 or theta_max >= 0.999 * math.pi:
+    beyond = np.flatnonzero(values >= theta_max * 1.02)
+    if beyond.size == 0 or (slopes[: beyond[0] + 1] <= 0).any():
         return None
     return tuple(float(c) for c in poly)
 
@@ -517,7 +531,7 @@ def distort(ideal_image: np.ndarray, table: RemapTable, fill=(0.0, 0.0, 0.0, 1.0
 
 
 # --------------------------------------------------------------------------------------------
-# layouts: one ideal view, or several perspective views (cube faces)
+# layouts: one ideal view, or perspective views on tiles of the image
 
 
 @dataclass(frozen=True)
@@ -537,13 +551,13 @@ class IdealLayout:
 
     @property
     def kind(self) -> str:
-        return self.views[0].kind if len(self.views) == 1 and self.views[0].rotation == IDENTITY else CUBE
+        return self.views[0].kind if len(self.views) == 1 and self.views[0].serves is None else TILES
 
     def describe(self) -> str:
-        if self.kind != CUBE:
+        if self.kind != TILES:
             return self.views[0].describe()
-        faces = ", ".join(f"{v.name} {v.width}x{v.height}" for v in self.views)
-        return f"{len(self.views)} perspective cube faces ({faces}), {self.density:.2f} px per output px"
+        tiles = ", ".join(f"{v.width}x{v.height}" for v in self.views)
+        return f"{len(self.views)} perspective views ({tiles}), {self.density:.2f} px per output px"
 
 
 @dataclass(frozen=True)
@@ -562,53 +576,77 @@ class LayoutTable:
         return out
 
 
-#: the six faces: (name, the face's forward axis, its down axis), in the OpenCV camera frame
-_FACES = (("front", (0, 0, 1), (0, 1, 0)), ("right", (1, 0, 0), (0, 1, 0)), ("left", (-1, 0, 0), (0, 1, 0)),
-          ("bottom", (0, 1, 0), (0, 0, -1)), ("top", (0, -1, 0), (0, 0, 1)), ("back", (0, 0, -1), (0, 1, 0)))
-#: the cost of one more render, in rendered pixels per output pixel (scene sync, start-up):
-#: a layout of more views must save more than that to be chosen
-VIEW_COST = 0.08
+#: the cost of one more render, in rendered pixels: a fixed part (scene sync, start-up) and a
+#: part per output pixel; a layout of more views must save more than that to be chosen
+VIEW_COST_PX = 30_000
+VIEW_COST = 0.03
+#: a perspective tile sees at most this far from its axis
+MAX_TILE_ANGLE = math.radians(70.0)
+#: tiles per side tried, at most
+MAX_TILES = 6
 
 
-def _face_rotation(forward, down) -> np.ndarray:
-    z, y = np.asarray(forward, dtype=np.float64), np.asarray(down, dtype=np.float64)
-    return np.array([np.cross(y, z), y, z])  # rows: the face's x (right), y (down), z (forward)
+def _view_cost(model: CameraModel) -> float:
+    return VIEW_COST_PX + VIEW_COST * model.width * model.height
 
 
-def _cube_views(model: CameraModel, rays: np.ndarray, supersample: float, max_pixels: int) -> list[IdealCamera]:
-    """A perspective view per cube face that some pixel's ray falls on, each cropped to the
-    pixels it serves, with its focal from the Jacobian over those pixels (one-pixel steps)."""
+def _look_along(forward: np.ndarray) -> np.ndarray:
+    """Rows: a view's x (right), y (down), z (forward) in the camera frame, looking along
+    ``forward`` with its down as near the camera's as can be."""
+    z = forward / np.linalg.norm(forward)
+    down = np.array([0.0, 1.0, 0.0])
+    if abs(z @ down) > 0.95:
+        down = np.array([0.0, 0.0, 1.0 if z[1] < 0 else -1.0])
+    y = down - (down @ z) * z
+    y /= np.linalg.norm(y)
+    return np.array([np.cross(y, z), y, z])
+
+
+def _tile_views(model: CameraModel, rays: np.ndarray, supersample: float, max_pixels: int,
+                tiles: int) -> list[IdealCamera] | None:
+    """The image cut into ``tiles`` x ``tiles`` blocks of pixels, each seen by a perspective view
+    along its mean ray, cropped to the block's rays and with its own focal from the Jacobian
+    over the block (one-pixel steps), so that every view is about as dense as the block needs;
+    None when a block spans too wide an angle for a perspective view."""
     h, w = model.height, model.width
-    ok = np.isfinite(rays[:, 0])
-    axes = np.array([f[1] for f in _FACES], dtype=np.float64)
-    face_of = np.full(rays.shape[0], -1)
-    face_of[ok] = np.argmax(rays[ok] @ axes.T, axis=1)
-    grid_rays = rays.reshape(h, w, 3)
+    grid = rays.reshape(h, w, 3)
+    us = np.linspace(0, w, tiles + 1).round().astype(int)
+    vs = np.linspace(0, h, tiles + 1).round().astype(int)
     found = []
-    for index, (name, forward, down) in enumerate(_FACES):
-        served = face_of == index
-        if not served.any():
-            continue
-        rotation = _face_rotation(forward, down)
-        with np.errstate(all="ignore"):
-            local = grid_rays @ rotation.T
-            g = local[:, :, :2] / np.where(local[:, :, 2:] > 1e-9, local[:, :, 2:], np.nan)
-        mask = served.reshape(h, w)
-        stretch = _pixel_stretch(g, mask)
-        found.append((name, rotation, g[mask], stretch))
+    for row in range(tiles):
+        for col in range(tiles):
+            u0, u1, v0, v1 = us[col], us[col + 1], vs[row], vs[row + 1]
+            if u1 <= u0 or v1 <= v0:
+                continue
+            block = grid[v0:v1, u0:u1]
+            ok = np.isfinite(block[:, :, 0])
+            if not ok.any():
+                continue
+            mean = block[ok].sum(axis=0)
+            if np.linalg.norm(mean) < 1e-9 * ok.sum():
+                return None
+            rotation = _look_along(mean)
+            local = block @ rotation.T
+            if (local[ok][:, 2] <= math.cos(MAX_TILE_ANGLE)).any():
+                return None
+            with np.errstate(all="ignore"):
+                g = local[:, :, :2] / np.where(local[:, :, 2:] > 1e-9, local[:, :, 2:], np.nan)
+            name = f"tile {row + 1},{col + 1}" if tiles > 1 else ""
+            found.append((name, rotation, g[ok], _pixel_stretch(g, ok), (int(u0), int(v0), int(u1), int(v1))))
     if not found:
         raise CalibrationError("the camera model gives no rays over its image: nothing to preview")
     scale = 1.0
     while True:
         views = []
-        for name, rotation, g, stretch in found:
+        for name, rotation, g, stretch, block in found:
             focal = scale * supersample / stretch
             lo, hi = g.min(axis=0), g.max(axis=0)
             width, height = (int(v) for v in np.ceil(focal * (hi - lo) + 2 * MARGIN_PX + 1))
             gx0 = 0.5 * (lo[0] + hi[0]) - 0.5 * width / focal
             gy0 = 0.5 * (lo[1] + hi[1]) - 0.5 * height / focal
             views.append(IdealCamera(PERSPECTIVE, width, height, focal, -focal * gx0 - 0.5, -focal * gy0 - 0.5,
-                                     focal * stretch, rotation=tuple(float(v) for v in rotation.ravel()), name=name))
+                                     focal * stretch, rotation=tuple(float(v) for v in rotation.ravel()), name=name,
+                                     serves=block if tiles > 1 else None))
         if sum(v.rendered_pixels for v in views) <= max_pixels and max(max(v.width, v.height) for v in views) <= MAX_SIDE:
             return views
         scale *= 0.9
@@ -633,42 +671,60 @@ def _pixel_stretch(g: np.ndarray, mask: np.ndarray) -> float:
 def choose_layout(model: CameraModel, supersample: float = 1.0, max_pixels: int = DEFAULT_MAX_PIXELS,
                   kinds=ALL_KINDS) -> IdealLayout:
     """The cheapest layout of ``kinds`` that sees every ray of ``model``'s image: one ideal camera
-    (``choose_ideal_camera``) or perspective cube faces (``CUBE``), whichever renders the fewest
-    pixels, counting ``VIEW_COST`` for each render beyond the first. Rasterisers take
-    ``(PERSPECTIVE, CUBE)``."""
+    (``choose_ideal_camera``) or perspective views on tiles of the image (``TILES``: 1 x 1 up
+    to ``MAX_TILES`` per side), whichever renders the fewest pixels, counting ``_view_cost``
+    for each render beyond the first. Rasterisers take ``(PERSPECTIVE, TILES)``."""
     if not (math.isfinite(supersample) and supersample > 0):
         raise CalibrationError(f"supersample must be a positive number, got {supersample!r}")
     candidates = []
-    single = [k for k in kinds if k != CUBE]
+    single = [k for k in kinds if k != TILES]
+    overhead = _view_cost(model)
     if single:
         try:
             candidates.append(IdealLayout((choose_ideal_camera(model, supersample, max_pixels, single),)))
         except CalibrationError:
-            if CUBE not in kinds:
+            if TILES not in kinds:
                 raise
-    if CUBE in kinds:
+
+    def cost(layout):
+        return layout.rendered_pixels + overhead * (len(layout.views) - 1)
+
+    # tiles hold at least the image's pixels: a single view below that is cheaper whatever they are
+    good_enough = candidates and candidates[0].rendered_pixels <= model.width * model.height * supersample ** 2
+    if TILES in kinds and not good_enough:
         rays = model.unproject(model.pixel_grid())
-        candidates.append(IdealLayout(tuple(_cube_views(model, rays, supersample, max_pixels))))
-    overhead = VIEW_COST * model.width * model.height
-    return min(candidates, key=lambda c: c.rendered_pixels + overhead * (len(c.views) - 1))
+        previous = math.inf
+        for tiles in range(1, MAX_TILES + 1):
+            views = _tile_views(model, rays, supersample, max_pixels, tiles)
+            if views is None:  # a tile too wide for a perspective view: try smaller ones
+                continue
+            layout = IdealLayout(tuple(views))
+            candidates.append(layout)
+            if cost(layout) > previous:
+                break  # past the best: more tiles only add renders
+            previous = cost(layout)
+    if not candidates:
+        raise CalibrationError(f"no ideal camera ({', '.join(kinds)}) can see every ray of this image")
+    return min(candidates, key=cost)
 
 
 def layout_table(model: CameraModel, layout: IdealLayout) -> LayoutTable:
-    """Each calibrated pixel's ray goes to one view: the one it was assigned to (cube faces: the
-    face its ray falls on), else the only one."""
+    """Each calibrated pixel's ray goes to one view: the one serving its tile, else the only one."""
     rays = model.unproject(model.pixel_grid())
     ok = np.isfinite(rays[:, 0])
-    if len(layout.views) == 1:
+    if len(layout.views) == 1 and layout.views[0].serves is None:
         table = _view_table(model, layout.views[0], rays, ok)
         return LayoutTable((table,), table.valid.copy())
-    forwards = np.array([v.view_from_camera[2] for v in layout.views])
-    face_of = np.full(rays.shape[0], -1)
-    face_of[ok] = np.argmax(rays[ok] @ forwards.T, axis=1)
-    tables = tuple(_view_table(model, view, rays, face_of == i) for i, view in enumerate(layout.views))
+    tables = []
+    for view in layout.views:
+        u0, v0, u1, v1 = view.serves
+        served = np.zeros((model.height, model.width), dtype=bool)
+        served[v0:v1, u0:u1] = True
+        tables.append(_view_table(model, view, rays, ok & served.ravel()))
     valid = np.zeros((model.height, model.width), dtype=bool)
     for table in tables:
         valid |= table.valid
-    return LayoutTable(tables, valid)
+    return LayoutTable(tuple(tables), valid)
 
 
 def distort_layout(images, table: LayoutTable, fill=(0.0, 0.0, 0.0, 1.0)) -> np.ndarray:

@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 CACHE = ROOT / "benchmarks" / ".cache"
 
 LENSES = {  # cam0's intrinsics, 1280 x 800 (benchmarks/camera_models.py has the same ones)
-    "pinhole [k1,k2,k3]": ("pinhole", [-0.30, 0.11, -0.018], 760.0, 640.3, 399.7),
+    "pinhole (k1, k2, k3)": ("pinhole", [-0.30, 0.11, -0.018], 760.0, 640.3, 399.7),
     "brown-conrady 5": ("brown-conrady", [-0.30, 0.11, 4e-4, -3e-4, -0.018], 760.0, 640.3, 399.7),
     "kannala-brandt4 (the demo's cam0)": ("kannala-brandt4", [-0.042199872, -0.0024873, -0.0156296, 0.008040966],
                                           689.9600212721717, 625.7728119663589, 406.30847173743695),
@@ -135,14 +135,14 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="best of this many, alternating")
     parser.add_argument("--psnr-scale", type=float, default=0.2, help="image size for the PSNR (references are slow)")
     parser.add_argument("--engines", default="CYCLES,WORKBENCH")
-    parser.add_argument("--lenses", default=",".join(LENSES), help="comma-separated names (default: all)")
+    parser.add_argument("--lenses", default=";".join(LENSES), help="names separated by ; (default: all)")
     args = parser.parse_args(argv)
     import blender_session
 
     bpy, _package = blender_session.start()
     out = Path(tempfile.mkdtemp(prefix="preview-bench-"))
     rows = []
-    for name in args.lenses.split(","):
+    for name in args.lenses.split(";"):
         lens = LENSES[name]
         scene, cam0 = _scene(bpy, lens)
         for engine in args.engines.split(","):

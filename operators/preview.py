@@ -1,7 +1,7 @@
 """Render a distortion preview: what a calibrated camera sees, with its lens distortion.
 
 From the UI (the sidebar's button, F3) a dialog, then the ideal renders (one per view of the
-layout: a panorama, or cube faces for a rasteriser) run as Blender's render jobs, one after the
+layout: a panorama, or perspective tiles for a rasteriser) run as Blender's render jobs, one after the
 other: the UI stays responsive, the status bar and the progress bar show which view renders,
 Esc or right mouse cancels, and the preview opens in an Image Editor. A script's call, a redo and background mode render
 blocking and return when the image is made.

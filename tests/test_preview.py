@@ -272,19 +272,20 @@ def _flat_white_on_black(bpy, scene):
 @pytest.mark.parametrize("engine", ["WORKBENCH", "CYCLES"])
 @pytest.mark.parametrize("name, entry, scale", RASTER_CASES, ids=[c[0] for c in RASTER_CASES])
 def test_perspective_views_geometry_matches_the_model(bpy_scene, extension, tmp_path, name, entry, scale, engine):
-    """The layout a rasteriser renders (one perspective view, or cube faces for a wide lens),
-    with each engine: the spheres land where ``model.project`` says, across the faces' seams."""
+    """The layout a rasteriser renders (one perspective view, or one per tile of the image for
+    a wide lens), with each engine: the spheres land where ``model.project`` says, across the
+    tiles' seams."""
     bpy = bpy_scene
     preview_render = _module(extension, "preview_render")
     camera_obj, centres = _scene_with_blobs(bpy, tmp_path, entry, _spots(entry), blob_px=2.4 / scale)
     scene = bpy.context.scene
     _flat_white_on_black(bpy, scene)
-    kinds = None if engine == "WORKBENCH" else (core.PERSPECTIVE, core.CUBE)
+    kinds = None if engine == "WORKBENCH" else (core.PERSPECTIVE, core.TILES)
     result = preview_render.render_preview(scene, camera_obj, samples=16, scale=scale, engine=engine, kinds=kinds)
     views = result.layout.views
     assert all(v.kind == core.PERSPECTIVE for v in views) and result.details["engine"] == engine
-    if entry in (FISHEYE_190, OMNIDIR):  # wider than a perspective camera sees: several faces
-        assert len(views) >= 3 and result.layout.kind == core.CUBE
+    if entry in (FISHEYE_190, OMNIDIR):  # wider than a perspective camera sees: several views
+        assert len(views) >= 2 and result.layout.kind == core.TILES
     errors = _errors(_blob_centroids(result.pixels), result.model.project(centres))
     print(f"\n{engine} {name}: {result.layout.describe()}; centroid error max {errors.max():.3f} px, "
           f"median {np.median(errors):.3f} px")
@@ -764,7 +765,7 @@ def test_repeated_previews_of_a_camera_reuse_its_layout(bpy_scene, extension, tm
     assert key_layout is not first.layout
 
 
-def test_cube_faces_render_one_after_the_other_with_progress(bpy_scene, extension, tmp_path):
+def test_tiles_render_one_after_the_other_with_progress(bpy_scene, extension, tmp_path):
     """A layout of several views, both ways: blocking, with one progress report per view, and
     as Blender's render jobs (start_render, render_status starting each next view): the same
     image, and the scene as it was."""
@@ -779,9 +780,9 @@ def test_cube_faces_render_one_after_the_other_with_progress(bpy_scene, extensio
     blocking = preview_render.render_preview(scene, camera_obj, engine="WORKBENCH", samples=5,
                                              progress=lambda f, text: reports.append((f, text)))
     views = len(blocking.layout.views)
-    assert views == 5
+    assert views >= 2 and blocking.layout.kind == core.TILES
     rendering = [text for _f, text in reports if text.startswith("rendering view")]
-    assert rendering == [f"rendering view {i} of 5: {v.name} perspective {v.width}x{v.height}"
+    assert rendering == [f"rendering view {i} of {views}: {v.name} perspective {v.width}x{v.height}"
                          for i, v in enumerate(blocking.layout.views, 1)]
     fractions = [f for f, _text in reports]
     assert fractions == sorted(fractions) and fractions[-1] == 1.0
@@ -800,7 +801,7 @@ def test_cube_faces_render_one_after_the_other_with_progress(bpy_scene, extensio
 
 
 def test_a_cancel_between_views_leaves_the_scene_as_it_was(bpy_scene, extension, tmp_path):
-    """Esc after the first face: the next is not started, and the scene is as it was."""
+    """Esc after the first view: the next is not started, and the scene is as it was."""
     bpy = bpy_scene
     preview_render = _module(extension, "preview_render")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, [])
@@ -809,7 +810,7 @@ def test_a_cancel_between_views_leaves_the_scene_as_it_was(bpy_scene, extension,
     before, settings, handlers = data_snapshot(bpy), _settings(scene), _handlers(bpy)
     job = preview_render.prepare(scene, camera_obj, engine="WORKBENCH", samples=5)
     job.watch()
-    job.setup.render()  # the first face, as Blender's job would
+    job.setup.render()  # the first view, as Blender's job would
     _blender_calls(bpy, "render_complete", handlers, scene)
     job.request_cancel()
     assert job.render_status() == preview_render.STOPPED and job.images == []
@@ -836,3 +837,42 @@ def test_operator_takes_the_engine_and_the_quick_preset(bpy_scene, extension, op
     finally:
         prefs.preview_engine = "CYCLES"
     assert tuple(bpy.data.images["cam1 preview"].size) == (640, 400)
+
+
+def test_eevee_engine_id_is_the_one_this_blender_accepts(bpy_scene, extension):
+    bpy = bpy_scene
+    compat = _module(extension, "compat")
+    scene = bpy.context.scene
+    engine = scene.render.engine
+    scene.render.engine = compat.eevee_engine()  # a TypeError if this release has no such id
+    assert scene.render.engine == compat.eevee_engine()
+    expected = "BLENDER_EEVEE" if bpy.app.version >= (5, 0, 0) else "BLENDER_EEVEE_NEXT"
+    assert compat.eevee_engine() == expected
+    scene.render.engine = engine
+
+
+def test_cli_preview_engine_quick_and_progress(bpy_scene, extension, tmp_path, capfd):
+    """``preview --engine``, ``--quick``: one JSON document on stdout, the progress (a line per
+    view) on stderr; EEVEE without a GPU is refused (exit 1) with the field, nothing written."""
+    path = write(tmp_path, example())
+    handler = extension.cli.cli_handler
+    out = tmp_path / "cam0.png"
+    code = handler(["preview", str(path), "--engine", "WORKBENCH", "--quick", "--scale", "0.05", "-o", str(out), "--json"])
+    stdout, stderr = capfd.readouterr()
+    report = json.loads(stdout)
+    assert code == 0 and report["passed"], report
+    details = report["files"][0]
+    assert details["engine"] == "WORKBENCH" and details["denoised"] and out.is_file()
+    assert "% rendering " in stderr and "% done" in stderr
+    import cv2
+
+    assert cv2.imread(str(out), cv2.IMREAD_UNCHANGED).shape[:2] == (40, 64)
+    device = _module(extension, "compat").gpu_device()
+    if device is None or device[0] == "SOFTWARE":
+        refused = tmp_path / "eevee.png"
+        code = handler(["preview", str(path), "--engine", "EEVEE", "-o", str(refused), "--json"])
+        report = json.loads(capfd.readouterr()[0])
+        assert code == 1 and not report["passed"] and not refused.exists()
+        assert report["files"][0]["error"]["path"] == "engine" and "EEVEE needs a GPU" in report["files"][0]["error"]["message"]
+    assert handler(["preview", str(path), "--engine", "LUXCORE", "-o", str(out), "--json"]) == 2
+    assert json.loads(capfd.readouterr()[0])["usage_error"]
