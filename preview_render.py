@@ -146,7 +146,8 @@ def _render_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
 
 
 def _cycles_state(scene: bpy.types.Scene) -> list[tuple[str, str, object]]:
-    return [("cycles", a, getattr(scene.cycles, a)) for a in ("samples", "use_denoising", "denoiser", "device")]
+    return [("cycles", a, getattr(scene.cycles, a))
+            for a in ("samples", "use_denoising", "denoiser", "denoising_prefilter", "device")]
 
 
 def _owner(scene: bpy.types.Scene, path: str):
@@ -255,6 +256,7 @@ class _IdealRender:
             scene.cycles.use_denoising = bool(options.denoise)
             if options.denoise:
                 scene.cycles.denoiser = "OPENIMAGEDENOISE"
+                scene.cycles.denoising_prefilter = "FAST"  # a quick look: the faster of OIDN's prefilters
         elif options.engine == EEVEE:
             scene.eevee.taa_render_samples = max(1, int(options.samples))
         else:  # Workbench's anti-aliasing samples: the fewest of its choices that are at least ``samples``

@@ -2,11 +2,12 @@
 
 A Blender camera cannot show lens distortion, so a preview is made in two steps:
 
-1. render an *ideal* camera at the calibrated camera's pose, one whose direction-to-pixel map
-   is known exactly: a perspective camera, or a Cycles panoramic camera (equidistant fisheye or
-   equirectangular) for lenses too wide for a perspective one;
-2. for each pixel ``p`` of the calibrated image, ``ray = model.unproject(p)`` and sample the ideal
-   render where that ray landed (bilinear). Pixels without a ray get a fill colour.
+1. render *ideal* views at the calibrated camera's pose, whose direction-to-pixel maps are
+   known exactly (an ``IdealLayout``): one perspective camera or Cycles panorama (equidistant
+   fisheye, equirectangular, or the polynomial fisheye fitted to the lens), or, for a
+   rasteriser, perspective views on tiles of the image;
+2. for each pixel ``p`` of the calibrated image, ``ray = model.unproject(p)`` and sample the view
+   serving ``p`` where that ray landed (bicubic). Pixels without a ray get a fill colour.
 
 Every ideal camera here maps a unit ray ``(X, Y, Z)`` of the OpenCV camera frame (X right, Y
 down, Z forward) to OpenCV pixel centres (rows top to bottom) as ``pixel = f * g(ray) + (cx, cy)``:
@@ -25,11 +26,22 @@ down, Z forward) to OpenCV pixel centres (rows top to bottom) as ``pixel = f * g
   ``[latitude_min, latitude_max]`` over the height (bottom to top), so ``f = W / (lon_max -
   lon_min) = H / (lat_max - lat_min)``, ``cx = -f lon_min - 0.5``, ``cy = f lat_max - 0.5``. Its
   poles are the camera's up and down, so it suits wide images that stay clear of them.
+* ``FISHEYE_LENS_POLYNOMIAL``: ``g = rho(theta) * (X, Y) / |(X, Y)|`` where ``rho`` inverts
+  ``theta = p1 rho + p2 rho^2 + p3 rho^3 + p4 rho^4``, fitted to the lens' own angle-to-radius
+  profile, so about one ideal pixel per output pixel everywhere. Cycles
+  (``fisheye_lens_polynomial_to_direction``) takes ``theta = -(k0 + k1 r + ... + k4 r^4)`` with
+  ``r`` in millimetres on the sensor, from the image centre, so ``k_i = -p_i (W / (sensor f))^i``;
+  its orientation is the equidistant fisheye's. Centred on the optical axis, cropped.
+* Tiles: a perspective view per block of the image, looking along the block's mean ray
+  (``rotation``), each with its own focal.
+
+A fisheye is centred on the optical axis, so only the window the image needs is rendered:
+Blender's border, cropped (``crop``); remap tables point into the crop.
 
 Sharpness: the ideal camera's focal ``f`` is chosen so that, everywhere in the calibrated image,
 one output pixel step covers at least ``supersample`` ideal pixels in every direction (the
 smallest singular value of the Jacobian of ``p -> f * g(unproject(p))``). Of the candidates that
-can see every ray the image needs, the one with the fewest pixels is rendered.
+can see every ray the image needs, the layout that renders the fewest pixels is rendered.
 
 No bpy here; ``distort`` uses OpenCV's ``cv2.remap``.
 """

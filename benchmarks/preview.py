@@ -142,6 +142,18 @@ def main(argv=None) -> int:
     bpy, _package = blender_session.start()
     out = Path(tempfile.mkdtemp(prefix="preview-bench-"))
     rows = []
+    # the quick preset on the demo scene's own cam0 (kannala-brandt4), Cycles on the CPU; the
+    # first run also chooses the layout
+    scene, cam0 = _scene(bpy, None)
+    quick = []
+    for _ in range(args.repeats):
+        started = time.perf_counter()
+        from bl_ext.user_default.camera_imu_calibration import preview_render
+
+        quick_result = preview_render.render_preview(scene, cam0, quick=True, device="CPU")
+        quick.append(time.perf_counter() - started)
+
+    print(f"  quick preset: {quick}", file=sys.stderr, flush=True)
     for name in args.lenses.split(";"):
         lens = LENSES[name]
         scene, cam0 = _scene(bpy, lens)
@@ -171,16 +183,6 @@ def main(argv=None) -> int:
                          psnr(small_pinhole, ref_pinhole), psnr(small.pixels, ref_preview, valid),
                          f"{result.model.width}x{result.model.height}"))
             print(f"  {rows[-1]}", file=sys.stderr, flush=True)
-    # the quick preset on the demo scene's own cam0 (kannala-brandt4), Cycles on the CPU
-    scene, cam0 = _scene(bpy, None)
-    quick = []
-    for _ in range(args.repeats):
-        started = time.perf_counter()
-        from bl_ext.user_default.camera_imu_calibration import preview_render
-
-        quick_result = preview_render.render_preview(scene, cam0, quick=True, device="CPU")
-        quick.append(time.perf_counter() - started)
-
     print(f"{os.cpu_count()} cores, {args.samples} samples, best of {args.repeats} (first preview run in brackets: "
           f"it also chooses the layout); PSNR at {args.psnr_scale:g} scale against a 1024-sample reference "
           f"(Workbench: 32 AA samples)")

@@ -94,6 +94,60 @@ def test_ideal_camera_is_sharp_enough_everywhere(entry, kind):
     assert table.map_y.min() > 1 and table.map_y.max() < ideal.height - 2
 
 
+@pytest.mark.parametrize("entry", [PINHOLE, BROWN_CONRADY, FISHEYE_190, KANNALA_BRANDT18, OMNIDIR],
+                         ids=["pinhole", "brown-conrady", "kannala-brandt4", "kannala-brandt18", "omnidir"])
+@pytest.mark.parametrize("kinds", [core.ALL_KINDS, (core.PERSPECTIVE, core.TILES)], ids=["any", "rasteriser"])
+def test_every_layout_serves_each_pixel_once_sharp_enough(entry, kinds):
+    """Whatever the layout (the polynomial fisheye fitted to the lens, tiles of perspective
+    views), each pixel with a ray is served by one view, inside its rendered crop (with room
+    for the bicubic lookup), and one output pixel step covers at least ``supersample`` ideal
+    pixels in every direction."""
+    model = core.preview_model(_camera(entry))
+    layout = core.choose_layout(model, supersample=1.0, kinds=kinds)
+    if kinds != core.ALL_KINDS:
+        assert all(v.kind == core.PERSPECTIVE for v in layout.views)
+    table = core.layout_table(model, layout)
+    served = sum(t.valid.astype(int) for t in table.tables)
+    has_ray = np.isfinite(model.unproject(model.pixel_grid())[:, 0]).reshape(model.height, model.width)
+    assert np.array_equal(served, has_ray.astype(int)) and np.array_equal(table.valid, has_ray)
+    rng = np.random.default_rng(2)
+    for view, view_table in zip(layout.views, table.tables):
+        width, height = view.rendered_size
+        xs, ys = view_table.map_x[view_table.valid], view_table.map_y[view_table.valid]
+        assert xs.min() >= 1 and xs.max() <= width - 3 and ys.min() >= 1 and ys.max() <= height - 3
+        rows, cols = np.nonzero(view_table.valid)
+        pick = rng.choice(rows.size, min(400, rows.size), replace=False)
+        p = np.column_stack([cols[pick], rows[pick]]).astype(np.float64)
+        q = view.project(model.unproject(p))
+        for angle in np.linspace(0, np.pi, 8, endpoint=False):
+            step = 0.01 * np.array([np.cos(angle), np.sin(angle)])
+            stretch = np.linalg.norm(view.project(model.unproject(p + step)) - q, axis=1) / 0.01
+            assert np.nanmin(stretch) >= 0.97 * view.density >= 0.97 * 0.999
+    if kinds == core.ALL_KINDS and entry is not BROWN_CONRADY:  # a radial lens: the polynomial, near 1:1
+        assert layout.kind == core.POLYNOMIAL
+        assert layout.rendered_pixels < 1.25 * model.width * model.height
+
+
+def test_polynomial_ideal_camera_settings_are_cycles_coefficients():
+    """theta = -(k1 r + ... + k4 r^4) with r in millimetres (Cycles) is the fitted
+    sum(p_i rho^i) with rho in units of the focal (pixels): the same angle for each radius."""
+    model = core.preview_model(_camera(FISHEYE_190))
+    ideal = core.choose_ideal_camera(model, supersample=1.0, kinds=(core.POLYNOMIAL,))
+    data = ideal.blender_settings()["data"]
+    assert data["panorama_type"] == core.POLYNOMIAL and data["sensor_fit"] == "HORIZONTAL"
+    mm_per_px = data["sensor_width"] / ideal.width
+    radius_px = np.linspace(0, 0.5 * ideal.width, 50)
+    r_mm = radius_px * mm_per_px
+    cycles = -sum(data[f"fisheye_polynomial_k{k}"] * r_mm ** k for k in range(5))
+    rho = radius_px / ideal.focal
+    fitted = sum(p * rho ** (k + 1) for k, p in enumerate(ideal.poly))
+    assert np.abs(cycles - fitted).max() < 1e-12
+    # and project() inverts it: a ray at angle theta lands at that radius from the centre
+    theta = fitted[1:40]
+    rays = np.column_stack([np.sin(theta), np.zeros_like(theta), np.cos(theta)])
+    assert np.abs(ideal.project(rays)[:, 0] - ideal.cx - radius_px[1:40]).max() < 1e-6
+
+
 def test_perspective_ideal_camera_is_the_pinhole_of_intrinsics():
     model = core.preview_model(_camera(BROWN_CONRADY))
     ideal = core.choose_ideal_camera(model, kinds=(core.PERSPECTIVE,))
