@@ -591,7 +591,8 @@ def prepare(scene: bpy.types.Scene, camera_obj: bpy.types.Object, filepath: str 
     camera = binding.camera_entry(camera_obj)
     report(0.0, "choosing the ideal camera")
     model, layout, table = core.cached_layout(camera.to_json(), scale, supersample, max_pixels, kinds,
-                                              f"cameras[{camera_obj.calibration.index}]")
+                                              f"cameras[{camera_obj.calibration.index}]",
+                                              core.RENDER_COST["CYCLES" if engine == CYCLES else "RASTER"])
     setup = _IdealRender(scene, camera_obj, layout, RenderOptions(engine, samples, denoise, device))
     return PreviewJob(setup, model, table, preview_image_name(camera_obj), filepath or "", fill, report, started)
 

@@ -589,17 +589,19 @@ class LayoutTable:
 
 
 #: the cost of one more render, in rendered pixels: a fixed part (scene sync, start-up) and a
-#: part per output pixel; a layout of more views must save more than that to be chosen
-VIEW_COST_PX = 30_000
-VIEW_COST = 0.03
+#: part per output pixel; a layout of more views must save more than that to be chosen.
+#: Measured on 2 cores: Cycles syncs the demo scene in about the time it renders 40,000 pixels
+#: at 16 samples; Workbench (on a software OpenGL) starts a render in the time of 150,000
+RENDER_COST = {"CYCLES": (40_000, 0.03), "RASTER": (150_000, 0.05)}
 #: a perspective tile sees at most this far from its axis
 MAX_TILE_ANGLE = math.radians(70.0)
 #: tiles per side tried, at most
 MAX_TILES = 6
 
 
-def _view_cost(model: CameraModel) -> float:
-    return VIEW_COST_PX + VIEW_COST * model.width * model.height
+def _view_cost(model: CameraModel, render_cost) -> float:
+    fixed, per_pixel = render_cost
+    return fixed + per_pixel * model.width * model.height
 
 
 def _look_along(forward: np.ndarray) -> np.ndarray:
@@ -681,16 +683,17 @@ def _pixel_stretch(g: np.ndarray, mask: np.ndarray) -> float:
 
 
 def choose_layout(model: CameraModel, supersample: float = 1.0, max_pixels: int = DEFAULT_MAX_PIXELS,
-                  kinds=ALL_KINDS) -> IdealLayout:
+                  kinds=ALL_KINDS, render_cost=RENDER_COST["CYCLES"]) -> IdealLayout:
     """The cheapest layout of ``kinds`` that sees every ray of ``model``'s image: one ideal camera
     (``choose_ideal_camera``) or perspective views on tiles of the image (``TILES``: 1 x 1 up
-    to ``MAX_TILES`` per side), whichever renders the fewest pixels, counting ``_view_cost``
-    for each render beyond the first. Rasterisers take ``(PERSPECTIVE, TILES)``."""
+    to ``MAX_TILES`` per side), whichever renders the fewest pixels, counting ``render_cost``
+    (``RENDER_COST``) for each render beyond the first. Rasterisers take
+    ``(PERSPECTIVE, TILES)`` and ``RENDER_COST["RASTER"]``."""
     if not (math.isfinite(supersample) and supersample > 0):
         raise CalibrationError(f"supersample must be a positive number, got {supersample!r}")
     candidates = []
     single = [k for k in kinds if k != TILES]
-    overhead = _view_cost(model)
+    overhead = _view_cost(model, render_cost)
     if single:
         try:
             candidates.append(IdealLayout((choose_ideal_camera(model, supersample, max_pixels, single),)))
@@ -763,18 +766,18 @@ _CACHE_SIZE = 8
 
 
 def cached_layout(camera: dict, scale: float, supersample: float, max_pixels: int, kinds,
-                  path: str = "") -> tuple[CameraModel, IdealLayout, LayoutTable]:
+                  path: str = "", render_cost=RENDER_COST["CYCLES"]) -> tuple[CameraModel, IdealLayout, LayoutTable]:
     """``preview_model``, ``choose_layout`` and ``layout_table`` for a ``cameras[]`` entry, from
     a small cache keyed by the entry's values and the settings (a changed coefficient is
     another key). The tables are shared: treat them as read-only."""
     import json
 
     key = (json.dumps(camera, sort_keys=True, default=str), float(scale), float(supersample), int(max_pixels),
-           tuple(kinds))
+           tuple(kinds), tuple(render_cost))
     hit = _CACHE.pop(key, None)
     if hit is None:
         model = preview_model(camera, scale, path)
-        layout = choose_layout(model, supersample, max_pixels, kinds)
+        layout = choose_layout(model, supersample, max_pixels, kinds, render_cost)
         hit = (model, layout, layout_table(model, layout))
     _CACHE[key] = hit  # the most recent last
     while len(_CACHE) > _CACHE_SIZE:

@@ -46,8 +46,22 @@ LENSES = {  # cam0's intrinsics, 1280 x 800 (benchmarks/camera_models.py has the
 }
 
 
-def _scene(bpy, lens):
-    """The demo scene with cam0 given ``lens``; returns cam0."""
+def _room(bpy, centre):
+    """A closed room: the camera inside a textured sphere (every ray hits the same material, lit
+    by a point light beside the camera), so that every pixel of any view costs the same."""
+    import demo
+
+    bpy.ops.mesh.primitive_uv_sphere_add(radius=2.5, location=centre, segments=48, ring_count=24)
+    room = bpy.context.active_object
+    room.data.materials.append(demo._material(bpy, "room", (1, 1, 1), checker=True))
+    light = bpy.data.objects.new("lamp", bpy.data.lights.new("lamp", "POINT"))
+    light.data.energy = 400.0
+    light.location = (centre[0] + 0.3, centre[1], centre[2] + 0.5)
+    bpy.context.scene.collection.objects.link(light)
+
+
+def _scene(bpy, lens, where="demo"):
+    """The demo scene (or the room) with cam0 given ``lens``; returns cam0."""
     import demo
 
     doc = json.loads((ROOT / "examples" / "calibration.json").read_text())
@@ -62,7 +76,10 @@ def _scene(bpy, lens):
     scene = bpy.context.scene
     cam0 = next(o for o in scene.objects if o.calibration.role == "CAMERA" and o.calibration.index == 0)
     matrix = cam0.matrix_world
-    demo.build_set(bpy, -matrix.col[2].xyz, matrix.col[1].xyz, matrix.translation)
+    if where == "room":
+        _room(bpy, tuple(matrix.translation))
+    else:
+        demo.build_set(bpy, -matrix.col[2].xyz, matrix.col[1].xyz, matrix.translation)
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.use_denoising = False
@@ -136,6 +153,9 @@ def main(argv=None) -> int:
     parser.add_argument("--psnr-scale", type=float, default=0.2, help="image size for the PSNR (references are slow)")
     parser.add_argument("--engines", default="CYCLES,WORKBENCH")
     parser.add_argument("--lenses", default=";".join(LENSES), help="names separated by ; (default: all)")
+    parser.add_argument("--scene", choices=("demo", "room"), default="demo",
+                        help="the demo set, or a closed textured room (every pixel the same work)")
+    parser.add_argument("--no-quick", action="store_true", help="skip the quick preset")
     args = parser.parse_args(argv)
     import blender_session
 
@@ -145,18 +165,21 @@ def main(argv=None) -> int:
     # the quick preset on the demo scene's own cam0 (kannala-brandt4), Cycles on the CPU; the
     # first run also chooses the layout
     scene, cam0 = _scene(bpy, None)
-    quick = []
-    for _ in range(args.repeats):
+    quick, quick_workbench = [], []
+    for _ in range(0 if args.no_quick else args.repeats):
         started = time.perf_counter()
         from bl_ext.user_default.camera_imu_calibration import preview_render
 
         quick_result = preview_render.render_preview(scene, cam0, quick=True, device="CPU")
         quick.append(time.perf_counter() - started)
+        started = time.perf_counter()
+        preview_render.render_preview(scene, cam0, quick=True, engine="WORKBENCH")
+        quick_workbench.append(time.perf_counter() - started)
 
-    print(f"  quick preset: {quick}", file=sys.stderr, flush=True)
+    print(f"  quick preset: {quick}, Workbench {quick_workbench}", file=sys.stderr, flush=True)
     for name in args.lenses.split(";"):
         lens = LENSES[name]
-        scene, cam0 = _scene(bpy, lens)
+        scene, cam0 = _scene(bpy, lens, args.scene)
         for engine in args.engines.split(","):
             # timings, alternating; the preview's first run also chooses its layout (reused after)
             pinhole_times, preview_times, first = [], [], None
@@ -167,7 +190,8 @@ def main(argv=None) -> int:
                 preview_times.append(seconds)
             # quality, at the PSNR size, against cached references
             reference_samples = 1024 if engine == "CYCLES" else 32
-            key = {"lens": name, "engine": engine, "scale": args.psnr_scale, "version": list(bpy.app.version)}
+            key = {"lens": name, "engine": engine, "scale": args.psnr_scale, "version": list(bpy.app.version),
+                   "scene": args.scene}
             scene.cycles.use_adaptive_sampling = False  # the references: every sample
             ref_pinhole = _cached(dict(key, what="pinhole", samples=reference_samples), lambda: pinhole_render(
                 bpy, scene, cam0, engine, reference_samples, args.psnr_scale, out / "r.png")[1])
@@ -183,7 +207,7 @@ def main(argv=None) -> int:
                          psnr(small_pinhole, ref_pinhole), psnr(small.pixels, ref_preview, valid),
                          f"{result.model.width}x{result.model.height}"))
             print(f"  {rows[-1]}", file=sys.stderr, flush=True)
-    print(f"{os.cpu_count()} cores, {args.samples} samples, best of {args.repeats} (first preview run in brackets: "
+    print(f"{args.scene} scene, {os.cpu_count()} cores, {args.samples} samples, best of {args.repeats} (first preview run in brackets: "
           f"it also chooses the layout); PSNR at {args.psnr_scale:g} scale against a 1024-sample reference "
           f"(Workbench: 32 AA samples)")
     print("| camera | engine | size | ideal views | rendered px per output px | pinhole render s | preview s "
@@ -192,9 +216,10 @@ def main(argv=None) -> int:
     for name, engine, what, pixels, pin, pre, first, q_pin, q_pre, size in rows:
         print(f"| {name} | {engine.capitalize()} | {size} | {what} | {pixels:.2f} | {pin:.2f} | {pre:.2f} ({first:.2f}) "
               f"| {pre / pin:.2f}x | {q_pin:.1f} | {q_pre:.1f} |")
-    size = f"{quick_result.model.width}x{quick_result.model.height}"
-    print(f"quick preset, demo cam0, {size}, Cycles CPU, 4 samples, OpenImageDenoise: best {min(quick):.2f} s "
-          f"(first {quick[0]:.2f} s)")
+    if quick:
+        size = f"{quick_result.model.width}x{quick_result.model.height}"
+        print(f"quick preset, demo cam0, {size}: Cycles CPU, 4 samples, OpenImageDenoise: best {min(quick):.2f} s "
+              f"(first {quick[0]:.2f} s); Workbench: best {min(quick_workbench):.2f} s (first {quick_workbench[0]:.2f} s)")
     return 0
 
 
