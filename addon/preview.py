@@ -704,8 +704,10 @@ def choose_layout(model: CameraModel, supersample: float = 1.0, max_pixels: int 
     def cost(layout):
         return layout.rendered_pixels + overhead * (len(layout.views) - 1)
 
-    # tiles hold at least the image's pixels: a single view below that is cheaper whatever they are
-    good_enough = candidates and candidates[0].rendered_pixels <= model.width * model.height * supersample ** 2
+    # tiles hold at least the image's pixels, and more renders: a single view at that is cheaper
+    # whatever they are, and a panorama (which sees every ray) is near it
+    good_enough = candidates and (candidates[0].rendered_pixels <= model.width * model.height * supersample ** 2
+                                  or set(kinds) & {FISHEYE, EQUIRECTANGULAR, POLYNOMIAL})
     if TILES in kinds and not good_enough:
         rays = model.unproject(model.pixel_grid())
         previous = math.inf
