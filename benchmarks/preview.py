@@ -2,10 +2,16 @@
 
 Run from the repository root:
 
-    .venv/bin/python benchmarks/preview.py            # about 10 minutes on 2 cores (first run)
+    .venv/bin/python benchmarks/preview.py --repeats 2 --psnr-scale 0.1          # the demo set
+    .venv/bin/python benchmarks/preview.py --scene room --engines CYCLES --scale 0.5 --no-quick
+
+(each about 15 minutes on 2 busy cores, the first time: the references are cached after).
 
 The scene is the one ``make demo`` builds (tools/demo.py: a checkerboard wall, a floor, four
-shapes, a sun) around the manual's example rig, whose ``cam0`` gets each lens below in turn. For
+shapes, a sun) around the manual's example rig, or (``--scene room``) a closed textured room
+around it, where every pixel of any view costs the same: there a wide lens' preview does not
+see cheaper sky or dearer floor than its pinhole view, so the ratio is the pipeline's alone.
+``cam0`` gets each lens below in turn. For
 each lens and engine it times, alternating, Blender's render of ``cam0``'s pinhole view (the
 Blender camera, at the preview's size and samples, on the CPU) and the distortion preview
 (``render_preview``, end to end: the ideal views, reading them, the remap), and keeps the best of
@@ -14,7 +20,8 @@ Blender camera, at the preview's size and samples, on the CPU) and the distortio
 Quality: the noise of each image against a 1024-sample reference of the same view (PSNR, dB,
 over the pixels with a ray; Workbench: against its 32-sample anti-aliasing), measured at
 ``--psnr-scale`` (smaller: the references are slow) and cached in ``benchmarks/.cache``.
-Last, the quick preset (half size, 4 samples, denoised) on the demo's own ``cam0``.
+First, the quick preset (half size, 4 samples, denoised) on the demo's own ``cam0``, with
+Cycles and with Workbench.
 """
 
 from __future__ import annotations
