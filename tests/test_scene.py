@@ -920,7 +920,7 @@ def test_preview_dialog_options_and_the_preference_scale(bpy_scene):
     properties = bpy.ops.calibration.render_preview.get_rna_type().properties
     # what the dialog shows (its non-hidden options), in order; the camera comes from the button
     shown = [p.name for p in properties if p.identifier != "rna_type" and not p.is_hidden]
-    assert shown == ["Scale", "Samples", "Supersample", "Outside Colour", "File"]
+    assert shown == ["Engine", "Quick", "Scale", "Samples", "Supersample", "Outside Colour", "File"]
     assert properties["camera"].is_hidden
     assert properties["scale"].default == 1.0  # a script's preview is full size unless it says otherwise
 
