@@ -15,7 +15,9 @@ see cheaper sky or dearer floor than its pinhole view, so the ratio is the pipel
 each lens and engine it times, alternating, Blender's render of ``cam0``'s pinhole view (the
 Blender camera, at the preview's size and samples, on the CPU) and the distortion preview
 (``render_preview``, end to end: the ideal views, reading them, the remap), and keeps the best of
-``--repeats``: the machine is shared, so single timings are noisy, the ratio of best times less.
+``--repeats``: the machine is shared, so wall-clock timings are noisy. It also prints the CPU
+seconds of the same calls (every thread of this process): the work itself, which other processes
+slow down far less than the wall clock, and the ratio to read on a busy machine.
 
 Quality: the noise of each image against a 1024-sample reference of the same view (PSNR, dB,
 over the pixels with a ray; Workbench: against its 32-sample anti-aliasing), measured at
@@ -117,19 +119,26 @@ def pinhole_render(bpy, scene, cam0, engine, samples, scale, out):
     render.image_settings.color_mode, render.image_settings.color_depth = "RGBA", "16"
     render.image_settings.compression = 0
     render.filepath = str(out)
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     bpy.ops.render.render(write_still=True)
-    seconds = time.perf_counter() - started
+    seconds, cpu = time.perf_counter() - started, time.process_time() - cpu
     render.resolution_x, render.resolution_y = full
+    CPU.append(cpu)
     return seconds, _read(out)
+
+
+#: the CPU seconds (every thread of this process) of the last timed calls: the work itself, which
+#: other processes on the machine do not slow down the way they slow the wall clock
+CPU = []
 
 
 def preview(scene, cam0, engine, samples, scale, **options):
     from bl_ext.user_default.camera_imu_calibration import preview_render
 
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     result = preview_render.render_preview(scene, cam0, samples=samples, scale=scale, engine=engine, device="CPU",
                                            **options)
+    CPU.append(time.process_time() - cpu)
     return time.perf_counter() - started, result
 
 
@@ -189,10 +198,12 @@ def main(argv=None) -> int:
         scene, cam0 = _scene(bpy, lens, args.scene)
         for engine in args.engines.split(","):
             # timings, alternating; the preview's first run also chooses its layout (reused after)
-            pinhole_times, preview_times, first = [], [], None
+            pinhole_times, preview_times, first, pinhole_cpu, preview_cpu = [], [], None, [], []
             for _ in range(args.repeats):
                 pinhole_times.append(pinhole_render(bpy, scene, cam0, engine, args.samples, args.scale, out / "p.png")[0])
+                pinhole_cpu.append(CPU[-1])
                 seconds, result = preview(scene, cam0, engine, args.samples, args.scale)
+                preview_cpu.append(CPU[-1])
                 first = seconds if first is None else first
                 preview_times.append(seconds)
             # quality, at the PSNR size, against cached references
@@ -212,17 +223,17 @@ def main(argv=None) -> int:
                          result.layout.rendered_pixels / (result.model.width * result.model.height),
                          min(pinhole_times), min(preview_times), first,
                          psnr(small_pinhole, ref_pinhole), psnr(small.pixels, ref_preview, valid),
-                         f"{result.model.width}x{result.model.height}"))
+                         f"{result.model.width}x{result.model.height}", min(pinhole_cpu), min(preview_cpu)))
             print(f"  {rows[-1]}", file=sys.stderr, flush=True)
     print(f"{args.scene} scene, {os.cpu_count()} cores, {args.samples} samples, best of {args.repeats} (first preview run in brackets: "
           f"it also chooses the layout); PSNR at {args.psnr_scale:g} scale against a 1024-sample reference "
           f"(Workbench: 32 AA samples)")
     print("| camera | engine | size | ideal views | rendered px per output px | pinhole render s | preview s "
-          "| ratio | PSNR pinhole dB | PSNR preview dB |")
-    print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for name, engine, what, pixels, pin, pre, first, q_pin, q_pre, size in rows:
+          "| ratio | pinhole CPU s | preview CPU s | CPU ratio | PSNR pinhole dB | PSNR preview dB |")
+    print("| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for name, engine, what, pixels, pin, pre, first, q_pin, q_pre, size, cpu_pin, cpu_pre in rows:
         print(f"| {name} | {engine.capitalize()} | {size} | {what} | {pixels:.2f} | {pin:.2f} | {pre:.2f} ({first:.2f}) "
-              f"| {pre / pin:.2f}x | {q_pin:.1f} | {q_pre:.1f} |")
+              f"| {pre / pin:.2f}x | {cpu_pin:.1f} | {cpu_pre:.1f} | {cpu_pre / cpu_pin:.2f}x | {q_pin:.1f} | {q_pre:.1f} |")
     if quick:
         size = f"{quick_result.model.width}x{quick_result.model.height}"
         print(f"quick preset, demo cam0, {size}: Cycles CPU, 4 samples, OpenImageDenoise: best {min(quick):.2f} s "
