@@ -7,7 +7,6 @@ import time
 import bpy
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
-from .. import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -54,9 +53,9 @@ class CALIBRATION_OT_occlusion_check(bpy.types.Operator):
         from .. import occlusion_render
 
         scene = context.scene
-        obj = binding.object_in_scene(scene, self.camera) if self.camera else context.active_object
-        if self.camera and obj is None:
-            self.report({"ERROR"}, f"no calibration object named {self.camera!r} in scene {scene.name!r}")
+        obj, why_not = polls.chosen_rig_camera(context, self.camera)
+        if obj is None:
+            self.report({"ERROR"}, why_not)
             return {"CANCELLED"}
         started = time.perf_counter()
         try:

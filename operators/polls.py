@@ -42,6 +42,24 @@ def rig_camera(context: bpy.types.Context) -> str:
     return ""
 
 
+def chosen_rig_camera(context: bpy.types.Context, name: str, hint: str = "") -> tuple[bpy.types.Object | None, str]:
+    """The calibration camera an operator's ``camera`` option names in this scene (the active
+    object when it is empty), and ``""``; or ``None`` and why not (``hint`` appended: what to
+    select). ``poll()`` cannot check this: it does not see the options."""
+    scene = context.scene
+    if name:
+        if name not in bpy.data.objects:
+            return None, f"no object named {name!r}"
+        obj = binding.object_in_scene(scene, name)
+        what = repr(name)
+    else:
+        obj, what = context.active_object, "the active object"
+    if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
+        where = f" in scene {scene.name!r}" if name else ""
+        return None, f"{what} is not a camera of a calibration rig{where}" + (f": {hint}" if hint else "")
+    return obj, ""
+
+
 def camera(context: bpy.types.Context) -> str:
     # camera data-blocks, not the scene's objects: a CAD scene has tens of thousands of those
     if context.scene is None or not any(True for _ in bpy.data.cameras):

@@ -14,7 +14,7 @@ import time
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
-from .. import binding, preferences
+from .. import preferences
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -146,13 +146,9 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         self._user_defaults(context, ("samples", "supersample", "engine"))  # a script's scale is its own: 1 unless given
 
         scene = context.scene
-        obj = bpy.data.objects.get(self.camera) if self.camera else context.active_object
-        if self.camera and obj is None:
-            self.report({"ERROR"}, f"no object named {self.camera!r}")
-            return {"CANCELLED"}
-        if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
-            what = repr(self.camera) if self.camera else "the active object"
-            self.report({"ERROR"}, f"{what} is not a camera of a calibration rig: select one (cam0, cam1, ...)")
+        obj, why_not = polls.chosen_rig_camera(context, self.camera, "select one (cam0, cam1, ...)")
+        if obj is None:
+            self.report({"ERROR"}, why_not)
             return {"CANCELLED"}
         if self._from_the_ui(context):
             return self._start(context, obj)

@@ -110,11 +110,9 @@ and show it as the camera's background: looking through the camera, the scene ov
     def execute(self, context):
         from ..addon import stereo_check
 
-        scene = context.scene
-        obj = binding.object_in_scene(scene, self.camera) if self.camera else context.active_object
-        if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
-            what = repr(self.camera) if self.camera else "the active object"
-            self.report({"ERROR"}, f"{what} is not a camera of a calibration rig: select the camera that took the photo")
+        obj, why_not = polls.chosen_rig_camera(context, self.camera, "select the camera that took the photo")
+        if obj is None:
+            self.report({"ERROR"}, why_not)
             return {"CANCELLED"}
         path = bpy.path.abspath(self.filepath)
         name = os.path.basename(path)

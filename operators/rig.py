@@ -51,10 +51,9 @@ class CALIBRATION_OT_reset_camera(bpy.types.Operator):
         return polls.answer(cls, polls.rig_camera(context))
 
     def execute(self, context):
-        obj = binding.object_in_scene(context.scene, self.camera) if self.camera else context.active_object
-        if obj is None or binding.role(obj) != binding.ROLE_CAMERA:
-            what = repr(self.camera) if self.camera else "the active object"
-            self.report({"ERROR"}, f"{what} is not a camera of a calibration rig")
+        obj, why_not = polls.chosen_rig_camera(context, self.camera)
+        if obj is None:
+            self.report({"ERROR"}, why_not)
             return {"CANCELLED"}
         binding.apply_intrinsics(obj, scene=context.scene if context.scene.camera == obj else None)
         self.report({"INFO"}, f"{obj.name}: Blender camera set from its calibration")

@@ -165,8 +165,10 @@ def test_operator_writes_the_mask(rig, extension, tmp_path):
     assert bpy.ops.calibration.occlusion_check(step=16) == {"FINISHED"}
     with pytest.raises(RuntimeError, match="not a camera of a calibration rig"):
         bpy.ops.calibration.occlusion_check(camera="imu")
-    with pytest.raises(RuntimeError, match="no calibration object named 'plane'"):
+    with pytest.raises(RuntimeError, match="'plane' is not a camera of a calibration rig in scene"):
         bpy.ops.calibration.occlusion_check(camera="plane")
+    with pytest.raises(RuntimeError, match="no object named 'nothing'"):
+        bpy.ops.calibration.occlusion_check(camera="nothing")
 
 
 def test_occlusion_file_fails_above_max_fraction_and_on_bad_input(rig, extension, tmp_path):
