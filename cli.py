@@ -207,7 +207,7 @@ def recording_arguments(p) -> None:
                    help="frame stamps = exposure midpoints + S, in the IMU's clock (default 0)")
     p.add_argument("--frames", metavar="A:B", help="render frames A to B-1 only (a shard); the rest is written too")
     p.add_argument("--samples", type=int, default=4, help="Cycles samples per pixel (default %(default)s)")
-    p.add_argument("--supersample", type=float, default=1.5, help="ideal-render pixels per frame pixel (default 1.5)")
+    p.add_argument("--supersample", type=float, default=1.0, help="ideal-render pixels per frame pixel (default %(default)g)")
 
 
 def _colour(text: str) -> tuple[float, ...]:

@@ -26,7 +26,7 @@ from .addon.errors import CalibrationError
 Progress = Callable[[float, str], None]
 
 DEFAULT_SAMPLES = 4
-DEFAULT_SUPERSAMPLE = 1.5
+DEFAULT_SUPERSAMPLE = 1.0  # the preview's default: about one ideal pixel per frame pixel, bicubic remap
 TARGET_NAME = "calibration target (recording)"
 
 

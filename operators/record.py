@@ -32,7 +32,7 @@ class CALIBRATION_OT_record(bpy.types.Operator):
     frames: StringProperty(name="Frames", description="A:B renders frames A to B-1 only (a shard); empty: all",
                            default="")
     samples: IntProperty(name="Samples", description="Cycles samples per pixel", default=4, min=1, soft_max=256)
-    supersample: FloatProperty(name="Supersample", description="Ideal-render pixels per frame pixel", default=1.5,
+    supersample: FloatProperty(name="Supersample", description="Ideal-render pixels per frame pixel", default=1.0,
                                min=0.25, soft_max=4.0)
 
     @classmethod

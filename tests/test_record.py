@@ -30,7 +30,7 @@ from addon.formats import kalibr, kalibr_target
 
 SAMPLES = 8  # Cycles samples: the fisheye's corners need the antialiasing
 STEREO_SAMPLES = 6
-LENGTH, FPS = 8.0, 2.0  # 16 frames, well spread over every motion channel
+LENGTH, FPS = 10.0, 2.0  # 20 frames, well spread over every motion channel
 IMU_RATE = 500.0
 TIME_OFFSET = 0.004
 
@@ -68,10 +68,10 @@ def _stereo_calibration() -> dict:
     imu_to_cam0[:3, 3] = [0.01, -0.005, 0.02]
     imu_to_cam1 = CAM0_TO_CAM1 @ imu_to_cam0
 
-    def camera(model, fx, fy, cx, cy, coefficients, imu_to_camera):
-        return {"imageWidth": 400, "imageHeight": 300, "focalLengthX": fx, "focalLengthY": fy, "principalPointX": cx,
-                "principalPointY": cy, "model": model, "distortionCoefficients": coefficients,
-                "imuToCamera": imu_to_camera.tolist()}
+    def camera(model, fx, fy, cx, cy, coefficients, imu_to_camera, scale=1.6):  # 640 x 480
+        return {"imageWidth": round(400 * scale), "imageHeight": round(300 * scale), "focalLengthX": fx * scale,
+                "focalLengthY": fy * scale, "principalPointX": cx * scale, "principalPointY": cy * scale,
+                "model": model, "distortionCoefficients": coefficients, "imuToCamera": imu_to_camera.tolist()}
 
     # radial distortion only (the 3-coefficient pinhole, and Brown-Conrady without tangential terms)
     # wide lenses (86 degrees across) pin the principal points, on which T_0->1's rotation hangs
@@ -87,7 +87,7 @@ CHECKERBOARD = ("target_type: 'checkerboard'\ntargetCols: 9\ntargetRows: 6\ncolS
 
 @pytest.fixture(scope="module")
 def kb4(extension, tmp_path_factory):
-    """Rendered as two shards (frames 0:8 and 8:16), then run again: nothing left to render."""
+    """Rendered as two shards (frames 0:8 and 8:20), then run again: nothing left to render."""
     folder = tmp_path_factory.mktemp("kb4")
     (folder / "calibration.json").write_text(json.dumps(_kb4_calibration()))
     (folder / "aprilgrid.yaml").write_text(APRILGRID)
@@ -226,8 +226,8 @@ def test_sdk_recording_is_well_formed(kb4):
     assert calibration == _kb4_calibration()
     assert yaml.safe_load((out / "vio_config.yaml").read_text()) == {"outputCameraPose": True}
     # two shards rendered everything once; the re-run found every frame on disk
-    assert [r["rendered"] for r in reports] == [8, 8, 0] and reports[2]["skipped"] == count
-    assert [r["missing"] for r in reports] == [8, 0, 0] and reports[1]["videos"] == ["data.mkv"]
+    assert [r["rendered"] for r in reports] == [8, count - 8, 0] and reports[2]["skipped"] == count
+    assert [r["missing"] for r in reports] == [count - 8, 0, 0] and reports[1]["videos"] == ["data.mkv"]
 
 
 def test_euroc_layout_and_kalibr_files(stereo):
@@ -239,7 +239,7 @@ def test_euroc_layout_and_kalibr_files(stereo):
     for camera in (0, 1):
         frames = _frames(out, camera)
         assert [ns for ns, _ in frames] == stamps  # stamped at the exposure midpoint + the offset
-        assert all(image.shape == (300, 400) for _, image in frames)
+        assert all(image.shape == (480, 640) for _, image in frames)
         sensor = yaml.safe_load((out / "mav0" / f"cam{camera}" / "sensor.yaml").read_text())
         camera_to_imu = np.array(sensor["T_BS"]["data"]).reshape(4, 4)
         assert np.allclose(camera_to_imu @ np.array(calibration["cameras"][camera]["imuToCamera"]), np.eye(4), atol=1e-12)

@@ -1,0 +1,74 @@
+"""Seconds per rendered camera image of a synthetic recording (``bin/calibration record``).
+
+The manual's stereo rig (``examples/calibration.json``: kannala-brandt4, 1280 x 800) in front of
+a 6 x 6 AprilGrid, a few frames of each setting, Cycles on the CPU; the first frame of a run
+(which also makes each camera's ideal-camera layout and remap table) is reported apart from the
+others (where the layout is reused). Run from the repository root:
+
+    .venv/bin/python benchmarks/record.py [--frames 4] [--settings 4:1.5 4:1.0 1:1.0]
+
+Each setting is SAMPLES:SUPERSAMPLE.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=4, help="frames per setting (default 4; each is 2 images)")
+    parser.add_argument("--settings", nargs="+", default=["4:1.5", "4:1.0", "1:1.0"], metavar="SAMPLES:SUPERSAMPLE")
+    args = parser.parse_args()
+
+    import blender_session
+
+    _bpy, package = blender_session.start()
+    recording = sys.modules[package.__name__ + ".recording"] if package.__name__ + ".recording" in sys.modules \
+        else __import__(package.__name__ + ".recording", fromlist=["record_file"])
+    target_cli = package.cli
+    calibration = str(ROOT / "examples" / "calibration.json")
+    print(f"{'samples':>7} {'supersample':>11} {'first image s':>13} {'next images s':>13} {'images':>6}")
+    with tempfile.TemporaryDirectory() as folder:
+        target = os.path.join(folder, "aprilgrid.yaml")
+        code = target_cli.cli_handler(["target", "aprilgrid", "--cols", "6", "--rows", "6", "--tag-size", "0.04",
+                                       "-o", target])
+        if code != 0:
+            print("could not write the target", file=sys.stderr)
+            return 1
+        fps = 5.0
+        for setting in args.settings:
+            samples, supersample = setting.split(":")
+            out = os.path.join(folder, f"rec-{samples}-{supersample}")
+            stamps = []
+
+            def progress(fraction, text, stamps=stamps):
+                if text.startswith("frame "):
+                    stamps.append(time.perf_counter())
+
+            started = time.perf_counter()
+            result = recording.record_file(calibration, target, out, length=args.frames / fps, fps=fps,
+                                           samples=int(samples), supersample=float(supersample), progress=progress)
+            if not result.ok:
+                print(json.dumps(result.to_json()), file=sys.stderr)
+                return 1
+            seconds = [b - a for a, b in zip([started] + stamps[:-1], stamps)]
+            cameras = 2
+            first = seconds[0] / cameras if seconds else float("nan")
+            rest = seconds[1:]
+            per_image = sum(rest) / (len(rest) * cameras) if rest else float("nan")
+            print(f"{samples:>7} {supersample:>11} {first:13.2f} {per_image:13.2f} {len(seconds) * cameras:6d}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
