@@ -18,7 +18,9 @@ the source's normalised plane by a homography, and the valid region there is a d
 the few arithmetic operations of the test run on every pixel.
 
 Every table OpenCV builds is checked against the core on a grid of pixels: more than 1e-4 px
-apart (an OpenCV that computes another model), the core's table is used instead.
+apart (an OpenCV that computes another model), the core's table is used instead. The check's
+outcome is kept for the inputs it was made for (the cameras, the rotation), so building a
+camera's table again costs OpenCV's time alone.
 """
 
 from __future__ import annotations
@@ -57,10 +59,18 @@ def undistort_rectify_map(source: CameraModel, target: CameraModel, rotation=Non
     into target rays, as the R of ``cv2.initUndistortRectifyMap``); ``fill`` where no source pixel."""
     rot = np.eye(3) if rotation is None else np.asarray(rotation, dtype=np.float64).reshape(3, 3)
     if opencv_builds(source, target) and _opencv_sees_every_ray(source, target, rot):
+        key = _table_key(source, target, rot)
         table = _opencv_table(source, target, rot)
         if table is not None:
-            _mark_invalid(table, source, target, rot, fill)
-            if _agrees_with_core(table, source, target, rot):
+            known = _CHECKED.get(key)
+            if known is None or not known[0]:  # known[0]: every pixel valid
+                _mark_invalid(table, source, target, rot, fill)
+            if known is None:
+                known = (not _invalid(source, *_corners(target, rot)).any(), _agrees_with_core(table, source, target, rot))
+                if len(_CHECKED) >= _CHECKED_SIZE:
+                    _CHECKED.pop(next(iter(_CHECKED)))
+                _CHECKED[key] = known
+            if known[1]:
                 return table
     return camera_models.remap_table(source, target, None if rotation is None else rot, fill)
 
@@ -145,6 +155,21 @@ def _mark_invalid(table, source, target, rot, fill) -> None:
     v = np.arange(h, dtype=np.float64)[:, None]
     bad = _invalid(source, *_source_plane(target, rot, u, v))
     table[bad] = fill
+
+
+#: what the checks found, by the inputs that determine the table (a camera's tables are built
+#: again and again: a stream of frames, every preview): (every pixel valid, agrees with the
+#: core); bounded, oldest dropped first
+_CHECKED: dict[tuple, tuple[bool, bool]] = {}
+_CHECKED_SIZE = 64
+
+
+def _table_key(source, target, rot) -> tuple:
+    def camera(model):
+        return (type(model).__name__, model.width, model.height, model.fx, model.fy, model.cx, model.cy,
+                model.coefficients)
+
+    return camera(source), camera(target), np.ascontiguousarray(rot, dtype=np.float64).tobytes()
 
 
 def _agrees_with_core(table, source, target, rot) -> bool:

@@ -79,6 +79,26 @@ def test_tables_mark_what_the_lens_cannot_see():
                           camera_models.remap_table(fisheye, target, turned))
 
 
+def test_tables_built_again_are_the_same_and_each_camera_is_checked_for_itself(monkeypatch):
+    """The checks' outcomes are kept per set of inputs: a table built again (cheap: OpenCV alone)
+    is the table built first, folds and fill included; another camera or rotation is checked
+    anew, and a camera OpenCV gets wrong gets the core's table every time."""
+    folding = model("kannala-brandt4", [-0.3, 0.0, 0.0, 0.0], f=200.0)  # folds back at 60 degrees
+    target = camera_models.pinhole(640, 400, 90.0, 90.0, 319.5, 199.5)
+    first = maps.undistort_rectify_map(folding, target, fill=-7.0)
+    again = maps.undistort_rectify_map(folding, target, fill=-7.0)
+    assert np.array_equal(first, again) and (again == -7.0).any()
+    assert np.array_equal(maps.undistort_rectify_map(folding, target, TURN), camera_models.remap_table(folding, target, TURN, -1.0e5))
+    # an OpenCV that computes another model (here: the wrong k1) is caught, once and for all
+    source = model("brown-conrady", [-0.2, 0.05, 0.0, 0.0, 0.0], f=420.0)
+    small = camera_models.pinhole(300, 190, 175.0, 175.0, 149.5, 94.5)
+    real = maps._opencv_coefficients
+    monkeypatch.setattr(maps, "_opencv_coefficients", lambda s: (real(s)[0] * 1.01,) + tuple(real(s)[1:]))
+    core = camera_models.remap_table(source, small)
+    for _ in range(2):
+        assert np.array_equal(maps.undistort_rectify_map(source, small), core)
+
+
 @pytest.mark.parametrize("key", [("omnidir", 6), ("kannala-brandt18", 18)])
 def test_models_opencv_lacks_use_the_core(key):
     source = model(key[0], COEFFICIENTS[key], f=420.0 * (1.9 if key[0] == "omnidir" else 0.7))
