@@ -9,7 +9,9 @@ renders what each camera sees (Cycles, CPU), and writes into out/:
 - ``out/fov.png``: the rig on the set with each lens's true field-of-view cone;
 - ``out/cam0.png``, ``out/cam1.png``: each camera's pinhole view at its calibrated resolution;
 - ``out/cam0_distorted.png``, ``out/cam1_distorted.png``: what each camera sees with its
-  distortion (half size).
+  distortion (half size);
+- ``out/report.html``: the review report of the rig against ``examples/as-designed.json``
+  (indoor limits), one self-contained page.
 """
 
 from __future__ import annotations
@@ -156,6 +158,12 @@ def main(argv=None) -> int:
     print(f"exported {exported}: {'bit-for-bit identical to' if identical else 'DIFFERENT from'} {args.calibration}")
     bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
     print(f"saved {out / 'demo.blend'}")
+    # the review report of the rig as it is in the scene, against the as-designed calibration
+    designed = ROOT / "examples" / "as-designed.json"
+    bpy.context.view_layer.objects.active = next(o for o in scene.objects if o.calibration.role == "IMU")
+    report = out / "report.html"
+    assert bpy.ops.calibration.write_report(filepath=str(report), base=str(designed), indoor=True) == {"FINISHED"}
+    print(f"wrote {report} (the review report against {designed.name}, indoor limits)")
     return 0 if identical else 1
 
 
