@@ -23,6 +23,22 @@ def _rig(context):
     return binding.find_rig(context.scene, context.active_object)
 
 
+def _rig_and_file(context, filepath: str, of_rig, check=None):
+    """The active rig, ``of_rig(scene, imu)`` (one entry per camera) and the calibration at
+    ``filepath``, which must have as many cameras (matched by index); ``check(calibration)``
+    runs before that count. CalibrationError naming the file otherwise."""
+    context.view_layer.update()
+    imu = _rig(context)
+    per_camera = of_rig(context.scene, imu)
+    calibration, _fmt = batch.load_any(bpy.path.abspath(filepath))
+    if check is not None:
+        check(calibration)
+    if len(calibration.cameras) != len(per_camera):
+        raise CalibrationError(f"has {len(calibration.cameras)} camera(s), rig {imu.name!r} has {len(per_camera)}: "
+                               "cameras are matched by index", "cameras", os.path.basename(filepath))
+    return imu, per_camera, calibration
+
+
 class CALIBRATION_OT_apply_device_calibration(bpy.types.Operator, ImportHelper):
     """Apply a per-device calibration to the rig: every camera's intrinsics and the camera-to-camera \
 extrinsics from the file, the reference camera's imuToCamera as designed in the scene (T_IMU->k = T_ref->k . T_IMU->ref)"""
@@ -47,14 +63,8 @@ extrinsics from the file, the reference camera's imuToCamera as designed in the 
     def execute(self, context):
         name = os.path.basename(self.filepath)
         try:
-            context.view_layer.update()
-            imu = _rig(context)
-            cameras = binding.rig_cameras(context.scene, imu)
-            device, _fmt = batch.load_any(bpy.path.abspath(self.filepath))
-            intrinsics.check_blender_rig(device)
-            if len(device.cameras) != len(cameras):
-                raise CalibrationError(f"has {len(device.cameras)} camera(s), rig {imu.name!r} has {len(cameras)}: "
-                                       "cameras are matched by index", "cameras", name)
+            imu, cameras, device = _rig_and_file(context, self.filepath, binding.rig_cameras,
+                                                 intrinsics.check_blender_rig)
             if not 0 <= self.reference < len(cameras):
                 raise CalibrationError(f"rig {imu.name!r} has no camera {self.reference} to use as the reference")
             reference = cameras[self.reference]
@@ -170,13 +180,7 @@ class CALIBRATION_OT_check_tolerance(bpy.types.Operator, ImportHelper):
     def execute(self, context):
         name = os.path.basename(self.filepath)
         try:
-            context.view_layer.update()
-            imu = _rig(context)
-            imu_to_cameras = binding.current_imu_to_cameras(context.scene, imu)
-            reference, _fmt = batch.load_any(bpy.path.abspath(self.filepath))
-            if len(reference.cameras) != len(imu_to_cameras):
-                raise CalibrationError(f"has {len(reference.cameras)} camera(s), rig {imu.name!r} has {len(imu_to_cameras)}",
-                                       "cameras", name)
+            imu, imu_to_cameras, reference = _rig_and_file(context, self.filepath, binding.current_imu_to_cameras)
         except CalibrationError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
