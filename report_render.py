@@ -74,6 +74,51 @@ def _label(scene, text: str, location: Vector, size: float, rotation) -> None:
     scene.collection.objects.link(obj)
 
 
+def three_quarter_view(reference: Matrix) -> tuple[Matrix, Vector, Vector]:
+    """A view from behind, beside and above the camera ``reference`` (its world matrix), with its
+    up up: ``(view, view_direction, view_up)``; ``view``'s columns are the view's right, up and
+    the direction towards the viewer."""
+    forward, up = -reference.col[2].xyz, reference.col[1].xyz
+    side = forward.cross(up)
+    view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
+    view_up = (up - view_direction * up.dot(view_direction)).normalized()
+    view = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
+    return view, view_direction, view_up
+
+
+def frame_in_workbench(scene: bpy.types.Scene, drawn, centre: Vector, view: Matrix, extent: float, width: int,
+                       height: int, *, name: str, margin: float, background) -> None:
+    """Make ``scene`` render everything ``drawn`` (world points) from ``view``
+    (``three_quarter_view``): an orthographic camera ``name`` framing the points with ``margin``
+    (1.2: a fifth more than they span), Workbench with studio light, object colours and no
+    shadows, 8 anti-aliasing samples, the world ``background`` colour, ``width`` x ``height``."""
+    to_view = view.transposed()
+    flat = [to_view @ (p - centre) for p in drawn]
+    low = Vector((min(p.x for p in flat), min(p.y for p in flat)))
+    high = Vector((max(p.x for p in flat), max(p.y for p in flat)))
+    middle = centre + view @ Vector(((low.x + high.x) / 2, (low.y + high.y) / 2, 0.0))
+    camera_data = bpy.data.cameras.new(name)
+    camera_data.type = "ORTHO"
+    camera_data.ortho_scale = margin * max(high.x - low.x, (high.y - low.y) * width / height, 1e-6)
+    camera_data.clip_end = extent * 40
+    camera = bpy.data.objects.new(camera_data.name, camera_data)
+    scene.collection.objects.link(camera)
+    camera.matrix_world = Matrix.Translation(middle + view.col[2].xyz * extent * 10) @ view.to_4x4()
+    scene.camera = camera
+    scene.render.engine = "BLENDER_WORKBENCH"
+    scene.display.shading.light = "STUDIO"
+    scene.display.shading.color_type = "OBJECT"
+    scene.display.shading.show_shadows = False
+    scene.display.render_aa = "8"
+    world = bpy.data.worlds.new(name)
+    world.color = background
+    scene.world = world
+    scene.render.resolution_x, scene.render.resolution_y = int(width), int(height)
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = False
+    scene.render.image_settings.file_format = "PNG"
+
+
 def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640, height: int = 400,
                 cone_rays: int = 96) -> np.ndarray:
     """The rig of ``imu`` in ``scene`` as a BGR uint8 image of ``width`` x ``height``."""
@@ -87,11 +132,7 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
     extent = max(max((p - centre).length for p in points), 0.03 / binding.metres_per_unit(scene))
     size, thickness = extent * 0.5, extent * 0.012
     reference = cameras[0].matrix_world.normalized() if cameras else imu.matrix_world.normalized()
-    forward, up = -reference.col[2].xyz, reference.col[1].xyz
-    side = forward.cross(up)
-    view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
-    view_up = (up - view_direction * up.dot(view_direction)).normalized()
-    view = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
+    view, _view_direction, view_up = three_quarter_view(reference)
     had_render_result = "Render Result" in bpy.data.images
     fonts_before = set(bpy.data.fonts)
     picture = bpy.data.scenes.new("rig report picture")
@@ -122,32 +163,9 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
             _label(picture, name, matrix.translation + view_up * size * below - view.col[0].xyz * size * 0.3,
                    size * 0.3, view.to_euler())
         bars.objects(picture)
-        to_view = view.transposed()
-        flat = [to_view @ (p - centre) for p in drawn]
-        low = Vector((min(p.x for p in flat), min(p.y for p in flat)))
-        high = Vector((max(p.x for p in flat), max(p.y for p in flat)))
-        middle = centre + view @ Vector(((low.x + high.x) / 2, (low.y + high.y) / 2, 0.0))
-        camera_data = bpy.data.cameras.new("rig report picture")
-        camera_data.type = "ORTHO"
-        camera_data.ortho_scale = 1.2 * max(high.x - low.x, (high.y - low.y) * width / height, 1e-6)
-        camera_data.clip_end = extent * 40
-        camera = bpy.data.objects.new(camera_data.name, camera_data)
-        picture.collection.objects.link(camera)
-        camera.matrix_world = Matrix.Translation(middle + view_direction * extent * 10) @ view.to_4x4()
-        picture.camera = camera
-        picture.render.engine = "BLENDER_WORKBENCH"
-        picture.display.shading.light = "STUDIO"
-        picture.display.shading.color_type = "OBJECT"
-        picture.display.shading.show_shadows = False
-        picture.display.render_aa = "8"
-        world = bpy.data.worlds.new("rig report picture")
-        world.color = (0.96, 0.96, 0.95)
-        picture.world = world
-        picture.render.resolution_x, picture.render.resolution_y = int(width), int(height)
-        picture.render.resolution_percentage = 100
-        picture.render.film_transparent = False
+        frame_in_workbench(picture, drawn, centre, view, extent, width, height, name="rig report picture",
+                           margin=1.2, background=(0.96, 0.96, 0.95))
         picture.view_settings.view_transform = "Standard"  # the background as given, not tone-mapped grey
-        picture.render.image_settings.file_format = "PNG"
         picture.render.image_settings.color_mode = "RGB"
         picture.render.filepath = path
         bpy.ops.render.render(write_still=True, scene=picture.name)

@@ -58,7 +58,13 @@ def _label(bpy, scene, text, location, size, view_rotation):
 def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()):
     """Render the calibration rigs of ``source_scene`` from above and aside into ``filepath``;
     ``parts``: mesh objects (CAD parts) drawn with them, solid and grey."""
+    import importlib
+
     from mathutils import Matrix, Vector
+
+    import blender_session
+
+    picture = importlib.import_module(blender_session.PACKAGE + ".report_render")
 
     rig = [o for o in source_scene.objects if o.calibration.role in ("IMU", "CAMERA", "OUTPUT")]
     if not rig:
@@ -73,12 +79,7 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
         cameras = sorted((o for o in rig if o.calibration.role == "CAMERA"), key=lambda o: o.calibration.index)
         # a three-quarter view from behind and above the first camera, its up (-Y of OpenCV) up
         reference = cameras[0].matrix_world.normalized() if cameras else Matrix.Identity(4)
-        forward = -reference.col[2].xyz
-        up = reference.col[1].xyz
-        side = forward.cross(up)
-        view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
-        view_up = (up - view_direction * up.dot(view_direction)).normalized()
-        view_matrix = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
+        view_matrix, _view_direction, view_up = picture.three_quarter_view(reference)
         view_rotation = view_matrix.to_euler()
         drawn = []
         for obj in rig:
@@ -116,33 +117,10 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
                 if i % max(1, len(rim) // 16) == 0:
                     _bar(bpy, scene, apex, a, thickness * 0.25, blue, f"{fov.name}_ray")
             drawn += rim[::8]
-        # frame everything drawn
-        to_view = view_matrix.transposed()
-        flat = [to_view @ (p - centre) for p in drawn]
-        low = Vector((min(p.x for p in flat), min(p.y for p in flat)))
-        high = Vector((max(p.x for p in flat), max(p.y for p in flat)))
-        middle = centre + view_matrix @ Vector(((low.x + high.x) / 2, (low.y + high.y) / 2, 0.0))
-        camera_data = bpy.data.cameras.new("overview")
-        camera_data.type = "ORTHO"
-        camera_data.ortho_scale = 1.25 * max(high.x - low.x, (high.y - low.y) * width / height)
-        camera = bpy.data.objects.new("overview", camera_data)
-        scene.collection.objects.link(camera)
-        camera.matrix_world = Matrix.Translation(middle + view_direction * extent * 10) @ view_matrix.to_4x4()
-        camera_data.clip_end = extent * 40
-        scene.camera = camera
-        scene.render.engine = "BLENDER_WORKBENCH"
-        scene.display.shading.light = "STUDIO"
-        scene.display.shading.color_type = "OBJECT"
-        scene.display.shading.show_shadows = False
-        scene.display.render_aa = "8"
-        world = bpy.data.worlds.new("overview")
-        world.color = (0.92, 0.92, 0.9)
-        scene.world = world
-        scene.render.resolution_x, scene.render.resolution_y = width, height
-        scene.render.resolution_percentage = 100
-        scene.render.film_transparent = False
+        # frame everything drawn (the extension's own framing, as in the review report's picture)
+        picture.frame_in_workbench(scene, drawn, centre, view_matrix, extent, width, height, name="overview",
+                                   margin=1.25, background=(0.92, 0.92, 0.9))
         scene.render.filepath = str(filepath)
-        scene.render.image_settings.file_format = "PNG"
         bpy.ops.render.render(write_still=True, scene=scene.name)
     finally:
         for obj in list(scene.objects):
