@@ -1217,3 +1217,16 @@ def set_background_image(camera_obj: bpy.types.Object, image: bpy.types.Image) -
     background.alpha = 1.0
     background.display_depth = "BACK"
     data.show_background_images = True
+
+
+def rig_imported_from(scene: bpy.types.Scene, calibration_path: str, file: str, instead: str):
+    """The scene's rig imported from the file ``calibration_path``; None when it has none (the
+    caller then imports the file: a rig of another file never stands in for it). Several such
+    rigs are refused, the error ending with ``instead`` (what to do: the operator to use)."""
+    wanted = os.path.abspath(calibration_path)
+    same = [i for i in rigs(scene) if i.calibration.source_path
+            and os.path.abspath(bpy.path.abspath(i.calibration.source_path)) == wanted]
+    if len(same) > 1:
+        names = ", ".join(sorted(i.name for i in same))
+        raise CalibrationError(f"the scene has {len(same)} rigs imported from {file} ({names}): {instead}", file=file)
+    return same[0] if same else None

@@ -24,7 +24,7 @@ import bpy
 import numpy as np
 
 from . import binding, compat
-from .addon import batch, document
+from .addon import batch
 from .addon import preview as core
 from .addon.errors import CalibrationError
 
@@ -633,18 +633,6 @@ def _camera_of_rig(scene, imu, index: int, file: str) -> bpy.types.Object:
     return cameras[0]
 
 
-def _rig_for(scene, calibration_path: str, file: str):
-    """The scene's rig imported from this file; None when it has none (then IN is imported:
-    a rig of another file is never rendered in its place)."""
-    same = [i for i in binding.rigs(scene) if i.calibration.source_path
-            and os.path.abspath(bpy.path.abspath(i.calibration.source_path)) == os.path.abspath(calibration_path)]
-    if len(same) > 1:
-        names = ", ".join(sorted(i.name for i in same))
-        raise CalibrationError(f"the scene has {len(same)} rigs imported from {file} ({names}): render one "
-                               "with the operator calibration.render_preview", file=file)
-    return same[0] if same else None
-
-
 def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str | None = None,
                  output_png: str = "preview.png", samples: int | None = None, scale: float | None = None,
                  supersample: float | None = None, fill=(0.0, 0.0, 0.0, 1.0),
@@ -672,7 +660,8 @@ def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str 
         else:
             bpy.ops.wm.read_homefile(use_empty=True)
             scene = bpy.context.scene
-        imu = _rig_for(scene, calibration_path, name)
+        imu = binding.rig_imported_from(scene, calibration_path, name,
+                                        "render one with the operator calibration.render_preview")
         imported = imu is None
         if imported:
             stem = os.path.splitext(name)[0]

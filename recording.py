@@ -229,18 +229,6 @@ def load_options(target_path: str, imu_noise_path: str | None):
     return target, noise
 
 
-def _rig_imported_from(scene: bpy.types.Scene, calibration_path: str, file: str):
-    """The scene's rig imported from this file, or None (then the file is imported)."""
-    wanted = os.path.abspath(calibration_path)
-    same = [i for i in binding.rigs(scene) if i.calibration.source_path
-            and os.path.abspath(bpy.path.abspath(i.calibration.source_path)) == wanted]
-    if len(same) > 1:
-        names = ", ".join(sorted(i.name for i in same))
-        raise CalibrationError(f"the scene has {len(same)} rigs imported from {file} ({names}): record one "
-                               "with the operator calibration.record", file=file)
-    return same[0] if same else None
-
-
 def record_file(calibration_path: str, target_path: str, out_dir: str, scene_blend: str | None = None,
                 length: float = 10.0, fps: float = 10.0, imu_rate: float = 500.0, seed: int = 0,
                 imu_noise: str | None = None, time_offset: float = 0.0, frames: str | None = None,
@@ -266,7 +254,8 @@ def record_file(calibration_path: str, target_path: str, out_dir: str, scene_ble
             if background is not None:
                 background.inputs["Color"].default_value = (0.5, 0.5, 0.5, 1.0)
             scene.world = world
-        imu = _rig_imported_from(scene, calibration_path, name) if scene_blend else None
+        imu = (binding.rig_imported_from(scene, calibration_path, name, "record one with the operator calibration.record")
+               if scene_blend else None)
         if imu is None:
             imu = binding.build_rig(bpy.context, calibration, os.path.splitext(name)[0],
                                     os.path.abspath(calibration_path))

@@ -573,3 +573,30 @@ def test_a_millimetre_scene_records_the_same_frames(bpy_scene, tmp_path):
         frames[scale] = _frames(out, 0)[0][1]
     assert (frames[1.0] < 60).mean() > 0.05  # the target's black is in view
     assert np.abs(frames[1.0].astype(int) - frames[0.001].astype(int)).mean() < 1.0
+
+
+def test_a_scene_with_the_file_imported_twice_is_refused_naming_the_operator(bpy_scene, extension, tmp_path):
+    """``record`` and ``preview`` with ``--scene`` use the scene's rig imported from the file; two
+    such rigs are refused (which one is meant cannot be told), each naming its operator."""
+    import importlib
+
+    bpy = bpy_scene
+    recording = importlib.import_module(extension.__name__ + ".recording")
+    preview_render = importlib.import_module(extension.__name__ + ".preview_render")
+    path = tmp_path / "rig.json"
+    path.write_text(Path(EXAMPLE).read_text())
+    for _ in range(2):
+        assert bpy.ops.import_scene.calibration_json(filepath=str(path), update_existing=False) == {"FINISHED"}
+    blend = tmp_path / "two.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    (tmp_path / "aprilgrid.yaml").write_text(APRILGRID)
+    recorded = recording.record_file(str(path), str(tmp_path / "aprilgrid.yaml"), str(tmp_path / "out"),
+                                               scene_blend=str(blend), length=0.5, fps=2.0)
+    previewed = preview_render.preview_file(str(path), 0, str(blend), str(tmp_path / "p.png"), samples=1,
+                                                      scale=0.1)
+    for result, operator in ((recorded, "record one with the operator calibration.record"),
+                             (previewed, "render one with the operator calibration.render_preview")):
+        assert not result.ok and result.error.file == "rig.json"
+        assert result.error.message.startswith("the scene has 2 rigs imported from rig.json (")
+        assert result.error.message.endswith(f"): {operator}")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "p.png").exists()
