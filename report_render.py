@@ -174,7 +174,7 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
             raise CalibrationError("the rig picture was not rendered", imu.name)
         return image
     finally:
-        _remove_scene(picture)
+        remove_scene(picture)
         # what the render and the labels added: the Render Result, Blender's built-in font
         if not had_render_result and "Render Result" in bpy.data.images:
             bpy.data.images.remove(bpy.data.images["Render Result"])
@@ -187,7 +187,9 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
             pass
 
 
-def _remove_scene(scene) -> None:
+def remove_scene(scene) -> None:
+    """Remove ``scene``, made for a picture: its objects, their data no one else uses (meshes,
+    curves, cameras), its own world."""
     for obj in list(scene.objects):
         data = obj.data
         bpy.data.objects.remove(obj)

@@ -123,16 +123,4 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
         scene.render.filepath = str(filepath)
         bpy.ops.render.render(write_still=True, scene=scene.name)
     finally:
-        for obj in list(scene.objects):
-            data = obj.data
-            bpy.data.objects.remove(obj)
-            if data is not None and data.users == 0:
-                if isinstance(data, bpy.types.Mesh):
-                    bpy.data.meshes.remove(data)
-                elif isinstance(data, bpy.types.Curve):
-                    bpy.data.curves.remove(data)
-                elif isinstance(data, bpy.types.Camera):
-                    bpy.data.cameras.remove(data)
-        if scene.world is not None:
-            bpy.data.worlds.remove(scene.world)
-        bpy.data.scenes.remove(scene)
+        picture.remove_scene(scene)
