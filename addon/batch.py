@@ -39,6 +39,9 @@ class FileResult:
     error: CalibrationError | None = None
     outputs: list[str] = field(default_factory=list)
     details: dict[str, Any] = field(default_factory=dict)
+    #: what a person should know although the file passed (a value a format cannot hold, an
+    #: empty image): one line each, printed after the file's line and carried in the JSON
+    warnings: list[str] = field(default_factory=list)
 
     def line(self) -> str:
         """One line for a person: ``OK path (…)`` or ``FAIL path: field: message``; a newline or
@@ -52,7 +55,8 @@ class FileResult:
             text += f" ({summary})"
         if self.outputs:
             text += " -> " + ", ".join(self.outputs)
-        return one_line(text)
+        lines = [one_line(text)] + [one_line(f"WARN {self.path}: {w}") for w in self.warnings]
+        return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"file": _text(self.path), "ok": self.ok, "format": self.format or None}
@@ -60,6 +64,7 @@ class FileResult:
             out["error"] = {"file": _text(self.error.file), "path": _text(self.error.path), "message": _text(self.error.message)}
         if self.outputs:
             out["outputs"] = [_text(o) for o in self.outputs]
+        out["warnings"] = [_text(w) for w in self.warnings]
         out.update({k: v for k, v in self.details.items() if k != "summary"})
         return out
 

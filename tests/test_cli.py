@@ -349,3 +349,12 @@ def test_an_internal_error_is_one_files_error_and_the_batch_goes_on(extension, t
     assert out.count("OK") == 2 and "Traceback" not in out + err
     assert handler(["validate", str(tmp_path / "bad.json"), "--debug"]) == 1
     assert "Traceback" in capfd.readouterr().err
+
+
+def test_a_warning_is_a_line_of_its_own_and_in_the_json():
+    from addon import batch
+
+    result = batch.FileResult("a.json", True, "json", outputs=["b.yaml"], warnings=["x dropped", "y\nz"])
+    assert result.line().splitlines() == ["OK   a.json -> b.yaml", "WARN a.json: x dropped", "WARN a.json: y\\nz"]
+    assert result.to_json()["warnings"] == ["x dropped", "y\nz"]
+    assert batch.FileResult("c.json", True).to_json()["warnings"] == []
