@@ -18,16 +18,38 @@ from .addon import batch, files
 from .addon.errors import CalibrationError
 
 COMMAND = "calibration"
+#: how Blender runs the command line; ``bin/calibration`` passes its own name (``main(prog=)``)
+BLENDER_PROG = f"blender -b -c {COMMAND}"
+#: the exit code when the reader of stdout went away early (``... | head``): 128 + SIGPIPE, what
+#: a shell reports for ``cat`` there; nothing is printed about it
+EXIT_READER_GONE = 141
+MIB = 1 << 20
+#: ``--max-size`` (MiB) when not given, and its ceiling: a calibration is a few kB, and the reader
+#: sets aside the limit's bytes
+DEFAULT_MAX_INPUT_BYTES = files.MAX_INPUT_BYTES
+MAX_INPUT_CEILING_MIB = 1024
+#: names of one file, per subcommand: such an ``-o`` with several inputs is a usage error
+CALIBRATION_FILE_SUFFIXES = (".json", ".yaml", ".yml")
+OUTPUT_RULE = (
+    "Several inputs, or a folder or glob: -o is a folder and the inputs' tree is mirrored under it, relative to "
+    "the inputs' common folder (as cp --parents, rsync -R), so a/calibration.json and b/calibration.json write "
+    "DIR/a/... and DIR/b/...; inputs that would still write one file (rig.json and rig.yaml) both fail, before "
+    "anything is written, naming each other. Such an -o that names a file (an existing file, or a name ending in "
+    "the subcommand's output suffix, .json, .yaml) is a usage error (exit 2). Exit codes: 0 all passed, 1 a file "
+    "failed, 2 usage error, 141 stdout closed early (... | head), quietly."
+)
 
 _handle = None
 
 
 class _UsageError(Exception):
-    """The command line is wrong (exit 2); ``usage`` is the subcommand's usage line."""
+    """The command line is wrong (exit 2); ``usage`` is the subcommand's usage line, ``prog``
+    the name of the (sub)command that refused it."""
 
-    def __init__(self, message: str, usage: str = ""):
+    def __init__(self, message: str, usage: str = "", prog: str = ""):
         super().__init__(message)
         self.usage = usage
+        self.prog = prog
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,23 +57,25 @@ class _Parser(argparse.ArgumentParser):
     report a usage error as JSON too."""
 
     def error(self, message):
-        raise _UsageError(message, self.format_usage())
+        raise _UsageError(message, self.format_usage(), self.prog)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     parser = _Parser(
-        prog=f"blender -b -c {COMMAND}",
+        prog=prog,
         description="Validate, convert and combine camera-IMU calibrations (Spectacular AI calibration.json, "
         "Kalibr camchain, ROS camera_info, OpenCV stereo YAML); build and export Blender rigs.",
+        epilog=OUTPUT_RULE,
     )
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
 
     def add(name, help_text):
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(name, help=help_text, description=help_text, epilog=OUTPUT_RULE)
         p.add_argument("--json", action="store_true", help="print one JSON report on stdout, and nothing else there")
         p.add_argument("--debug", action="store_true", help="print the traceback of an internal error (on stderr)")
-        p.add_argument("--max-size", type=float, default=files.MAX_INPUT_BYTES / 1e6, metavar="MB",
-                       help="refuse input files larger than this (default %(default)g MB)")
+        p.add_argument("--max-size", type=_mebibytes, default=DEFAULT_MAX_INPUT_BYTES, metavar="MIB",
+                       help=f"refuse input files larger than this many MiB (2^20 bytes; default "
+                       f"{DEFAULT_MAX_INPUT_BYTES / MIB:g} MiB, at most {MAX_INPUT_CEILING_MIB})")
         return p
 
     p = add("validate", "check calibration files, one line per file")
@@ -60,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = add("convert", "convert calibration files between formats (by extension or --to)")
     p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
-    p.add_argument("-o", "--output", help="output file, or folder for many inputs")
+    p.add_argument("-o", "--output", help="output file, or folder for many inputs (their tree mirrored there)")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
     p.add_argument("--format", choices=batch.FORMATS, help="input format (default: by name and content)")
     p.add_argument("--camera", type=int, help="for ROS camera_info output: which camera (default: one file each)")
@@ -79,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = add("rectify", "stereo-rectify a calibration: one pinhole for the pair, imuToCamera' = g(R_i) imuToCamera_i")
     p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
-    p.add_argument("-o", "--output", help="output file, or folder for many inputs")
+    p.add_argument("-o", "--output", help="output file, or folder for many inputs (their tree mirrored there)")
     p.add_argument("--left", type=int, default=0, help="the left camera (default 0)")
     p.add_argument("--right", type=int, default=1, help="the right camera (default 1)")
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
@@ -89,7 +113,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("input", metavar="CALIB", help="the calibration")
     p.add_argument("images", nargs="+", metavar="IMAGE", help="8- or 16-bit PNG, JPEG or TIFF files or globs, at the calibrated size")
     p.add_argument("--camera", type=int, required=True, help="the camera that took them")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the undistorted images (same names)")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="folder for the undistorted images (same names, their folders mirrored)")
 
     p = add("stereo-check", "rectify image pairs of a stereo camera and measure the vertical disparity of matched features")
     p.add_argument("input", metavar="CALIB", help="the calibration")
@@ -184,7 +208,8 @@ def _parser() -> argparse.ArgumentParser:
 
     p = add("export", "export the calibration rigs of .blend files as calibration.json")
     p.add_argument("inputs", nargs="+", metavar="BLEND")
-    p.add_argument("-o", "--output", required=True, help="output .json (one rig), or a folder")
+    p.add_argument("-o", "--output", required=True, help="output .json (one rig), or a folder (any other name): "
+                   "BLEND.json, or BLEND_COLLECTION.json per rig, the inputs' tree mirrored there")
     p.add_argument("--rig", default="", help="the rig to export (an object of it); default: every rig")
     p.add_argument("--reformat", action="store_true",
                    help="write this add-on's own layout; default: every unchanged value as the imported file spelled it")
@@ -220,6 +245,17 @@ def _colour(text: str) -> tuple[float, ...]:
     return values + (1.0,) * (4 - len(values))
 
 
+def _mebibytes(text: str) -> int:
+    """``--max-size``: MiB, more than 0 and at most ``MAX_INPUT_CEILING_MIB``, as bytes."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of MiB") from None
+    if not (0 < value <= MAX_INPUT_CEILING_MIB) or int(value * MIB) < 1:  # also nan, inf, 1e400
+        raise argparse.ArgumentTypeError(f"{text!r}: give more than 0 and at most {MAX_INPUT_CEILING_MIB} MiB")
+    return int(value * MIB)
+
+
 def _size(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
@@ -230,32 +266,62 @@ def _size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def main(argv: Sequence[str]) -> int:
+def main(argv: Sequence[str], prog: str = BLENDER_PROG) -> int:
     """Exit 0 when every file passed, 1 when any failed or any check did not pass, 2 for a usage
-    error. With ``--json``, stdout holds one JSON document and nothing else: whatever Blender or
-    the work prints goes to stderr."""
-    argv = list(argv)
+    error, ``EXIT_READER_GONE`` (quietly) when stdout's reader closed it early. With ``--json``,
+    stdout holds one JSON document and nothing else: whatever Blender or the work prints goes to
+    stderr. ``prog`` is the name the user typed, for usage lines and ``--help``."""
+    try:
+        code = _run(list(argv), prog)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        return code
+    except BrokenPipeError:
+        _drop_closed_streams()
+        return EXIT_READER_GONE
+
+
+def _run(argv: list[str], prog: str) -> int:
     as_json = "--json" in argv
     try:
-        args = _parser().parse_args(argv)
+        args = _parser(prog).parse_args(argv)
     except SystemExit as exit_:  # --help
         return int(exit_.code or 0) if not isinstance(exit_.code, str) else 2
     except _UsageError as err:
-        return _usage_failure(err, as_json, f"{err.usage}{COMMAND}")
+        return _usage_failure(err, as_json, f"{err.usage}{err.prog}")
     batch.DEBUG = args.debug
-    args.command_line = " ".join([COMMAND, *(shlex.quote(a) for a in argv)])  # what made a report's figures
-    files.MAX_INPUT_BYTES = int(args.max_size * 1e6)
+    args.command_line = " ".join([prog, *(shlex.quote(a) for a in argv)])  # what made a report's figures
+    files.MAX_INPUT_BYTES = args.max_size
     try:
         with _stdout_to_stderr():
             results = _dispatch(args)
     except _UsageError as err:
-        return _usage_failure(err, args.json, f"{COMMAND} {args.command}")
+        return _usage_failure(err, args.json, f"{prog} {args.command}")
     except CalibrationError as err:
         results = [batch.FileResult("", False, error=err)]
     except Exception as err:  # noqa: BLE001  (a bug of ours: one line, not a traceback)
         results = [batch.FileResult("", False, error=batch.internal_error(err))]
+    finally:
+        files.MAX_INPUT_BYTES = DEFAULT_MAX_INPUT_BYTES  # the next run in this process starts afresh
     _print(results, args.json, results[0].details if args.command == "stereo-check" and results else None)
     return 0 if results and all(r.ok for r in results) else 1
+
+
+def _drop_closed_streams() -> None:
+    """After a write to a closed pipe: point stdout (and stderr, if its pipe is closed too) at
+    the null device, so that what is still buffered, flushed now or at exit, goes nowhere
+    instead of raising again."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except OSError:
+            try:
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, stream.fileno())
+                os.close(null)
+                stream.flush()
+            except (OSError, ValueError):  # no descriptor (an embedded console): nothing more to do
+                pass
 
 
 def _usage_failure(err: _UsageError, as_json: bool, where: str) -> int:
@@ -291,8 +357,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "validate":
         return batch.validate(batch.expand_inputs(args.inputs), args.format)
     if args.command == "convert":
-        paths, output, many = _inputs_and_output(args)
-        return batch.convert(paths, output, args.to, args.format, args.camera, many)
+        paths, output, into_folder = _inputs_and_output(args)
+        return batch.convert(paths, output, args.to, args.format, args.camera, into_folder)
     if args.command == "compose":
         return [batch.compose(args.device, args.designed, args.output, args.reference, args.to)]
     if args.command == "check":
@@ -300,14 +366,19 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "rectify":
         from .addon import rectification
 
-        paths, output, many = _inputs_and_output(args)
-        to_dir = batch.writes_into_folder(paths, output, many)
-        return batch.run_each(paths, lambda path: rectification.rectify_file(
-            path, batch.output_path_for(path, output, args.to or "json", "-rectified") if to_dir else output,
-            args.left, args.right, args.alpha, args.to))
+        paths, output, into_folder = _inputs_and_output(args)
+        root = batch.common_folder(paths)
+
+        def plan(path):
+            target = batch.output_path_for(path, output, args.to or "json", "-rectified", root) if into_folder else output
+            return batch.Planned([target], lambda: rectification.rectify_file(path, target, args.left, args.right,
+                                                                              args.alpha, args.to))
+
+        return batch.run_planned(paths, plan, into_folder)
     if args.command == "undistort":
         from .addon import stereo_check
 
+        _into_folder(args.images, args.images, args.output, stereo_check.IMAGE_EXTENSIONS, always=True)
         return stereo_check.undistort_files(args.input, args.camera, args.images, args.output)
     if args.command == "stereo-check":
         from .addon import stereo_check
@@ -344,19 +415,41 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "import":
         return _import(batch.expand_inputs(args.inputs), args.output)
     if args.command == "export":
-        return _export(batch.expand_inputs(args.inputs), args.output, args.rig, args.reformat)
+        paths = batch.expand_inputs(args.inputs)
+        into_folder = _into_folder(args.inputs, paths, args.output, (".json",)) or not args.output.lower().endswith(".json")
+        return _export(paths, args.output, args.rig, args.reformat, into_folder)
     raise CalibrationError(f"unknown subcommand {args.command!r}")
 
 
 def _inputs_and_output(args) -> tuple[list[str], str, bool]:
-    """``IN OUT`` or ``IN... -o OUT``: the expanded inputs, the output, and whether the inputs
-    name a set of files (a folder or a glob: the output is then a folder)."""
+    """``IN OUT`` or ``IN... -o OUT``: the expanded inputs, the output, and whether the output
+    is a folder (:func:`_into_folder`)."""
     inputs, output = list(args.inputs), args.output
     if output is None:
         if len(inputs) != 2:
             raise _UsageError("give IN OUT, or IN... -o OUT")
         inputs, output = inputs[:1], inputs[1]
-    return batch.expand_inputs(inputs), output, batch.names_many(inputs)
+    paths = batch.expand_inputs(inputs)
+    return paths, output, _into_folder(inputs, paths, output, CALIBRATION_FILE_SUFFIXES)
+
+
+def _into_folder(patterns: Sequence[str], paths: Sequence[str], output: str, file_suffixes: tuple[str, ...],
+                 always: bool = False) -> bool:
+    """Whether ``output`` is a folder for one output per input: it is one already, ends with a
+    separator, or the inputs are several or name a set (a folder or glob, ``batch.names_many``),
+    or the subcommand writes into a folder ``always``. Then an ``output`` that names a file (an
+    existing one, or a name ending in one of ``file_suffixes``) is a usage error, not a new
+    folder: the user meant one file, and several outputs cannot all be it."""
+    if os.path.isdir(output):
+        return True
+    if not (always or len(paths) > 1 or batch.names_many(patterns)):
+        return output.endswith(os.sep) or bool(os.altsep and output.endswith(os.altsep))
+    if os.path.lexists(output) or output.lower().endswith(file_suffixes):
+        what = "is a file" if os.path.lexists(output) else "names a file"
+        source = (f"{len(paths)} inputs" if len(paths) > 1 else "a folder or glob" if batch.names_many(patterns)
+                  else "this subcommand")
+        raise _UsageError(f"-o {output} {what}, but the outputs of {source} go into a folder: give a folder")
+    return True
 
 
 def _print(results: list[batch.FileResult], as_json: bool, top: dict | None = None) -> None:
@@ -417,36 +510,43 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
     return results
 
 
-def _export(inputs: list[str], output: str, rig: str, reformat: bool = False) -> list[batch.FileResult]:
+def _export(inputs: list[str], output: str, rig: str, reformat: bool, into_folder: bool) -> list[batch.FileResult]:
+    """Every .blend is read (its rigs held as calibrations) before any output is written, so two
+    rigs that would write one file both fail (``batch.run_planned``)."""
     from . import binding
     from .addon import document
 
-    to_dir = os.path.isdir(output) or len(inputs) > 1 or not output.lower().endswith(".json")
-    if to_dir:
-        batch.make_folder(output)
+    root = batch.common_folder(inputs)
 
-    def work(path):
+    def plan(path):
         name = os.path.basename(path)
         scene = binding.open_blend(path)
         imus = [binding.find_rig(scene, None, rig)] if rig else binding.rigs(scene)
         if not imus:
             raise CalibrationError(f"scene {scene.name!r} has no calibration rig", file=name)
-        if not to_dir and len(imus) > 1:
+        if not into_folder and len(imus) > 1:
             raise CalibrationError(f"has {len(imus)} rigs: give --rig, or a folder as -o", file=name)
-        outputs = []
+        writes = []
         for imu in imus:
-            calibration = binding.read_rig(imu, scene)
-            if to_dir:
+            if into_folder:
                 stem = os.path.splitext(name)[0]
                 collection = imu.users_collection[0].name if imu.users_collection else imu.name
-                target = os.path.join(output, f"{stem}.json" if len(imus) == 1 else f"{stem}_{collection}.json")
+                collection = collection.replace("/", "_").replace("\\", "_")  # a name, not a path out of -o
+                target = batch.output_in_folder(path, output, f"{stem}.json" if len(imus) == 1 else
+                                                f"{stem}_{collection}.json", root)
             else:
                 target = output
-            document.dump(calibration, target, keep_text=None if reformat else binding.export_text_of(imu))
-            outputs.append(target)
-        return batch.FileResult(path, True, "blend", outputs=outputs, details={"summary": f"{len(imus)} rig(s)"})
+            writes.append((target, binding.read_rig(imu, scene), None if reformat else binding.export_text_of(imu)))
 
-    return batch.run_each(inputs, work)
+        def finish():
+            for target, calibration, text in writes:
+                document.dump(calibration, target, keep_text=text)
+            return batch.FileResult(path, True, "blend", outputs=[w[0] for w in writes],
+                                    details={"summary": f"{len(imus)} rig(s)"})
+
+        return batch.Planned([w[0] for w in writes], finish)
+
+    return batch.run_planned(inputs, plan, into_folder)
 
 
 # --------------------------------------------------------------------------------------------

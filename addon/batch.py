@@ -300,18 +300,86 @@ def run_each(paths: Sequence[str], work: Callable[[str], FileResult]) -> list[Fi
     """``work`` on each path; whatever goes wrong with one file is that file's error, and the
     others go on. A failure that is not a ``CalibrationError`` is a bug of ours: it is reported
     as an internal error in one line (its traceback on stderr with ``DEBUG``)."""
+    return [_guarded(path, work) for path in paths]
+
+
+def _guarded(path: str, work: Callable[[str], Any]) -> Any:
+    """``work(path)``, or the ``FileResult`` of its failure (as ``run_each`` reports it)."""
+    name = os.path.basename(path)
+    try:
+        return work(path)
+    except CalibrationError as err:
+        return FileResult(path, False, error=err if err.file else err.with_file(name))
+    except OSError as err:
+        return FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror or err}", file=name))
+    except Exception as err:  # noqa: BLE001  (one file's failure must not end the batch)
+        return FileResult(path, False, error=internal_error(err, name))
+
+
+@dataclass
+class Planned:
+    """One input's work split in two, so that a batch can see every output before it writes
+    any: ``outputs`` (known once the input is read: a ROS file per camera, a file per rig) and
+    ``finish``, which writes them and returns the input's result."""
+
+    outputs: list[str]
+    finish: Callable[[], FileResult]
+
+
+def run_planned(paths: Sequence[str], plan: Callable[[str], Planned], into_folder: bool = False) -> list[FileResult]:
+    """``plan`` every input (each failure that file's error, as ``run_each``), then write.
+
+    Before anything is written, an input whose output another input would write too, or whose
+    output is another input of the run, fails naming the other, and nothing is written for
+    it: one output is never written twice in a run, nor an input replaced before it is read.
+    With ``into_folder`` each output's folder is made (the mirrored tree under ``-o``)."""
+    steps = [_guarded(path, plan) for path in paths]
+    inputs = {_same_file_key(path): path for path in paths}
+    writers: dict[str, list[str]] = {}
+    for path, step in zip(paths, steps):
+        if isinstance(step, Planned):
+            for target in step.outputs:
+                owners = writers.setdefault(_same_file_key(target), [])
+                if path not in owners:
+                    owners.append(path)
     results = []
-    for path in paths:
-        name = os.path.basename(path)
-        try:
-            results.append(work(path))
-        except CalibrationError as err:
-            results.append(FileResult(path, False, error=err if err.file else err.with_file(name)))
-        except OSError as err:
-            results.append(FileResult(path, False, error=CalibrationError(f"cannot write: {err.strerror or err}", file=name)))
-        except Exception as err:  # noqa: BLE001  (one file's failure must not end the batch)
-            results.append(FileResult(path, False, error=internal_error(err, name)))
+    for path, step in zip(paths, steps):
+        if isinstance(step, Planned):
+            clash = _output_clash(path, step.outputs, inputs, writers)
+            step = FileResult(path, False, error=clash) if clash else _guarded(path, lambda _: _finish(step, into_folder))
+        results.append(step)
     return results
+
+
+def _finish(step: Planned, into_folder: bool) -> FileResult:
+    if into_folder:
+        for target in step.outputs:
+            make_folder(os.path.dirname(target) or os.curdir)
+    return step.finish()
+
+
+def _output_clash(path: str, outputs: Sequence[str], inputs: dict[str, str],
+                  writers: dict[str, list[str]]) -> CalibrationError | None:
+    """Why ``path`` may not write ``outputs``: it would write one twice, another input writes
+    one too, or one is another input of the run; ``None`` when it may."""
+    name = os.path.basename(path)
+    keys = [_same_file_key(target) for target in outputs]
+    for target, key in zip(outputs, keys):
+        if keys.count(key) > 1:
+            return CalibrationError(f"would write {target} twice: refused, nothing written", "-o", name)
+        others = [other for other in writers.get(key, ()) if other != path]
+        if others:
+            return CalibrationError(f"{target} would also be the output of {', '.join(others)}: refused, nothing "
+                                    "written for either (one output per input)", "-o", name)
+        if inputs.get(key, path) != path:
+            return CalibrationError(f"{target} is another input of this run ({inputs[key]}): refused, nothing "
+                                    "written (give another -o)", "-o", name)
+    return None
+
+
+def _same_file_key(path: str) -> str:
+    """One key for every spelling of a file's path (relative, ``..``, a linked folder)."""
+    return os.path.normcase(os.path.realpath(path))
 
 
 def internal_error(err: Exception, file: str | None = None) -> CalibrationError:
@@ -381,27 +449,39 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
     return run_each([output], work)[0]
 
 
-def output_path_for(path: str, output_dir: str, fmt: str, tag: str = "") -> str:
-    """``DIR/<input stem><tag><format suffix>``, e.g. ``out/rig-rectified.json``."""
+def output_path_for(path: str, output_dir: str, fmt: str, tag: str = "", root: str | None = None) -> str:
+    """``DIR/<input stem><tag><format suffix>``, e.g. ``out/rig-rectified.json``, in the input's
+    folder mirrored under ``DIR`` (see :func:`output_in_folder`)."""
     stem = Path(path).name
-    for suffix in (".json", ".yaml", ".yml"):
+    for suffix in INPUT_EXTENSIONS:
         if stem.lower().endswith(suffix):
             stem = stem[: -len(suffix)]
-    return os.path.join(output_dir, stem + tag + SUFFIXES[fmt])
+    return output_in_folder(path, output_dir, stem + tag + SUFFIXES[fmt], root)
+
+
+def output_in_folder(path: str, output_dir: str, name: str, root: str | None = None) -> str:
+    """``output_dir/<path's folder relative to root>/name``: the input tree mirrored under the
+    output folder, as ``cp --parents`` and ``rsync -R`` do, so inputs of one name in different
+    folders get different outputs. ``root`` is the inputs' :func:`common_folder` (default: the
+    input's own folder, a flat output). An output that would replace its input is refused."""
+    folder = os.path.dirname(os.path.abspath(path))
+    relative = os.path.relpath(folder, root or folder)
+    target = os.path.normpath(os.path.join(output_dir, relative, name))
+    if _same_file_key(target) == _same_file_key(path):
+        raise CalibrationError(f"the output {target} would replace the input: give another -o folder", "-o",
+                               os.path.basename(path))
+    return target
+
+
+def common_folder(paths: Sequence[str]) -> str | None:
+    """The deepest folder holding every one of ``paths`` (absolute), ``None`` for no paths."""
+    folders = [os.path.dirname(os.path.abspath(p)) for p in paths]
+    return os.path.commonpath(folders) if folders else None
 
 
 def names_many(patterns: Iterable[str]) -> bool:
     """Whether the inputs as given name a set of files (a folder or a glob), however many it holds."""
     return any(os.path.isdir(p) or glob.has_magic(p) for p in patterns)
-
-
-def writes_into_folder(inputs: Sequence[str], output: str, many: bool = False) -> bool:
-    """Whether ``output`` is a folder for one file per input (and then make it): it already is
-    one, ends with a separator, or the inputs are several or name a set (``many``)."""
-    if not (many or len(inputs) > 1 or os.path.isdir(output) or output.endswith(os.sep)):
-        return False
-    make_folder(output)
-    return True
 
 
 def make_folder(output: str) -> None:
@@ -415,33 +495,34 @@ def make_folder(output: str) -> None:
 
 
 def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str | None = None,
-            camera: int | None = None, many: bool = False) -> list[FileResult]:
-    """``convert IN OUT`` (one file) or ``convert IN... -o DIR`` (each into DIR; also for one
-    file found in a folder or glob, ``many``)."""
-    to_dir = writes_into_folder(inputs, output, many)
-    if to_dir:
-        if not to:
-            raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
+            camera: int | None = None, into_folder: bool = False) -> list[FileResult]:
+    """``convert IN OUT`` (one file) or, ``into_folder``, ``convert IN... -o DIR`` (each into
+    DIR, the inputs' tree mirrored there). Every input is read before any output is written:
+    two inputs that would write one file both fail (:func:`run_planned`)."""
+    if into_folder and not to:
+        raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
+    root = common_folder(inputs)
 
-    def work(path):
+    def plan(path):
         calibration, found = load_any(path, fmt)
-        target_format = output_format(output, to) if not to_dir else to
-        outputs = []
+        target_format = to if into_folder else output_format(output, to)
+        base = output_path_for(path, output, target_format, root=root) if into_folder else output
         if target_format == "ros" and camera is None and len(calibration.cameras) > 1:
             # ROS holds one camera per file: one file per camera
-            base = output_path_for(path, output, "ros") if to_dir else output
             stem, ext = os.path.splitext(base)
-            for index in range(len(calibration.cameras)):
-                target = f"{stem}_cam{index}{ext or '.yaml'}"
-                save_any(calibration, target, "ros", index)
-                outputs.append(target)
+            writes = [(f"{stem}_cam{index}{ext or '.yaml'}", index) for index in range(len(calibration.cameras))]
         else:
-            target = output_path_for(path, output, target_format) if to_dir else output
-            save_any(calibration, target, target_format, camera or 0)
-            outputs.append(target)
-        return FileResult(path, True, found, outputs=outputs, details={"summary": f"{found} -> {target_format}"})
+            writes = [(base, camera or 0)]
 
-    return run_each(inputs, work)
+        def finish():
+            for target, index in writes:
+                save_any(calibration, target, target_format, index)
+            return FileResult(path, True, found, outputs=[t for t, _ in writes],
+                              details={"summary": f"{found} -> {target_format}"})
+
+        return Planned([t for t, _ in writes], finish)
+
+    return run_planned(inputs, plan, into_folder)
 
 
 def compose(stereo_path: str, designed_path: str, output: str, reference: int = 0, to: str | None = None) -> FileResult:

@@ -54,7 +54,7 @@ RANSAC_THRESHOLD_PX = 1.0
 MAX_FEATURES = 5000
 #: fewer matches than this measure nothing (the fundamental matrix needs 8)
 MIN_MATCHES = 8
-_IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 
 
 # --------------------------------------------------------------------------------------------
@@ -168,7 +168,9 @@ def undistort_image(camera, image: np.ndarray, name: str = "image", table: np.nd
 
 def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[str], out_dir: str):
     """``calibration undistort CALIB --camera N IMAGE... -o DIR``: one ``FileResult`` per image,
-    each written to ``DIR/<name>`` (PNG keeps 16 bits). A bad calibration or camera fails all."""
+    each written to ``DIR/<name>`` (PNG keeps 16 bits), in the image's folder mirrored under DIR
+    (``batch.output_in_folder``); two images that would write one file both fail. A bad
+    calibration or camera fails all."""
     from . import batch
 
     try:
@@ -180,22 +182,24 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
     except CalibrationError as err:
         return [batch.FileResult(os.fspath(calibration_path), False,
                                  error=err.with_file(os.path.basename(os.fspath(calibration_path))))]
+    root = batch.common_folder(paths)
 
-    def work(path):
+    def plan(path):
         name = os.path.basename(path)
-        image = read_image(path, "IMAGE")
-        out = undistort_image(camera, image, name, table, camera_path)
-        target = os.path.join(out_dir, name)
-        if os.path.abspath(target) == os.path.abspath(path):
-            raise CalibrationError("the output would replace the input: give another -o folder", "-o", name)
-        write_image(target, out)
-        height, width = out.shape[:2]
-        return batch.FileResult(path, True, "image", outputs=[target],
-                                details={"summary": f"camera {camera_index}, {width}x{height}, {out.dtype}",
-                                         "camera": camera_index})
+        target = batch.output_in_folder(path, out_dir, name, root)
 
-    batch.make_folder(out_dir)
-    return batch.run_each(paths, work)
+        def finish():
+            image = read_image(path, "IMAGE")
+            out = undistort_image(camera, image, name, table, camera_path)
+            write_image(target, out)
+            height, width = out.shape[:2]
+            return batch.FileResult(path, True, "image", outputs=[target],
+                                    details={"summary": f"camera {camera_index}, {width}x{height}, {out.dtype}",
+                                             "camera": camera_index})
+
+        return batch.Planned([target], finish)
+
+    return batch.run_planned(paths, plan, into_folder=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -539,7 +543,7 @@ def images_in(patterns: Sequence[str], field: str, sort: bool = True) -> list[st
     for pattern in patterns:
         if os.path.isdir(pattern):
             expanded = sorted(os.path.join(pattern, n) for n in os.listdir(pattern)
-                              if n.lower().endswith(_IMAGE_EXTENSIONS) and not n.startswith("."))
+                              if n.lower().endswith(IMAGE_EXTENSIONS) and not n.startswith("."))
         elif glob.has_magic(pattern):
             expanded = [p for p in batch.expand_inputs([pattern]) if os.path.isfile(p)]
         else:

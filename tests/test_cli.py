@@ -208,7 +208,7 @@ def test_preview_subcommand(tmp_path):
 
 def test_a_folder_of_one_file_converts_into_a_folder(extension, tmp_path, capsys):
     """A folder (or glob) names a set of files, so -o is a folder even when the set holds one;
-    an -o that is a file is refused, with nothing written and no traceback."""
+    an -o that is a file is a usage error, with nothing written and no traceback."""
     folder = tmp_path / "calib"
     folder.mkdir()
     (folder / "rig.json").write_text(EXAMPLE.read_text())
@@ -221,8 +221,8 @@ def test_a_folder_of_one_file_converts_into_a_folder(extension, tmp_path, capsys
     taken = tmp_path / "taken"
     taken.write_text("mine")
     for command in (["convert", str(folder), "-o", str(taken), "--to", "kalibr"], ["rectify", str(folder), "-o", str(taken)]):
-        assert handler(command) == 1
-        assert f"{taken} is a file" in capsys.readouterr().out
+        assert handler(command) == 2
+        assert f"-o {taken} is a file, but the outputs of a folder or glob go into a folder" in capsys.readouterr().err
         assert taken.read_text() == "mine"
 
 
@@ -305,7 +305,7 @@ def test_a_batch_of_hostile_files_converts_the_good_ones(extension, tmp_path, ca
     text = "\n".join(lines)
     assert "new\\nline.json" in text and "bad-\\udcff.json" in text
     assert "not a regular file (a FIFO)" in text and "not a regular file (a character device)" in text
-    assert "nested more than 64 levels" in text and "5000 digits" in text and "over the input limit of 2000000 bytes" in text
+    assert "nested more than 64 levels" in text and "5000 digits" in text and "over the input limit of 2097152 bytes" in text
     assert "Traceback" not in text
     code, report, _ = _json_run(handler, capfd, "validate", folder, "--max-size", "2")
     assert code == 1 and report["failed"] == 7 and not report["passed"]

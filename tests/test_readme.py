@@ -65,7 +65,7 @@ def clone(tmp_path_factory) -> Path:
         "#!/usr/bin/env bash\n"
         "# blender -b -c calibration ARGS: the extension's command line, through the bpy module\n"
         '[ "$1 $2 $3" = "-b -c calibration" ] || { echo "blender stand-in: only -b -c calibration" >&2; exit 2; }\n'
-        f'exec "{sys.executable}" "{folder}/tools/calibration_cli.py" "${{@:4}}"\n'
+        f'exec "{sys.executable}" "{folder}/tools/calibration_cli.py" "--prog=blender -b -c calibration" "${{@:4}}"\n'
     )
     blender.chmod(0o755)
     return folder
