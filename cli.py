@@ -463,6 +463,7 @@ def _print(results: list[batch.FileResult], as_json: bool, top: dict | None = No
         return
     for result in results:
         print(result.line() if result.path else batch.one_line(f"FAIL {result.error}"))
+    sys.stdout.flush()  # before the count: when the lines found no reader (a closed pipe), nor does the count
     failed = sum(not r.ok for r in results)
     if len(results) > 1 or failed:
         print(f"{len(results) - failed} ok, {failed} failed", file=sys.stderr)

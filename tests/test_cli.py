@@ -358,3 +358,195 @@ def test_a_warning_is_a_line_of_its_own_and_in_the_json():
     assert result.line().splitlines() == ["OK   a.json -> b.yaml", "WARN a.json: x dropped", "WARN a.json: y\\nz"]
     assert result.to_json()["warnings"] == ["x dropped", "y\nz"]
     assert batch.FileResult("c.json", True).to_json()["warnings"] == []
+
+
+# --------------------------------------------------------------------------------------------
+# the batch contract: distinct outputs, usage errors, a closed pipe, the command's name
+
+
+def _one_json_usage_error(handler, capfd, *args) -> str:
+    """Run with --json, expect exit 2 and one JSON document with the usage error; returns it."""
+    code, report, _err = _json_run(handler, capfd, *args)
+    assert code == 2, (args, report)
+    assert report["passed"] is False and report["files"] == [], args
+    return report["usage_error"]
+
+
+def test_max_size_is_mib_and_a_bad_value_is_a_usage_error(extension, tmp_path, capfd):
+    """nan, inf, 1e400 (inf as a float), negative, zero, a limit under one byte, over the ceiling:
+    exit 2 with the usage error, no traceback; the value is MiB (2^20 bytes) and lasts one run."""
+    handler = extension.cli.cli_handler
+    for value in ("nan", "inf", "1e400", "-1", "0", "1e-9", "2000", "lots"):
+        message = _one_json_usage_error(handler, capfd, "validate", EXAMPLE, "--max-size", value)
+        assert message.startswith(f"argument --max-size: '{value}'"), message
+        assert handler(["validate", str(EXAMPLE), "--max-size", value]) == 2
+        out, err = capfd.readouterr()
+        assert out == "" and "--max-size" in err and "Traceback" not in err
+    size = EXAMPLE.stat().st_size
+    assert handler(["validate", str(EXAMPLE), "--max-size", "0.001"]) == 1  # 1048 bytes
+    assert f"{size} bytes, over the input limit of 1048 bytes" in capfd.readouterr().out
+    assert handler(["validate", str(EXAMPLE)]) == 0  # the default again: 16 MiB
+    assert handler(["validate", "--help"]) == 0
+    assert "default 16 MiB" in " ".join(capfd.readouterr().out.split())
+
+
+def test_an_output_naming_one_file_with_several_inputs_is_a_usage_error(extension, tmp_path, capfd):
+    """rectify examples/ -o OUT/r.json once made r.json a folder and wrote two inputs into one
+    file; a file name as -o with several inputs (or a folder or glob) is a usage error, and
+    nothing is written or made."""
+    handler = extension.cli.cli_handler
+    blocker = tmp_path / "taken.txt"
+    blocker.write_text("mine")
+    cases = [
+        (["rectify", ROOT / "examples", "-o", tmp_path / "OUT" / "r.json"], "names a file, but the outputs of 5 inputs"),
+        (["convert", EXAMPLE, ROOT / "examples" / "device.json", "-o", tmp_path / "one-camchain.yaml", "--to", "kalibr"],
+         "names a file, but the outputs of 2 inputs"),
+        (["convert", ROOT / "examples" / "stereo", "-o", tmp_path / "one.json", "--to", "json"],
+         "names a file, but the outputs of a folder or glob"),
+        (["convert", EXAMPLE, ROOT / "examples" / "device.json", "-o", blocker, "--to", "json"], "is a file"),
+        (["export", tmp_path / "a.blend", tmp_path / "b.blend", "-o", tmp_path / "rigs.json"], "names a file"),
+        (["undistort", ROOT / "examples" / "stereo" / "calibration.json", "--camera", "0",
+          ROOT / "examples" / "stereo" / "left.png", "-o", tmp_path / "left.png"], "names a file"),
+    ]
+    for args, says in cases:
+        message = _one_json_usage_error(handler, capfd, *args)
+        assert says in message and "give a folder" in message, message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken.txt"] and blocker.read_text() == "mine"
+
+
+def _two_rigs_of_one_name(tmp_path: Path) -> tuple[Path, dict, dict]:
+    """``tmp_path/in/a/calibration.json`` and ``tmp_path/in/b/calibration.json``, different rigs."""
+    first, second = example(), json.loads((ROOT / "examples" / "stereo" / "calibration.json").read_text())
+    for folder, doc in (("a", first), ("b", second)):
+        (tmp_path / "in" / folder).mkdir(parents=True)
+        (tmp_path / "in" / folder / "calibration.json").write_text(json.dumps(doc))
+    return tmp_path / "in", first, second
+
+
+def test_inputs_of_one_name_in_different_folders_get_their_own_outputs(extension, tmp_path, capfd):
+    """The input tree is mirrored under -o, relative to the inputs' common folder, for convert,
+    rectify, undistort and export: no output is lost to another of the same name."""
+    handler = extension.cli.cli_handler
+    inputs, first, second = _two_rigs_of_one_name(tmp_path)
+    code, report, _ = _json_run(handler, capfd, "convert", inputs, "-o", tmp_path / "kalibr", "--to", "kalibr")
+    assert code == 0 and [f["outputs"] for f in report["files"]] == [
+        [str(tmp_path / "kalibr" / "a" / "calibration-camchain.yaml")], [str(tmp_path / "kalibr" / "b" / "calibration-camchain.yaml")]]
+    for folder, doc in (("a", first), ("b", second)):
+        assert handler(["convert", str(tmp_path / "kalibr" / folder / "calibration-camchain.yaml"), str(tmp_path / f"{folder}.json")]) == 0
+        back = json.loads((tmp_path / f"{folder}.json").read_text())
+        assert same_bits(back["cameras"][1]["imuToCamera"], doc["cameras"][1]["imuToCamera"])
+    capfd.readouterr()
+    code, report, _ = _json_run(handler, capfd, "rectify", inputs / "a" / "calibration.json", inputs / "b" / "calibration.json",
+                                "-o", tmp_path / "rectified")
+    assert code == 0
+    rectified = [json.loads((tmp_path / "rectified" / f / "calibration-rectified.json").read_text()) for f in "ab"]
+    assert rectified[0]["cameras"][0]["focalLengthX"] != rectified[1]["cameras"][0]["focalLengthX"]
+    stereo = ROOT / "examples" / "stereo"
+    for folder in ("l", "r"):
+        (tmp_path / "photos" / folder).mkdir(parents=True)
+    (tmp_path / "photos" / "l" / "frame.png").write_bytes((stereo / "left.png").read_bytes())
+    (tmp_path / "photos" / "r" / "frame.png").write_bytes((stereo / "right.png").read_bytes())
+    code, report, _ = _json_run(handler, capfd, "undistort", stereo / "calibration.json", "--camera", "0",
+                                tmp_path / "photos" / "l" / "frame.png", tmp_path / "photos" / "r" / "frame.png",
+                                "-o", tmp_path / "undistorted")
+    assert code == 0
+    written = [(tmp_path / "undistorted" / f / "frame.png").read_bytes() for f in "lr"]
+    assert written[0] != written[1]
+    for folder in "ab":
+        assert handler(["import", str(inputs / folder / "calibration.json"), "-o", str(inputs / folder / "rig.blend")]) == 0
+    capfd.readouterr()
+    code, report, _ = _json_run(handler, capfd, "export", inputs / "*" / "rig.blend", "-o", tmp_path / "exported")
+    assert code == 0
+    for folder, doc in (("a", first), ("b", second)):
+        assert same_bits(json.loads((tmp_path / "exported" / folder / "rig.json").read_text()), doc)
+
+
+def test_two_inputs_that_would_write_one_output_both_fail_and_nothing_is_written(extension, tmp_path, capfd):
+    """rig.json and rig.yaml convert to one rig-camchain.yaml; a two-camera rig.json to ROS
+    writes rig_cam0.yaml, as rig_cam0.json does: each such input fails naming the other, before
+    anything is written, and the other inputs go on. An output that is another input of the run
+    (it would be replaced) fails too."""
+    handler = extension.cli.cli_handler
+    folder = tmp_path / "in"
+    folder.mkdir()
+    (folder / "rig.json").write_text(EXAMPLE.read_text())
+    kalibr_text = (ROOT / "tests" / "data" / "formats" / "euroc_kalibr_imucam_chain_openvins.yaml").read_text()
+    (folder / "rig.yaml").write_text(kalibr_text)
+    (folder / "other.json").write_text(EXAMPLE.read_text())
+    out = tmp_path / "out"
+    code, report, _ = _json_run(handler, capfd, "convert", folder, "-o", out, "--to", "kalibr")
+    assert code == 1 and report["failed"] == 2
+    files = {Path(f["file"]).name: f for f in report["files"]}
+    target = out / "rig-camchain.yaml"
+    for name, other in (("rig.json", "rig.yaml"), ("rig.yaml", "rig.json")):
+        error = files[name]["error"]
+        assert error["file"] == name and error["path"] == "-o"
+        assert error["message"].startswith(f"{target} would also be the output of {folder / other}: refused"), error
+    assert sorted(p.name for p in out.iterdir()) == ["other-camchain.yaml"]
+    code, report, _ = _json_run(handler, capfd, "rectify", folder / "rig.json", folder / "rig.yaml", "-o", tmp_path / "rect")
+    assert code == 1 and report["failed"] == 2 and not (tmp_path / "rect").exists()
+
+    ros = tmp_path / "ros"
+    ros.mkdir()
+    (ros / "rig.json").write_text(EXAMPLE.read_text())  # two cameras: rig_cam0.yaml, rig_cam1.yaml
+    (ros / "rig_cam0.json").write_text(json.dumps({**example(), "cameras": example()["cameras"][:1]}))
+    assert handler(["convert", str(ros), "-o", str(tmp_path / "ros-out"), "--to", "ros"]) == 1
+    lines = capfd.readouterr().out.splitlines()
+    assert len(lines) == 2 and all(line.startswith("FAIL") for line in lines), lines
+    assert f"would also be the output of {ros / 'rig_cam0.json'}" in lines[0]
+    assert not (tmp_path / "ros-out").exists()  # not even rig_cam1.yaml, nor the folder
+
+    same = tmp_path / "same"
+    same.mkdir()
+    (same / "a.json").write_text(EXAMPLE.read_text())
+    (same / "a-camchain.yaml").write_text(kalibr_text)
+    code, report, _ = _json_run(handler, capfd, "convert", same, "-o", same, "--to", "kalibr")
+    files = {Path(f["file"]).name: f for f in report["files"]}
+    assert code == 1 and "is another input of this run" in files["a.json"]["error"]["message"]
+    assert (same / "a-camchain.yaml").read_text() == kalibr_text and files["a-camchain.yaml"]["ok"]
+
+
+def _run_into_closed_pipe(*args):
+    """bin/calibration with stdout a pipe whose reader has already gone (as ``| head -c 0``)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    env = dict(os.environ, PYTHON=sys.executable)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    try:
+        return subprocess.run([str(LAUNCHER), *map(str, args)], stdout=write_end, stderr=subprocess.PIPE,
+                              text=True, env=env, timeout=600)
+    finally:
+        os.close(write_end)
+
+
+def test_a_closed_stdout_ends_quietly(tmp_path):
+    """validate --json ... | head: no BrokenPipeError traceback, nothing on stderr, exit 141
+    (128 + SIGPIPE, as a shell reports for cat), text and JSON; the work itself is done."""
+    folder, _first, _second = _two_rigs_of_one_name(tmp_path)
+    for args in (["validate", "--json", folder], ["convert", folder, "-o", tmp_path / "out", "--to", "json"]):
+        job = _run_into_closed_pipe(*args)
+        assert (job.returncode, job.stderr) == (141, ""), (args, job.stderr)
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a", "b"]
+    # a real `| head -c 10`, with more output than the pipe holds
+    for index in range(300):
+        (folder / f"copy{index}.json").write_text(EXAMPLE.read_text())
+    env = dict(os.environ, PYTHON=sys.executable)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    job = subprocess.run(["bash", "-c", f'"{LAUNCHER}" validate --json "{folder}" | head -c 10; exit "${{PIPESTATUS[0]}}"'],
+                         capture_output=True, text=True, env=env, timeout=600)
+    assert (job.returncode, job.stdout, job.stderr) == (141, '{\n  "passe', "")
+
+
+def test_usage_lines_name_the_command_as_it_was_typed(extension, capfd):
+    env = dict(os.environ, PYTHON=sys.executable)
+    env.pop("BLENDER_USER_RESOURCES", None)
+    job = subprocess.run(["bin/calibration", "convert", str(EXAMPLE)], capture_output=True, text=True, env=env, cwd=ROOT,
+                         timeout=600)
+    assert job.returncode == 2 and job.stderr == "bin/calibration convert: error: give IN OUT, or IN... -o OUT\n"
+    job = subprocess.run(["bin/calibration", "validate", "--max-size", "nan", "x.json"], capture_output=True, text=True,
+                         env=env, cwd=ROOT, timeout=600)
+    assert job.returncode == 2 and job.stderr.startswith("usage: bin/calibration validate [-h]")
+    assert "bin/calibration validate: error: argument --max-size" in job.stderr and "blender" not in job.stderr
+    handler = extension.cli.cli_handler  # what Blender runs keeps its own name
+    assert handler(["--help"]) == 0
+    assert capfd.readouterr().out.startswith("usage: blender -b -c calibration [-h]")
