@@ -30,14 +30,15 @@ DEFAULT_MAX_INPUT_BYTES = files.MAX_INPUT_BYTES
 MAX_INPUT_CEILING_MIB = 1024
 #: names of one file, per subcommand: such an ``-o`` with several inputs is a usage error
 CALIBRATION_FILE_SUFFIXES = (".json", ".yaml", ".yml")
+#: ``--help`` of convert, rectify, undistort and export (and of the command)
 OUTPUT_RULE = (
     "Several inputs, or a folder or glob: -o is a folder and the inputs' tree is mirrored under it, relative to "
     "the inputs' common folder (as cp --parents, rsync -R), so a/calibration.json and b/calibration.json write "
     "DIR/a/... and DIR/b/...; inputs that would still write one file (rig.json and rig.yaml) both fail, before "
     "anything is written, naming each other. Such an -o that names a file (an existing file, or a name ending in "
-    "the subcommand's output suffix, .json, .yaml) is a usage error (exit 2). Exit codes: 0 all passed, 1 a file "
-    "failed, 2 usage error, 141 stdout closed early (... | head), quietly."
+    "the output's suffix: .json, .yaml, .yml; an image's for undistort) is a usage error. "
 )
+EXIT_CODES = "Exit codes: 0 all passed, 1 a file failed, 2 usage error, 141 stdout closed early (... | head), quietly."
 
 _handle = None
 
@@ -65,12 +66,13 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
         prog=prog,
         description="Validate, convert and combine camera-IMU calibrations (Spectacular AI calibration.json, "
         "Kalibr camchain, ROS camera_info, OpenCV stereo YAML); build and export Blender rigs.",
-        epilog=OUTPUT_RULE,
+        epilog=OUTPUT_RULE + EXIT_CODES,
     )
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
 
-    def add(name, help_text):
-        p = sub.add_parser(name, help=help_text, description=help_text, epilog=OUTPUT_RULE)
+    def add(name, help_text, many_to_folder=False):
+        epilog = OUTPUT_RULE + EXIT_CODES if many_to_folder else EXIT_CODES
+        p = sub.add_parser(name, help=help_text, description=help_text, epilog=epilog)
         p.add_argument("--json", action="store_true", help="print one JSON report on stdout, and nothing else there")
         p.add_argument("--debug", action="store_true", help="print the traceback of an internal error (on stderr)")
         p.add_argument("--max-size", type=_mebibytes, default=DEFAULT_MAX_INPUT_BYTES, metavar="MIB",
@@ -82,7 +84,7 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="FILE", help="files, globs or directories")
     p.add_argument("--format", choices=batch.FORMATS, help="read every input as this format (default: by name and content)")
 
-    p = add("convert", "convert calibration files between formats (by extension or --to)")
+    p = add("convert", "convert calibration files between formats (by extension or --to)", many_to_folder=True)
     p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
     p.add_argument("-o", "--output", help="output file, or folder for many inputs (their tree mirrored there)")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
@@ -101,7 +103,8 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("--reference", required=True, help="the reference calibration (e.g. the per-device one)")
     p.add_argument("--indoor", action="store_true", help="indoor limits: 3 degrees instead of 1")
 
-    p = add("rectify", "stereo-rectify a calibration: one pinhole for the pair, imuToCamera' = g(R_i) imuToCamera_i")
+    p = add("rectify", "stereo-rectify a calibration: one pinhole for the pair, imuToCamera' = g(R_i) imuToCamera_i",
+            many_to_folder=True)
     p.add_argument("inputs", nargs="+", metavar="IN", help="IN OUT, or IN... -o DIR")
     p.add_argument("-o", "--output", help="output file, or folder for many inputs (their tree mirrored there)")
     p.add_argument("--left", type=int, default=0, help="the left camera (default 0)")
@@ -109,7 +112,8 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.0, help="0: only valid pixels (no black borders), 1: every source pixel")
     p.add_argument("--to", choices=batch.FORMATS, help=f"output format (default: from the output name: {batch.OUTPUT_NAME_RULE})")
 
-    p = add("undistort", "undistort photos of one camera to its Blender camera's pinhole (the calibration's fx, fy, cx, cy)")
+    p = add("undistort", "undistort photos of one camera to its Blender camera's pinhole (the calibration's fx, fy, cx, cy)",
+            many_to_folder=True)
     p.add_argument("input", metavar="CALIB", help="the calibration")
     p.add_argument("images", nargs="+", metavar="IMAGE", help="8- or 16-bit PNG, JPEG or TIFF files or globs, at the calibrated size")
     p.add_argument("--camera", type=int, required=True, help="the camera that took them")
@@ -206,7 +210,7 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", metavar="IN")
     p.add_argument("-o", "--output", required=True, help="the .blend to write (all inputs in one scene)")
 
-    p = add("export", "export the calibration rigs of .blend files as calibration.json")
+    p = add("export", "export the calibration rigs of .blend files as calibration.json", many_to_folder=True)
     p.add_argument("inputs", nargs="+", metavar="BLEND")
     p.add_argument("-o", "--output", required=True, help="output .json (one rig), or a folder (any other name): "
                    "BLEND.json, or BLEND_COLLECTION.json per rig, the inputs' tree mirrored there")

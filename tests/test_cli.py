@@ -550,3 +550,6 @@ def test_usage_lines_name_the_command_as_it_was_typed(extension, capfd):
     handler = extension.cli.cli_handler  # what Blender runs keeps its own name
     assert handler(["--help"]) == 0
     assert capfd.readouterr().out.startswith("usage: blender -b -c calibration [-h]")
+    assert handler(["convert", "--help"]) == 0
+    text = " ".join(capfd.readouterr().out.split())
+    assert "the inputs' tree is mirrored under it" in text and "141 stdout closed early" in text
