@@ -527,9 +527,10 @@ def test_a_closed_stdout_ends_quietly(tmp_path):
         job = _run_into_closed_pipe(*args)
         assert (job.returncode, job.stderr) == (141, ""), (args, job.stderr)
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a", "b"]
-    # a real `| head -c 10`, with more output than the pipe holds
-    for index in range(300):
-        (folder / f"copy{index}.json").write_text(EXAMPLE.read_text())
+    # a real `| head -c 10`, with far more output (about 1 MB) than the pipe holds
+    text = EXAMPLE.read_text()
+    for index in range(1500):
+        (folder / f"copy{index:04d}-{'x' * 200}.json").write_text(text)
     env = dict(os.environ, PYTHON=sys.executable)
     env.pop("BLENDER_USER_RESOURCES", None)
     job = subprocess.run(["bash", "-c", f'"{LAUNCHER}" validate --json "{folder}" | head -c 10; exit "${{PIPESTATUS[0]}}"'],
