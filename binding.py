@@ -6,9 +6,11 @@ This module alone knows how a calibration lives in a scene:
   down, a Blender camera down -Z with Y up);
 - the scene unit scale (the file is in metres, a CAD scene may be in millimetres);
 - the float64 bookkeeping: Blender keeps transforms in float32, so each object carries the
-  exact JSON of what it was imported from plus a snapshot of the pose it was given. An object
-  whose pose still matches its snapshot exports its original numbers bit-for-bit; one that was
-  moved exports what its world matrix says now.
+  exact JSON of what it was imported from plus a snapshot of the pose it was given (as Blender
+  holds it). An object whose pose still matches its snapshot exports its original numbers
+  bit-for-bit; one that was moved or turned exports its original pose with that edit (read
+  from the float32 matrices, ``sensor_edit``) applied in float64: a move keeps the rotation
+  bit-for-bit, a turn about its own centre keeps the centre.
 
 The rig: an IMU empty (the root), one camera object per ``cameras[]`` entry and an ``output``
 empty when the file has ``imuToOutput``, all in one collection, parented to the IMU.
@@ -16,6 +18,7 @@ empty when the file has ``imuToOutput``, all in one collection, parented to the 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -31,7 +34,7 @@ from .addon import document, extrinsics, intrinsics
 from .addon.extrinsics import camera_to_camera
 from .addon.document import Calibration, Camera
 from .addon.errors import CalibrationError
-from .addon.transforms import invert_rigid, nearest_rotation, rigid, rigid_part
+from .addon.transforms import edited_imu_to_sensor, invert_rigid, sensor_centre, nearest_rotation, rigid, rigid_part
 
 #: the OpenCV camera frame expressed in a Blender camera's frame, and back (its own inverse)
 OPENCV_TO_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -43,6 +46,12 @@ ROLE_AXES = "AXES"
 
 #: float32 round-off allowed between an untouched object's pose and its snapshot
 _FLOAT32_NOISE = 16.0 * 2.0**-24
+#: the float32 round-off of a pose read from world matrices, relative to their largest entry:
+#: each world matrix entry is a float32 sum of products (parent @ local, a Euler rotation made a
+#: matrix), a few roundings of 2**-24 each; an edit smaller than this cannot be told from none
+_EDIT_NOISE = 16.0 * 2.0**-24
+#: float64 round-off allowed between two computations of the same product of rigid transforms
+_FLOAT64_NOISE = 64.0 * 2.0**-53
 
 
 # --------------------------------------------------------------------------------------------
@@ -50,8 +59,10 @@ _FLOAT32_NOISE = 16.0 * 2.0**-24
 
 
 def metres_per_unit(scene: bpy.types.Scene) -> float:
-    """How many metres one Blender unit is in ``scene`` (its unit scale)."""
-    scale = float(scene.unit_settings.scale_length)
+    """How many metres one Blender unit is in ``scene`` (its unit scale), as it was typed: Blender
+    stores it in float32 (0.001 as 0.0010000000475), read back here as the shortest decimal that
+    float32 number stands for (0.001), so that an edit in millimetres is converted exactly."""
+    scale = float(str(np.float32(scene.unit_settings.scale_length)))
     return scale if scale > 0 and math.isfinite(scale) else 1.0
 
 
@@ -124,29 +135,77 @@ def _snapshot(imu: bpy.types.Object, obj: bpy.types.Object) -> None:
     obj.calibration.rest_pose_json = json.dumps(relative_pose(imu, obj).ravel().tolist())
 
 
-def is_untouched(imu: bpy.types.Object, obj: bpy.types.Object) -> bool:
-    """Whether ``obj`` still sits where the import put it, relative to its IMU."""
+@dataclasses.dataclass(frozen=True)
+class SensorEdit:
+    """What was done to a sensor since its snapshot, in the IMU frame: ``turn``, a rotation about
+    its own centre (None: not turned), then ``shift``, a move of that centre in metres (None: not
+    moved). Read from Blender's float32 matrices: the only float32-derived part of an edited pose."""
+
+    turn: np.ndarray | None
+    shift: np.ndarray | None
+
+    @property
+    def untouched(self) -> bool:
+        return self.turn is None and self.shift is None
+
+    def applied_to(self, imu_to_sensor: np.ndarray, pivot: np.ndarray | None = None) -> np.ndarray:
+        """The float64 ``imu_to_sensor`` moved by this edit (``pivot``: turned about that point of the
+        IMU frame instead, for the other camera of a locked pair); unedited parts keep their bits."""
+        if self.untouched:
+            return imu_to_sensor
+        return edited_imu_to_sensor(imu_to_sensor, self.turn, self.shift, pivot)
+
+
+def _largest_translation(imu: bpy.types.Object, obj: bpy.types.Object, *poses: np.ndarray) -> float:
+    """The largest translation entry (Blender units) of the matrices a pose in the IMU frame is
+    computed from: the world matrices of both objects and of their parents, and the poses."""
+    largest = max(float(np.abs(pose[:3, 3]).max()) for pose in poses)
+    for start in (imu, obj):
+        node = start
+        while node is not None:
+            largest = max(largest, float(np.abs(to_numpy(node.matrix_world)[:3, 3]).max()))
+            node = node.parent
+    return largest
+
+
+def sensor_edit(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> SensorEdit | None:
+    """How ``obj`` was moved or turned relative to its IMU since its snapshot; None when it has
+    none (its pose can only be read from the scene). A difference within float32 round-off of
+    the matrices it is read from is no edit: ``_EDIT_NOISE`` for the rotation (entries of at most
+    1), ``_EDIT_NOISE`` times the largest translation involved for the position."""
     if not obj.calibration.rest_pose_json:
-        return False
+        return None
     rest = np.array(json.loads(obj.calibration.rest_pose_json), dtype=np.float64).reshape(4, 4)
     now = relative_pose(imu, obj)
-    size = 1.0 + float(np.abs(to_numpy(imu.matrix_world)[:3, 3]).max()) + float(np.abs(to_numpy(obj.matrix_world)[:3, 3]).max())
-    rotation_ok = float(np.abs(now[:3, :3] - rest[:3, :3]).max()) <= _FLOAT32_NOISE * 4
-    translation_ok = float(np.abs(now[:3, 3] - rest[:3, 3]).max()) <= _FLOAT32_NOISE * size
-    return rotation_ok and translation_ok
+    # in the IMU frame, so the same for a camera's Blender axes and its OpenCV axes
+    turn = now[:3, :3] @ rest[:3, :3].T
+    shift = now[:3, 3] - rest[:3, 3]
+    turned = float(np.abs(turn - np.eye(3)).max()) > _EDIT_NOISE
+    moved = float(np.abs(shift).max()) > _EDIT_NOISE * _largest_translation(imu, obj, rest, now)
+    return SensorEdit(nearest_rotation(turn) if turned else None, shift * metres_per_unit(scene) if moved else None)
+
+
+def _current_imu_to_sensor(imu, obj, scene, stored: np.ndarray | None, flip: bool) -> tuple[np.ndarray, bool]:
+    """``stored`` (the float64 pose the object was given) moved by the object's edit since, and
+    whether it is unedited; read from the scene when there is nothing stored."""
+    edit = sensor_edit(imu, obj, scene) if stored is not None else None
+    if edit is None:
+        return imu_to_sensor_from_scene(imu, obj, scene, flip), False
+    return edit.applied_to(stored), edit.untouched
+
+
+def _stored_imu_to_output(obj: bpy.types.Object) -> np.ndarray | None:
+    text = obj.calibration.data_json
+    return np.array(json.loads(text), dtype=np.float64) if text else None
 
 
 def current_imu_to_camera(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> tuple[np.ndarray, bool]:
     """``imuToCamera`` of a camera object now, and whether it is the imported one unchanged."""
-    if is_untouched(imu, obj):
-        return camera_entry(obj).imu_to_camera_matrix, True
-    return imu_to_sensor_from_scene(imu, obj, scene, flip=True), False
+    return _current_imu_to_sensor(imu, obj, scene, camera_entry(obj).imu_to_camera_matrix, flip=True)
 
 
 def current_imu_to_output(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> tuple[np.ndarray, bool]:
-    if is_untouched(imu, obj) and obj.calibration.data_json:
-        return np.array(json.loads(obj.calibration.data_json), dtype=np.float64), True
-    return imu_to_sensor_from_scene(imu, obj, scene, flip=False), False
+    return _current_imu_to_sensor(imu, obj, scene, _stored_imu_to_output(obj), flip=False)
 
 
 # --------------------------------------------------------------------------------------------
@@ -937,16 +996,25 @@ def set_stereo_lock(scene: bpy.types.Scene, imu: bpy.types.Object, lock: bool) -
     _forget_pair(imu)
 
 
-def _locked_pair_poses(imu, cameras, poses) -> None:
+def _locked_pair_poses(imu, cameras, poses, scene) -> None:
     """Export of a locked pair that was moved: the camera moved last exports its pose, the other
-    ``T_0->1`` from it, in float64 (not from its float32 object). Untouched, both as imported."""
+    ``T_0->1`` from it, in float64 (not from its float32 object). Untouched, both as imported.
+    When the lock is the one of the two stored poses (``T_0->1`` computed from them, as an import
+    does), the other camera gets the leader's edit about the leader's centre instead: the same
+    pose, with what the edit did not change kept bit-for-bit (a moved pair keeps both rotations)."""
     cam0_to_1 = cam0_to_cam1(imu)
     if cam0_to_1 is None or len(cameras) < 2 or [c.calibration.index for c in cameras[:2]] != [0, 1]:
         return
     if poses[0][1] and poses[1][1]:
         return
     leader = imu.calibration.stereo_leader
-    poses[1 - leader] = (_follower_pose(cam0_to_1, leader, poses[leader][0]), False)
+    stored = [camera_entry(obj).imu_to_camera_matrix for obj in cameras[:2]]
+    edit = sensor_edit(imu, cameras[leader], scene)
+    if edit is not None and _same_in_float64(camera_to_camera(*stored), cam0_to_1):
+        lead_centre = sensor_centre(stored[leader])
+        poses[1 - leader] = (edit.applied_to(stored[1 - leader], pivot=lead_centre), False)
+    else:
+        poses[1 - leader] = (_follower_pose(cam0_to_1, leader, poses[leader][0]), False)
 
 
 #: rig -> the world matrices of its locked pair as last seen (to tell which camera moved)
@@ -961,6 +1029,11 @@ def _forget_pair(imu: bpy.types.Object) -> None:
     """The pair's cameras are moved here, on purpose: neither follows the other this time."""
     _pair_poses.pop(_pair_key(imu), None)
     _pair_bases.pop(_pair_key(imu), None)
+
+
+def _same_in_float64(a: np.ndarray, b: np.ndarray) -> bool:
+    # float64 round-off of the same product computed again (an edited pose differs by far more)
+    return float(np.abs(a - b).max()) <= _FLOAT64_NOISE * (1.0 + float(np.abs(a[:3, 3]).max()))
 
 
 def _world(obj: bpy.types.Object) -> np.ndarray:
@@ -1074,7 +1147,7 @@ def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
     cameras_data = []
     cameras = _sorted_cameras(members)
     poses = [current_imu_to_camera(imu, obj, scene) for obj in cameras]
-    _locked_pair_poses(imu, cameras, poses)
+    _locked_pair_poses(imu, cameras, poses, scene)
     for obj, (matrix, untouched) in zip(cameras, poses):
         camera = camera_entry(obj)
         if not untouched:

@@ -57,3 +57,31 @@ def rotate_rows(rows, matrix) -> np.ndarray:
     rows = np.asarray(rows, dtype=np.float64)
     matrix = np.asarray(matrix, dtype=np.float64)
     return rows[..., 0:1] * matrix[0] + rows[..., 1:2] * matrix[1] + rows[..., 2:3] * matrix[2]
+
+
+def sensor_centre(imu_to_sensor) -> np.ndarray:
+    """The sensor's position in the IMU frame: the point ``x`` that ``imu_to_sensor`` maps to the
+    sensor's origin (``R x + t = 0``). Solved, not ``-R^T t``: a file's rotation is orthonormal
+    only to its digits (1e-12 for 12), and the centre should not depend on that."""
+    imu_to_sensor = np.asarray(imu_to_sensor, dtype=np.float64)
+    return -np.linalg.solve(imu_to_sensor[:3, :3], imu_to_sensor[:3, 3])
+
+
+def edited_imu_to_sensor(imu_to_sensor, turn=None, shift=None, pivot=None) -> np.ndarray:
+    """``imu_to_sensor`` after an edit in the IMU frame: a turn ``turn`` (a rotation) about
+    ``pivot`` (default: the sensor's own centre), then a move of the sensor by ``shift`` (metres,
+    IMU frame). ``None`` for a part that was not edited keeps what it would change bit-for-bit:
+    without a turn the rotation rows are the input's own numbers; a turn about the sensor's
+    own centre keeps that centre (``sensor_centre``). The rest is computed in float64 from the input's
+    numbers, so the only error an edit brings is that of ``turn`` and ``shift`` themselves."""
+    imu_to_sensor = np.asarray(imu_to_sensor, dtype=np.float64)
+    rotation, translation = imu_to_sensor[:3, :3], imu_to_sensor[:3, 3]
+    if turn is not None:
+        centre = sensor_centre(imu_to_sensor)
+        if pivot is not None:
+            centre = pivot + turn @ (centre - pivot)
+        rotation = rotation @ np.asarray(turn, dtype=np.float64).T  # R_sensor_to_imu' = turn @ R_sensor_to_imu
+        translation = -(rotation @ centre)
+    if shift is not None:
+        translation = translation - rotation @ np.asarray(shift, dtype=np.float64)  # centre' = centre + shift
+    return rigid(rotation, translation)
