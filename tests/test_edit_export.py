@@ -93,6 +93,11 @@ def test_a_moved_camera_keeps_its_rotation_and_moves_by_the_edit(bpy_scene, tmp_
     assert same_bits({k: v for k, v in out["cameras"][1].items() if k != "imuToCamera"},
                      {k: v for k, v in before["cameras"][1].items() if k != "imuToCamera"})
     assert same_bits(out.get("imuToOutput"), before.get("imuToOutput"))
+    if source == EXAMPLE:  # the file as it was spelled, but for the three translations of cam1
+        changed = [(a, b) for a, b in zip(EXAMPLE.read_text().splitlines(), (tmp_path / "out.json").read_text().splitlines())
+                   if a != b]
+        assert len(changed) == 3
+        assert all(a.split(",")[:3] == b.split(",")[:3] for a, b in changed)  # the rotation as it was spelled
 
 
 @RIGS

@@ -355,6 +355,7 @@ def test_duplicated_rig_exports_each_copy(bpy_scene, tmp_path):
         if obj.parent in copies:
             copy.parent = copies[obj.parent]
     imu_copy = copies[_objects(bpy)["imu"]]
+    imu_copy.calibration.stereo_locked = False  # cam1 of the copy moves alone (locked, cam0 would lead it back)
     imu_copy.location = (2.0, 0.0, 0.0)
     cam1_copy = next(c for o, c in copies.items() if o.name == "cam1")
     cam1_copy.location.x += 0.01
