@@ -44,12 +44,11 @@ ROLE_CAMERA = "CAMERA"
 ROLE_OUTPUT = "OUTPUT"
 ROLE_AXES = "AXES"
 
-#: float32 round-off allowed between an untouched object's pose and its snapshot
-_FLOAT32_NOISE = 16.0 * 2.0**-24
 #: the float32 round-off of a pose read from world matrices, relative to their largest entry:
 #: each world matrix entry is a float32 sum of products (parent @ local, a Euler rotation made a
-#: matrix), a few roundings of 2**-24 each; an edit smaller than this cannot be told from none
-_EDIT_NOISE = 16.0 * 2.0**-24
+#: matrix), a few roundings of 2**-24 each (4 at most, measured over random rigs and edits), so
+#: an untouched object's pose differs from its snapshot by less; a change above it is an edit
+_FLOAT32_NOISE = 16.0 * 2.0**-24
 #: float64 round-off allowed between two computations of the same product of rigid transforms
 _FLOAT64_NOISE = 64.0 * 2.0**-53
 
@@ -171,8 +170,8 @@ def _largest_translation(imu: bpy.types.Object, obj: bpy.types.Object, *poses: n
 def sensor_edit(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> SensorEdit | None:
     """How ``obj`` was moved or turned relative to its IMU since its snapshot; None when it has
     none (its pose can only be read from the scene). A difference within float32 round-off of
-    the matrices it is read from is no edit: ``_EDIT_NOISE`` for the rotation (entries of at most
-    1), ``_EDIT_NOISE`` times the largest translation involved for the position."""
+    the matrices it is read from is no edit: ``_FLOAT32_NOISE`` for the rotation (entries of at most
+    1), ``_FLOAT32_NOISE`` times the largest translation involved for the position."""
     if not obj.calibration.rest_pose_json:
         return None
     rest = np.array(json.loads(obj.calibration.rest_pose_json), dtype=np.float64).reshape(4, 4)
@@ -180,8 +179,8 @@ def sensor_edit(imu: bpy.types.Object, obj: bpy.types.Object, scene) -> SensorEd
     # in the IMU frame, so the same for a camera's Blender axes and its OpenCV axes
     turn = now[:3, :3] @ rest[:3, :3].T
     shift = now[:3, 3] - rest[:3, 3]
-    turned = float(np.abs(turn - np.eye(3)).max()) > _EDIT_NOISE
-    moved = float(np.abs(shift).max()) > _EDIT_NOISE * _largest_translation(imu, obj, rest, now)
+    turned = float(np.abs(turn - np.eye(3)).max()) > _FLOAT32_NOISE
+    moved = float(np.abs(shift).max()) > _FLOAT32_NOISE * _largest_translation(imu, obj, rest, now)
     return SensorEdit(nearest_rotation(turn) if turned else None, shift * metres_per_unit(scene) if moved else None)
 
 
