@@ -34,7 +34,7 @@ from .addon import document, extrinsics, intrinsics
 from .addon.extrinsics import camera_to_camera
 from .addon.document import Calibration, Camera
 from .addon.errors import CalibrationError
-from .addon.transforms import edited_imu_to_sensor, invert_rigid, sensor_centre, nearest_rotation, rigid, rigid_part
+from .addon.transforms import edited_imu_to_sensor, invert_rigid, nearest_rotation, rigid, rigid_part, sensor_centre
 
 #: the OpenCV camera frame expressed in a Blender camera's frame, and back (its own inverse)
 OPENCV_TO_BLENDER_CAMERA = np.diag([1.0, -1.0, -1.0, 1.0])

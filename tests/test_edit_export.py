@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from addon.extrinsics import camera_to_camera
-from addon.transforms import invert_rigid, nearest_rotation, rigid_part
+from addon.transforms import edited_imu_to_sensor, invert_rigid, nearest_rotation, rigid, rigid_part, sensor_centre
 from blender_helpers import export_file, import_file, matrix
-from samples import EXAMPLE, example, same_bits
+from samples import EXAMPLE, example, rotation, same_bits
 
 EUROC = Path(__file__).resolve().parent / "data" / "formats" / "euroc_kalibr_imucam_chain_openvins.yaml"
 RIGS = pytest.mark.parametrize("source", [EUROC, EXAMPLE], ids=["euroc", "example"])
@@ -26,6 +26,28 @@ F32 = 2.0**-24
 F64 = 2.0**-53
 #: what "computed in float64" allows: relative to the numbers' size
 FLOAT64_TOLERANCE = 1e-12
+
+
+def test_an_edit_in_float64_is_the_rigid_motion_it_stands_for():
+    """The core's composition: a turn about a pivot then a shift is that rigid motion of the
+    sensor in the IMU frame; an unturned pose keeps its rotation bits, a turn about the
+    sensor's own centre keeps the centre."""
+    imu_to_sensor = rigid(rotation(0.4, -1.2, 2.5), [0.031, -0.12, 0.07])
+    turn, shift, pivot = rotation(0.02, -0.01, 0.03), np.array([0.001, -0.002, 0.0005]), np.array([0.1, 0.05, -0.02])
+
+    def moved(point):
+        return rigid(np.eye(3), point)
+
+    motion = moved(shift) @ moved(pivot) @ rigid(turn, np.zeros(3)) @ moved(-pivot)  # sensor_to_imu' = motion . sensor_to_imu
+    expected = invert_rigid(motion @ invert_rigid(imu_to_sensor))
+    assert np.abs(edited_imu_to_sensor(imu_to_sensor, turn, shift, pivot) - expected).max() <= 1e-15
+    centre = sensor_centre(imu_to_sensor)
+    about_itself = edited_imu_to_sensor(imu_to_sensor, turn)
+    assert np.abs(sensor_centre(about_itself) - centre).max() <= 4 * F64 * np.abs(centre).max()
+    assert np.abs(about_itself[:3, :3] - imu_to_sensor[:3, :3] @ turn.T).max() == 0.0
+    shifted = edited_imu_to_sensor(imu_to_sensor, shift=shift)
+    assert np.array_equal(shifted[:3, :3], imu_to_sensor[:3, :3])
+    assert np.abs(sensor_centre(shifted) - (centre + shift)).max() <= 4 * F64 * np.abs(centre).max()
 
 
 def _rig(bpy, tmp_path, source, metres_per_unit, locked=False) -> dict:
