@@ -27,7 +27,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix
 
-from .addon import document, extrinsics, intrinsics
+from .addon import document, extrinsics, files, intrinsics
 from .addon.extrinsics import camera_to_camera
 from .addon.document import Calibration, Camera
 from .addon.errors import CalibrationError
@@ -642,6 +642,21 @@ def open_blend(path: str) -> bpy.types.Scene:
         raise CalibrationError(str(err).strip(), file=name) from None
     bpy.context.view_layer.update()
     return bpy.context.scene
+
+
+def save_blend_copy(path: str) -> None:
+    """Save the open file as ``path`` through ``files.writing`` (a temp name in the same folder,
+    renamed when Blender is done: never half a .blend there, the mode as for every output); the
+    open file keeps its own name. Blender's failure is a CalibrationError naming ``path``."""
+    with files.writing(path, keep_extension=True) as temp:
+        try:
+            done = bpy.ops.wm.save_as_mainfile(filepath=temp, check_existing=False, copy=True)
+        except RuntimeError as err:  # "Error: Cannot open file ... for writing: ...\n"
+            lines = str(err).strip().splitlines() or ["Blender failed"]
+            reason = lines[0].removeprefix("Error: ").replace(temp + "@", path).replace(temp, path)
+            raise files.cannot_write(path, reason) from None
+        if done != {"FINISHED"} or not os.path.isfile(temp):
+            raise files.cannot_write(path, "Blender did not save it")
 
 
 # --------------------------------------------------------------------------------------------

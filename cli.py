@@ -397,6 +397,7 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
 
     from . import binding
 
+    files.check_output(output, makes_folder=True)  # before the work
     bpy.ops.wm.read_homefile(use_empty=True)
 
     def work(path):
@@ -407,10 +408,8 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
 
     results = batch.run_each(inputs, work)
     if any(r.ok for r in results):
-        target = os.path.abspath(output)
-        batch.make_folder(os.path.dirname(target))
-        if not bpy.ops.wm.save_as_mainfile(filepath=target, check_existing=False) == {"FINISHED"} or not os.path.isfile(target):
-            raise CalibrationError(f"could not save {output}", "-o")
+        batch.make_folder(os.path.dirname(os.path.abspath(output)))
+        binding.save_blend_copy(output)
         for r in results:
             if r.ok:
                 r.outputs.append(output)
@@ -424,6 +423,9 @@ def _export(inputs: list[str], output: str, rig: str, reformat: bool = False) ->
     to_dir = os.path.isdir(output) or len(inputs) > 1 or not output.lower().endswith(".json")
     if to_dir:
         batch.make_folder(output)
+        files.check_output_folder(output)  # before the work
+    else:
+        files.check_output(output)
 
     def work(path):
         name = os.path.basename(path)

@@ -12,7 +12,6 @@ Nothing in the scene changes.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 
 import bpy
@@ -20,7 +19,7 @@ import numpy as np
 from mathutils import Vector
 
 from . import binding
-from .addon import batch
+from .addon import batch, files
 from .addon import occlusion as core
 from .addon.camera_models import camera_model_from_json
 from .addon.errors import CalibrationError
@@ -74,23 +73,16 @@ def _hits_geometry(scene, depsgraph, origin: Vector, direction: Vector, distance
     return True
 
 
-def write_mask(path: str, mask: np.ndarray) -> None:
-    """An 8-bit PNG, written beside and then moved over ``path`` (never half a file there)."""
-    import cv2
+#: the mask is a PNG (8 bits, three levels)
+MASK_EXTENSIONS = (".png",)
 
-    if not path.lower().endswith(".png"):
-        raise CalibrationError("the mask is a PNG: give a file name ending in .png", file=os.path.basename(path))
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    handle, partial = tempfile.mkstemp(prefix=".occlusion-", suffix=".png", dir=folder)
-    os.close(handle)
-    try:
-        if not cv2.imwrite(partial, np.ascontiguousarray(mask, dtype=np.uint8)):
-            raise CalibrationError("cannot write the mask", file=os.path.basename(path))
-        os.replace(partial, path)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
+
+def write_mask(path: str, mask: np.ndarray) -> None:
+    """An 8-bit PNG, written beside and then moved over ``path`` (``files.write_image``: never
+    half a file there)."""
+    files.check_output(path, MASK_EXTENSIONS, "the mask", makes_folder=True)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    files.write_image(path, np.ascontiguousarray(mask, dtype=np.uint8), "the mask")
 
 
 def summary(camera_name: str, result: core.Occlusion, seconds: float) -> str:
@@ -116,6 +108,8 @@ def occlusion_file(blend: str, camera_index: int = 0, step: int = core.DEFAULT_S
     name = os.path.basename(blend)
     try:
         step, max_distance = core.check_options(step, max_distance, max_fraction)
+        if output_png:
+            files.check_output(output_png, MASK_EXTENSIONS, "the mask", makes_folder=True)
         started = time.perf_counter()
         scene = binding.open_blend(blend)
         if rig:

@@ -24,7 +24,7 @@ import bpy
 import numpy as np
 
 from . import binding, compat
-from .addon import batch
+from .addon import batch, files
 from .addon import preview as core
 from .addon.errors import CalibrationError
 
@@ -367,16 +367,7 @@ def _write_file(path: str, pixels: np.ndarray) -> None:
         out = cv2.cvtColor(out, cv2.COLOR_RGBA2BGR)
     else:
         out = cv2.cvtColor(out, cv2.COLOR_RGBA2BGRA)
-    # write beside, then replace: an existing file is only replaced by a complete new one
-    stem, ext = os.path.splitext(path)
-    partial = f"{stem}.partial{ext}"
-    try:
-        if not cv2.imwrite(partial, out):
-            raise CalibrationError(f"cannot write an image with extension {ext!r}", file=os.path.basename(path))
-        os.replace(partial, path)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
+    files.write_image(path, out, "an image")  # an existing file is only replaced by a complete new one
 
 
 #: how a render started by ``PreviewJob.start_render`` stands
@@ -648,6 +639,7 @@ def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str 
     """
     name = os.path.basename(calibration_path)
     try:
+        files.check_image_output(output_png, "the preview")
         calibration, _found = batch.load_any(calibration_path)
         if not 0 <= camera_index < len(calibration.cameras):
             raise CalibrationError(f"has no camera {camera_index} ({len(calibration.cameras)} camera(s))",

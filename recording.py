@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 
 from . import binding, compat, preview_render
-from .addon import batch, targets, trajectory
+from .addon import batch, files, targets, trajectory
 from .addon import recording as core
 from .addon.errors import CalibrationError
 
@@ -239,6 +239,7 @@ def record_file(calibration_path: str, target_path: str, out_dir: str, scene_ble
     before any scene is opened. Nothing is saved into the .blend."""
     name = os.path.basename(calibration_path)
     try:
+        files.check_output_folder(out_dir)
         calibration, _found = batch.load_any(calibration_path)
         timing = trajectory.check_timing(length, fps, imu_rate, time_offset)
         trajectory.parse_frames(frames, timing.frame_count)

@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterable, Sequence
 from . import document, extrinsics
 from .document import Calibration
 from .errors import CalibrationError
+from . import files
 from .files import read_input
 
 #: format name -> (reader module attribute, default output suffix)
@@ -363,6 +364,7 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
     from .formats import kalibr_target
 
     def work(_):
+        files.check_output(output)
         if kind == "aprilgrid":
             gap = 0.3 if spacing is None else spacing
             if (tag_size is None) == (measured_width is None):
@@ -422,6 +424,9 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
     if to_dir:
         if not to:
             raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
+        files.check_output_folder(output)  # before the work
+    else:
+        files.check_output(output)
 
     def work(path):
         calibration, found = load_any(path, fmt)
@@ -453,6 +458,7 @@ def compose(stereo_path: str, designed_path: str, output: str, reference: int = 
     ``T_IMU->Cam,k = T_ref->k . T_IMU->Cam,ref``.
     """
     def work(_):
+        files.check_output(output)
         stereo, _fmt = load_any(stereo_path)
         designed, _fmt2 = load_any(designed_path)
         for name, calibration in ((stereo_path, stereo), (designed_path, designed)):

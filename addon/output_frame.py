@@ -17,7 +17,7 @@ import numpy as np
 
 from . import document
 from .errors import CalibrationError
-from .files import read_input, write_text_atomic
+from .files import check_output, read_input, write_text_atomic
 
 PRESETS = ("FRD", "FLU", "CAMERA", "IMU")
 
@@ -280,6 +280,7 @@ def convert_pose_lines(text: str, orientation_only: bool = False, file: str | No
 def convert_pose_file(source, target, orientation_only: bool = False) -> int:
     """``convert_pose_lines`` from file to file (written atomically, only when every line is good)."""
     name = os.path.basename(os.fspath(source))
+    check_output(target)
     data = read_input(source)
     try:
         text = data.decode("utf-8-sig")

@@ -25,12 +25,11 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import document, output_frame, targets, trajectory
+from . import document, files, output_frame, targets, trajectory
 from .errors import CalibrationError
 from .files import write_text_atomic
 from .formats import kalibr, kalibr_target, parse_yaml, yaml_float
@@ -269,20 +268,10 @@ def recording_info(plan: Plan, target_name: str) -> dict:
 
 
 def write_frame(path: str, gray: np.ndarray) -> None:
-    """An 8-bit PNG written beside and renamed into place: never half a frame at ``path``."""
-    import cv2
-
-    folder = os.path.dirname(path)
-    os.makedirs(folder, exist_ok=True)
-    handle, partial = tempfile.mkstemp(prefix=".frame-", suffix=".png", dir=folder)
-    os.close(handle)
-    try:
-        if not cv2.imwrite(partial, np.ascontiguousarray(gray)):
-            raise CalibrationError("cannot write a frame", file=os.path.basename(path))
-        os.replace(partial, path)
-    finally:
-        if os.path.exists(partial):
-            os.remove(partial)
+    """An 8-bit PNG written beside and renamed into place (``files.write_image``): never half a
+    frame at ``path``."""
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    files.write_image(path, np.ascontiguousarray(gray), "a frame")
 
 
 def to_gray8(rgba: np.ndarray) -> np.ndarray:
@@ -303,9 +292,7 @@ def write_videos(plan: Plan, out_dir: str) -> list[str]:
         entry = plan.calibration.cameras[camera]
         size = (entry.image_width, entry.image_height)
         path = os.path.join(out_dir, video_name(camera))
-        handle, partial = tempfile.mkstemp(prefix=".video-", suffix=".mkv", dir=out_dir)
-        os.close(handle)
-        try:
+        with files.writing(path, keep_extension=True) as partial:  # OpenCV picks the container by the extension
             writer = cv2.VideoWriter(partial, cv2.VideoWriter_fourcc(*VIDEO_FOURCC), plan.timing.fps, size, True)
             if not writer.isOpened():
                 raise CalibrationError(f"OpenCV cannot write {VIDEO_FOURCC} video", file=video_name(camera))
@@ -318,10 +305,6 @@ def write_videos(plan: Plan, out_dir: str) -> list[str]:
                     writer.write(cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR))
             finally:
                 writer.release()
-            os.replace(partial, path)
-            written.append(path)
-        finally:
-            if os.path.exists(partial):
-                os.remove(partial)
+        written.append(path)
     return written
 

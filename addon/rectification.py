@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from . import camera_models
+from . import camera_models, files
 from .document import Calibration
 from .errors import CalibrationError, join_path
 from .extrinsics import camera_to_camera
@@ -532,6 +532,7 @@ def rectify_file(in_path, out_path, left: int = 0, right: int = 1, alpha: float 
 
     name = os.path.basename(os.fspath(in_path))
     try:
+        files.check_output(out_path)
         calibration, found = batch.load_any(in_path)
         fmt = batch.output_format(out_path, to)
         result = stereo_rectify(calibration, left, right, alpha)

@@ -108,6 +108,7 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
     ``stereo_right`` (files or globs, paired by sorted name) are checked with
     ``stereo_check.stereo_check`` and the check's figures and numbers shown on the page."""
     def work(_):
+        files.check_output(output)
         calibration, _fmt = batch.load_any(path)
         name = os.path.basename(path)
         base = base_name = None
@@ -132,9 +133,6 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
         numbers, page = make(calibration, source=name, command=command, blender=blender, base=base,
                              base_name=base_name or "", thresholds=thresholds, images=images, target=target,
                              rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo)
-        folder = os.path.dirname(os.path.abspath(output))
-        if not os.path.isdir(folder):
-            raise CalibrationError(f"no folder {folder!r} to write the report into", "-o")
         files.write_text_atomic(output, page)
         result = batch.FileResult(path, bool(numbers["passed"]), "report", outputs=[output],
                                   details={"summary": verdict_text(numbers), "passed": bool(numbers["passed"]),

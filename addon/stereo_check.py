@@ -83,19 +83,10 @@ def read_image(path, field: str = "image") -> np.ndarray:
 
 def write_image(path, image: np.ndarray) -> None:
     """Write ``image`` (the format from the extension; PNG and TIFF keep 16 bits) so that an
-    existing file is only replaced by a complete new one."""
-    import cv2
-
+    existing file is only replaced by a complete new one (``files.write_image``)."""
     path = os.fspath(path)
-    ext = os.path.splitext(path)[1].lower() or ".png"
-    try:
-        ok, encoded = cv2.imencode(ext, image)
-    except cv2.error:
-        ok = False
-    if not ok:
-        raise CalibrationError(f"cannot write an image with extension {ext!r}", file=os.path.basename(path))
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    files.write_bytes_atomic(path, encoded.tobytes())
+    files.write_image(path, image, "an image")
 
 
 def _check_size(image: np.ndarray, camera, camera_path: str, name: str) -> None:
@@ -172,6 +163,7 @@ def undistort_files(calibration_path, camera_index: int, image_paths: Sequence[s
     from . import batch
 
     try:
+        files.check_output_folder(out_dir)
         calibration, _ = batch.load_any(calibration_path)
         camera = _camera(calibration, camera_index)
         camera_path = join_path("cameras", int(camera_index))
@@ -558,6 +550,7 @@ def stereo_check_files(calibration_path: str, left_patterns: Sequence[str], righ
 
     name = os.path.basename(calibration_path)
     try:
+        files.check_output_folder(out_dir)
         calibration, found = batch.load_any(calibration_path)
         lefts, rights = images_in(left_patterns, "--left"), images_in(right_patterns, "--right")
         if len(lefts) != len(rights):

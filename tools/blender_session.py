@@ -8,10 +8,12 @@ extension repository and enables the add-on, exactly as Blender would load an in
 from __future__ import annotations
 
 import atexit
+import fcntl
 import os
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -19,21 +21,85 @@ PACKAGE = "bl_ext.user_default.camera_imu_calibration"
 _folders: list[str] = []
 
 
-def prepare_user_folder() -> str:
-    """A throwaway Blender user folder, set as ``BLENDER_USER_RESOURCES`` (before bpy is imported)."""
+#: the user folders' names in the temp folder; a lock file in each is held while it is in use
+USER_FOLDER_PREFIX = "calibration-blender-user-"
+LOCK_NAME = ".in-use.lock"
+#: a folder is made under a dot name, locked, then renamed: one seen under its own name is locked
+#: already, or its run is gone. A dot folder older than this is one whose run died while making it.
+STAGING_SECONDS = 60.0
+_locks: list[int] = []
+
+
+def prepare_user_folder(private_temp: bool = False) -> str:
+    """A throwaway Blender user folder, set as ``BLENDER_USER_RESOURCES`` (before bpy is imported).
+
+    It holds an flock on its lock file while this process lives (the kernel drops it when the
+    process ends, ``kill -9`` included), so that the next start removes the folders of killed
+    runs (``remove_stale_user_folders``) and never one in use. ``private_temp``: the process's
+    temp files (Python's ``tempfile``, Blender's own ``blender_*`` folder) go into a ``tmp``
+    folder inside it, so that they go with it."""
     if "bpy" in sys.modules:
         raise RuntimeError("the user folder must be set before bpy is imported")
-    user = tempfile.mkdtemp(prefix="calibration-blender-user-")
+    parent = tempfile.gettempdir()
+    remove_stale_user_folders(parent)
+    staging = tempfile.mkdtemp(prefix="." + USER_FOLDER_PREFIX, dir=parent)
+    lock = os.open(os.path.join(staging, LOCK_NAME), os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    _locks.append(lock)
+    user = os.path.join(parent, os.path.basename(staging)[1:])
+    os.rename(staging, user)  # an existing folder of that name is not empty: refused
     _folders.append(user)
     atexit.register(cleanup)
     os.environ["BLENDER_USER_RESOURCES"] = user
+    if private_temp:
+        temp = os.path.join(user, "tmp")
+        os.mkdir(temp)
+        os.environ["TMPDIR"] = tempfile.tempdir = temp
     return user
+
+
+def remove_stale_user_folders(parent: str | None = None) -> list[str]:
+    """Remove the user folders in ``parent`` (default: the temp folder) whose lock no process
+    holds (their run was killed); returns them. A folder without a lock file (made by an older
+    version of this module) is left alone: nothing tells whether it is in use."""
+    parent = parent or tempfile.gettempdir()
+    removed = []
+    try:
+        names = [n for n in os.listdir(parent) if n.lstrip(".").startswith(USER_FOLDER_PREFIX)]
+    except OSError:
+        return removed
+    for name in names:
+        folder = os.path.join(parent, name)
+        try:
+            if name.startswith(".") and time.time() - os.lstat(folder).st_mtime < STAGING_SECONDS:
+                continue  # being made now
+            lock = os.open(os.path.join(folder, LOCK_NAME), os.O_RDWR | os.O_CLOEXEC)
+        except FileNotFoundError:
+            if name.startswith("."):  # its run died before it was locked
+                shutil.rmtree(folder, ignore_errors=True)
+                removed.append(folder)
+            continue
+        except OSError:  # not a folder, or another user's
+            continue
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # in use
+            os.close(lock)
+            continue
+        try:
+            shutil.rmtree(folder, ignore_errors=True)
+            removed.append(folder)
+        finally:
+            os.close(lock)
+    return removed
 
 
 def cleanup() -> None:
     """Remove the user folders made here (also at exit; call it before ``os._exit``)."""
     while _folders:
         shutil.rmtree(_folders.pop(), ignore_errors=True)
+    while _locks:
+        os.close(_locks.pop())
 
 
 def enable(user: str):

@@ -8,7 +8,7 @@ import blender_session  # noqa: E402
 
 
 def run(argv) -> int:
-    _bpy, package = blender_session.start()
+    _bpy, package = blender_session.enable(blender_session.prepare_user_folder(private_temp=True))
     return package.cli.cli_handler(list(argv))
 
 
