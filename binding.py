@@ -649,6 +649,7 @@ def save_blend_copy(path: str) -> None:
     renamed when Blender is done: never half a .blend there, the mode as for every output); the
     open file keeps its own name. Blender's failure is a CalibrationError naming ``path``."""
     with files.writing(path, keep_extension=True) as temp:
+        os.unlink(temp)  # else Blender keeps the empty temp file as a backup (NAME.blend1)
         try:
             done = bpy.ops.wm.save_as_mainfile(filepath=temp, check_existing=False, copy=True)
         except RuntimeError as err:  # "Error: Cannot open file ... for writing: ...\n"

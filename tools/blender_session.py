@@ -8,6 +8,7 @@ extension repository and enables the add-on, exactly as Blender would load an in
 from __future__ import annotations
 
 import atexit
+import contextlib
 import fcntl
 import os
 import shutil
@@ -78,6 +79,10 @@ def remove_stale_user_folders(parent: str | None = None) -> list[str]:
             if name.startswith("."):  # its run died before it was locked
                 shutil.rmtree(folder, ignore_errors=True)
                 removed.append(folder)
+            else:  # its run died while removing it, after the lock file (an empty folder holds nothing)
+                with contextlib.suppress(OSError):
+                    os.rmdir(folder)
+                    removed.append(folder)
             continue
         except OSError:  # not a folder, or another user's
             continue
@@ -87,7 +92,7 @@ def remove_stale_user_folders(parent: str | None = None) -> list[str]:
             os.close(lock)
             continue
         try:
-            shutil.rmtree(folder, ignore_errors=True)
+            _remove_locked_last(folder)
             removed.append(folder)
         finally:
             os.close(lock)
@@ -95,11 +100,31 @@ def remove_stale_user_folders(parent: str | None = None) -> list[str]:
 
 
 def cleanup() -> None:
-    """Remove the user folders made here (also at exit; call it before ``os._exit``)."""
+    """Remove the user folders made here (also at exit; call it before ``os._exit``), the lock
+    file last: a run killed meanwhile leaves a folder the next start can take for stale."""
     while _folders:
-        shutil.rmtree(_folders.pop(), ignore_errors=True)
+        _remove_locked_last(_folders.pop())
     while _locks:
         os.close(_locks.pop())
+
+
+def _remove_locked_last(folder: str) -> None:
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        if name != LOCK_NAME:
+            path = os.path.join(folder, name)
+            if os.path.isdir(path) and not os.path.islink(path):
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+    with contextlib.suppress(OSError):
+        os.unlink(os.path.join(folder, LOCK_NAME))
+    with contextlib.suppress(OSError):
+        os.rmdir(folder)
 
 
 def enable(user: str):
