@@ -791,7 +791,7 @@ def test_atomic_dump_keeps_existing_file_when_the_write_fails(tmp_path, monkeypa
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(formats.os, "replace", broken_replace)
-    with pytest.raises(OSError):
+    with pytest.raises(CalibrationError, match="camchain.yaml: no space left on device"):  # names the output
         kalibr.dump({"cameras": representable_cameras(rng)}, target)
     assert target.read_text() == "previous content\n" and leftovers(tmp_path) == []
     monkeypatch.undo()
