@@ -495,6 +495,7 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
 
     from . import binding
 
+    files.check_output(output, makes_folder=True)  # before the work
     bpy.ops.wm.read_homefile(use_empty=True)
 
     def work(path):
@@ -505,10 +506,8 @@ def _import(inputs: list[str], output: str) -> list[batch.FileResult]:
 
     results = batch.run_each(inputs, work)
     if any(r.ok for r in results):
-        target = os.path.abspath(output)
-        batch.make_folder(os.path.dirname(target))
-        if not bpy.ops.wm.save_as_mainfile(filepath=target, check_existing=False) == {"FINISHED"} or not os.path.isfile(target):
-            raise CalibrationError(f"could not save {output}", "-o")
+        batch.make_folder(os.path.dirname(os.path.abspath(output)))
+        binding.save_blend_copy(output)
         for r in results:
             if r.ok:
                 r.outputs.append(output)
@@ -522,6 +521,10 @@ def _export(inputs: list[str], output: str, rig: str, reformat: bool, into_folde
     from .addon import document
 
     root = batch.common_folder(inputs)
+    if into_folder:
+        files.check_output_folder(output)  # before the work
+    else:
+        files.check_output(output, (".json",))
 
     def plan(path):
         name = os.path.basename(path)

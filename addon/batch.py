@@ -18,6 +18,7 @@ from typing import Any, Callable, Iterable, Sequence
 from . import document, extrinsics
 from .document import Calibration
 from .errors import CalibrationError
+from . import files
 from .files import read_input
 
 #: format name -> (reader module attribute, default output suffix)
@@ -431,6 +432,7 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
     from .formats import kalibr_target
 
     def work(_):
+        files.check_output(output)
         if kind == "aprilgrid":
             gap = 0.3 if spacing is None else spacing
             if (tag_size is None) == (measured_width is None):
@@ -501,6 +503,10 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
     two inputs that would write one file both fail (:func:`run_planned`)."""
     if into_folder and not to:
         raise CalibrationError("give --to (json, kalibr, ros, opencv) when converting into a folder")
+    if into_folder:
+        files.check_output_folder(output)  # before the work
+    else:
+        files.check_output(output)
     root = common_folder(inputs)
 
     def plan(path):
@@ -534,6 +540,7 @@ def compose(stereo_path: str, designed_path: str, output: str, reference: int = 
     ``T_IMU->Cam,k = T_ref->k . T_IMU->Cam,ref``.
     """
     def work(_):
+        files.check_output(output)
         stereo, _fmt = load_any(stereo_path)
         designed, _fmt2 = load_any(designed_path)
         for name, calibration in ((stereo_path, stereo), (designed_path, designed)):

@@ -323,7 +323,7 @@ def test_glob_does_not_follow_symlink_loops_and_bad_output_folders_are_refused(e
     blocker.write_text("x")
     assert handler(["convert", str(folder), "-o", str(blocker / "sub"), "--to", "kalibr"]) == 1
     out = capfd.readouterr().out
-    assert "cannot make the output folder" in out and "Traceback" not in out
+    assert f"cannot write {blocker / 'sub'}: {blocker} is not a folder" in out and "Traceback" not in out
 
 
 def test_an_internal_error_is_one_files_error_and_the_batch_goes_on(extension, tmp_path, capfd, monkeypatch):

@@ -14,7 +14,7 @@ import blender_session  # noqa: E402
 def run(argv) -> int:
     argv = list(argv)
     prog = argv.pop(0)[len("--prog="):] if argv and argv[0].startswith("--prog=") else sys.argv[0]
-    _bpy, package = blender_session.start()
+    _bpy, package = blender_session.enable(blender_session.prepare_user_folder(private_temp=True))
     return package.cli.main(argv, prog)
 
 
