@@ -50,6 +50,7 @@ class PreviewResult:
     details: dict = field(default_factory=dict)
     layout: core.IdealLayout | None = None
     valid: np.ndarray | None = None  # (H, W) bool: the pixels with a ray (the others have the fill colour)
+    warnings: list[str] = field(default_factory=list)  # what a person should know although it rendered
 
     def summary(self) -> str:
         ideal = self.layout.describe() if self.layout is not None else self.ideal.describe()
@@ -549,13 +550,17 @@ class PreviewJob:
             _write_file(bpy.path.abspath(self.filepath), pixels)
         self.report(1.0, "done")
         layout, options = self.layout, self.setup.options
+        warnings = []
+        if core.nothing_in_view(pixels, self.layout_table.valid):
+            warnings.append(f"nothing in view of {self.setup.camera_name}: the image is empty (one colour: no part "
+                            "in front of the camera, or none lit)")
         return PreviewResult(pixels, image, self.ideal, self.model, self.filepath, time.perf_counter() - self.started,
                              {"ideal": layout.kind, "idealSize": [self.ideal.width, self.ideal.height],
                               "views": [{"name": v.name or v.kind, "size": [v.width, v.height],
                                          "rendered": list(v.rendered_size)} for v in layout.views],
                               "renderedPixels": layout.rendered_pixels, "density": layout.density,
                               "engine": options.engine, "samples": options.samples, "denoised": options.denoise},
-                             layout, self.layout_table.valid)
+                             layout, self.layout_table.valid, warnings)
 
     def cleanup(self) -> None:
         """Every scene setting back, the temporary camera, files and Render Result gone, the
@@ -673,7 +678,8 @@ def preview_file(calibration_path: str, camera_index: int = 0, scene_blend: str 
         details = dict(result.details)
         details.update({"summary": f"{camera_obj.name}: {result.summary()}", "camera": camera_index,
                         "rig": imu.name, "imported": imported, "seconds": result.seconds})
-        return batch.FileResult(calibration_path, True, "json", outputs=[output_png], details=details)
+        return batch.FileResult(calibration_path, True, "json", outputs=[output_png], details=details,
+                                warnings=list(result.warnings))
     except CalibrationError as err:
         return batch.FileResult(calibration_path, False, error=err if err.file else err.with_file(name))
     except OSError as err:

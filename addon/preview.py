@@ -759,6 +759,22 @@ def distort_layout(images, table: LayoutTable, fill=(0.0, 0.0, 0.0, 1.0)) -> np.
     return _fill(out, table.valid, fill)
 
 
+#: the spread of a colour channel over the image, at most, that still counts as one colour: an
+#: 8-bit step (a plain world renders without noise; anything in view shades, so it spreads more)
+ONE_COLOUR_TOLERANCE = 1.0 / 255
+
+
+def nothing_in_view(pixels: np.ndarray, valid: np.ndarray, tolerance: float = ONE_COLOUR_TOLERANCE) -> bool:
+    """True when every pixel with a ray (``valid``) has the same colour within ``tolerance``
+    per channel (RGB; the alpha too, when there is one): the render shows the world's background
+    alone, nothing in view. An image without a valid pixel also shows nothing."""
+    seen = np.asarray(pixels)[np.asarray(valid, dtype=bool)]
+    if seen.size == 0:
+        return True
+    seen = seen.reshape(len(seen), -1)[:, :4]
+    return bool(np.all(seen.max(axis=0) - seen.min(axis=0) <= tolerance))
+
+
 # --------------------------------------------------------------------------------------------
 # reuse: the same camera at the same settings has the same layout (a moving rig, frame after
 # frame, renders it again and again)

@@ -165,7 +165,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         finally:
             if progress is not None:
                 wm.progress_end()
-        self.report({"INFO"}, self._summary(result))
+        self._report_made(result)
         return {"FINISHED"}
 
     def _from_the_ui(self, context) -> bool:
@@ -186,6 +186,12 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             self.report({"ERROR"}, f"{self.filepath}: cannot write: {err.strerror}")
         else:
             self.report({"ERROR"}, f"{name}: no preview: {err}")
+
+    def _report_made(self, result, where: str = "") -> None:
+        """The summary, and each warning (nothing in view) as a WARNING: the status bar shows it."""
+        self.report({"INFO"}, self._summary(result, where))
+        for warning in result.warnings:
+            self.report({"WARNING"}, warning)
 
     def _summary(self, result, where: str = "") -> str:
         saved = f", saved to {bpy.path.basename(self.filepath)}" if self.filepath else ""
@@ -259,7 +265,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             return {"CANCELLED"}
         where = show_image(context, result.image)  # before the cleanup: it may show the Render Result
         self._end(context)
-        self.report({"INFO"}, self._summary(result, where))
+        self._report_made(result, where)
         return {"FINISHED"}
 
     def cancel(self, context):

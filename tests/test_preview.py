@@ -184,6 +184,19 @@ def test_distort_fills_pixels_without_a_ray():
     assert np.allclose(out[0, 0], [1, 0, 0, 1]) and np.allclose(out[10, 10], 0.5)
 
 
+def test_nothing_in_view_is_one_colour_where_there_are_rays():
+    valid = np.ones((20, 30), bool)
+    valid[:4] = False
+    image = np.full((20, 30, 4), (0.05, 0.05, 0.05, 1.0), np.float32)
+    image[~valid] = (1.0, 0.0, 0.0, 1.0)  # the outside colour does not count
+    assert core.nothing_in_view(image, valid)
+    image[10, 10, :3] += 0.5 / 255  # below an 8-bit step: still one colour
+    assert core.nothing_in_view(image, valid)
+    image[12, 20, 1] += 2.0 / 255  # a part in view, however faint
+    assert not core.nothing_in_view(image, valid)
+    assert core.nothing_in_view(image, np.zeros_like(valid))
+
+
 # --------------------------------------------------------------------------------------------
 # in Blender
 
@@ -638,6 +651,41 @@ def test_preview_file_imports_into_a_scene_or_uses_its_rig(bpy_scene, extension,
     bpy.ops.wm.save_as_mainfile(filepath=str(rig_blend))
     result = preview_render.preview_file(str(path), 0, str(rig_blend), str(output), samples=1, scale=0.05)
     assert result.ok and not result.details["imported"], result.line()
+
+
+def test_nothing_in_view_warns_in_the_text_and_the_json(bpy_scene, extension, tmp_path, capfd):
+    """The README's scene of the rig alone renders one colour: exit 0 with a warning (WARN line,
+    ``warnings`` in the JSON, a WARNING of the operator); with a part in front of the camera, none."""
+    bpy = bpy_scene
+    path = write(tmp_path, example())
+    assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
+    rig_blend = tmp_path / "rig.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(rig_blend))
+    handler, out = extension.cli.cli_handler, tmp_path / "cam0.png"
+    arguments = ["preview", str(path), "--camera", "0", "--scene", str(rig_blend), "--samples", "1", "--scale", "0.05",
+                 "-o", str(out)]
+    capfd.readouterr()
+    assert handler(arguments + ["--json"]) == 0
+    report = json.loads(capfd.readouterr()[0])
+    assert report["passed"] and out.is_file()
+    assert [w.split(":")[0] for w in report["files"][0]["warnings"]] == ["nothing in view of cam0"]
+    assert handler(arguments) == 0
+    assert f"WARN {path}: nothing in view of cam0: the image is empty" in capfd.readouterr()[0]
+    # the operator reports it as a WARNING too (in background mode Blender prints it)
+    bpy.ops.wm.open_mainfile(filepath=str(rig_blend))
+    assert bpy.ops.calibration.render_preview(camera="cam0", samples=1, scale=0.05) == {"FINISHED"}
+    assert "nothing in view of cam0" in "".join(capfd.readouterr())
+    # a lit cube two metres in front of cam0 (a Blender camera looks down its -Z)
+    from mathutils import Vector
+
+    camera = bpy.context.scene.objects["cam0"]
+    bpy.ops.mesh.primitive_cube_add(size=1.0, location=camera.matrix_world @ Vector((0.0, 0.0, -2.0)))
+    # the rig's scene has no world light: an unlit cube is black; a sun shining along the camera
+    bpy.ops.object.light_add(type="SUN", rotation=camera.matrix_world.to_euler())
+    bpy.ops.wm.save_as_mainfile(filepath=str(rig_blend))
+    capfd.readouterr()
+    assert handler(arguments + ["--json"]) == 0
+    assert json.loads(capfd.readouterr()[0])["files"][0]["warnings"] == []
 
 
 def test_preview_file_bad_input_names_the_file_and_field(bpy_scene, extension, tmp_path):

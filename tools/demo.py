@@ -12,6 +12,9 @@ renders what each camera sees (Cycles, CPU), and writes into out/:
   distortion (half size);
 - ``out/report.html``: the review report of the rig against ``examples/as-designed.json``
   (indoor limits), one self-contained page.
+
+``--scene-only`` saves the scene (``demo.blend``: the rig in front of its set) and renders
+nothing: a scene to try ``preview --scene`` on in seconds.
 """
 
 from __future__ import annotations
@@ -112,6 +115,7 @@ def main(argv=None) -> int:
     parser.add_argument("calibration", nargs="?", default=str(ROOT / "examples" / "calibration.json"))
     parser.add_argument("-o", "--output", default=str(ROOT / "out"))
     parser.add_argument("--samples", type=int, default=16, help="Cycles samples per pixel")
+    parser.add_argument("--scene-only", action="store_true", help="save demo.blend (the rig and its set), render nothing")
     args = parser.parse_args(argv)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
@@ -124,6 +128,11 @@ def main(argv=None) -> int:
     cam0 = cameras[0].matrix_world
     forward = -cam0.col[2].xyz
     up = cam0.col[1].xyz
+    if args.scene_only:
+        build_set(bpy, forward, up, cam0.translation)
+        bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
+        print(f"saved {out / 'demo.blend'} (the rig in front of its set)")
+        return 0
     overview.render_overview(bpy, scene, out / "overview.png")
     print(f"rendered {out / 'overview.png'} (the rig: camera frustums, OpenCV axes, IMU, output frame)")
     build_set(bpy, forward, up, cam0.translation)
