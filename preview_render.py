@@ -290,9 +290,8 @@ class _IdealRender:
         self.view = index
 
     def render(self) -> None:
-        """Render the configured view, blocking (``bpy.ops.render.render``'s EXEC: no render
-        job, no render view)."""
-        bpy.ops.render.render(write_still=True, scene=self.scene.name)
+        """Render the configured view, blocking (no render job, no render view)."""
+        compat.render_still(self.scene)
 
     def pixels(self, index: int | None = None) -> np.ndarray:
         """A view's render: RGBA float32 in [0, 1], rows top to bottom, display-referred."""

@@ -13,7 +13,7 @@ import bpy
 import numpy as np
 from mathutils import Matrix, Vector
 
-from . import binding
+from . import binding, compat
 from .addon import camera_models, field_of_view
 from .addon.errors import CalibrationError
 
@@ -168,7 +168,7 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
         picture.view_settings.view_transform = "Standard"  # the background as given, not tone-mapped grey
         picture.render.image_settings.color_mode = "RGB"
         picture.render.filepath = path
-        bpy.ops.render.render(write_still=True, scene=picture.name)
+        compat.render_still(picture)
         image = cv2.imread(path, cv2.IMREAD_COLOR)
         if image is None:
             raise CalibrationError("the rig picture was not rendered", imu.name)

@@ -65,6 +65,7 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
     import blender_session
 
     picture = importlib.import_module(blender_session.PACKAGE + ".report_render")
+    compat = importlib.import_module(blender_session.PACKAGE + ".compat")
 
     rig = [o for o in source_scene.objects if o.calibration.role in ("IMU", "CAMERA", "OUTPUT")]
     if not rig:
@@ -121,6 +122,6 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
         picture.frame_in_workbench(scene, drawn, centre, view_matrix, extent, width, height, name="overview",
                                    margin=1.25, background=(0.92, 0.92, 0.9))
         scene.render.filepath = str(filepath)
-        bpy.ops.render.render(write_still=True, scene=scene.name)
+        compat.render_still(scene)
     finally:
         picture.remove_scene(scene)
