@@ -5,6 +5,7 @@ of the manual's fisheye pair (points sampled at random, and on depth slices)."""
 from __future__ import annotations
 
 import json
+import time
 
 import cv2
 import numpy as np
@@ -71,18 +72,16 @@ def _seen_by_opencv(camera: dict, points_in_camera: np.ndarray) -> np.ndarray:
             & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera["imageHeight"] - 1))
 
 
-def test_the_manuals_fisheye_pair_against_opencv():
-    """Kannala-Brandt lenses of about 105 degrees, 13 cm apart and turned 0.8 degrees: the volume
-    of the overlap within 0.6 m against a Monte Carlo count of the points OpenCV projects into
-    both images (1 % at 600,000 points, with the polyhedral cone's chords at 32 rays), and the
-    near distance against depth slices 2 mm either side of it."""
-    document = json.loads(EXAMPLE.read_text())
-    cameras = document["cameras"][:2]
-    models = [camera_model_from_json(c) for c in cameras]
+def manuals_pair():
+    """The manual's example cameras 0 and 1 (JSON), their models and ``T_0->1``."""
+    cameras = json.loads(EXAMPLE.read_text())["cameras"][:2]
     imu_to = [np.array(c["imuToCamera"], dtype=np.float64) for c in cameras]
-    cam0_to_cam1 = imu_to[1] @ invert_rigid(imu_to[0])
-    distance = 0.6
-    found = stereo_overlap.overlap(models[0], models[1], cam0_to_cam1, distance, count=32)
+    return cameras, [camera_model_from_json(c) for c in cameras], imu_to[1] @ invert_rigid(imu_to[0])
+
+
+def seen_by_both(cameras, cam0_to_cam1, distance):
+    """Which points (camera 0's frame) OpenCV projects into both images, at a depth from 0 to
+    ``distance`` along the pair's forward axis; and that axis's origin and direction."""
     cam1_to_cam0 = invert_rigid(cam0_to_cam1)
     origin = cam1_to_cam0[:3, 3] / 2
     forward = np.array([0, 0, 1.0]) + cam1_to_cam0[:3, 2]
@@ -93,13 +92,30 @@ def test_the_manuals_fisheye_pair_against_opencv():
         in_cam1 = points @ cam1_to_cam0[:3, :3] - cam1_to_cam0[:3, 3] @ cam1_to_cam0[:3, :3]  # R^T (p - c)
         return (depth >= 0) & (depth <= distance) & _seen_by_opencv(cameras[0], points) & _seen_by_opencv(cameras[1], in_cam1)
 
-    rng = np.random.default_rng(18)
-    low, high = np.array([-1.4, -0.8, 0.0]), np.array([1.5, 0.8, 0.62])  # the corners' rays reach 63 degrees
+    return in_both, origin, forward
+
+
+#: a box around the manual's pair's overlap within 0.6 m (the corners' rays reach 63 degrees)
+MANUAL_BOX = (np.array([-1.4, -0.8, 0.0]), np.array([1.5, 0.8, 0.62]))
+
+
+def monte_carlo_volume(in_both, box, points: int, seed: int = 18) -> float:
+    low, high = box
+    return float(np.prod(high - low)) * in_both(np.random.default_rng(seed).uniform(low, high, (points, 3))).mean()
+
+
+def test_the_manuals_fisheye_pair_against_opencv():
+    """Kannala-Brandt lenses of about 105 degrees, 13 cm apart and turned 0.8 degrees: the volume
+    of the overlap within 0.6 m against a Monte Carlo count of the points OpenCV projects into
+    both images (1 % at 600,000 points, with the polyhedral cone's chords at 32 rays), and the
+    near distance against depth slices 2 mm either side of it."""
+    cameras, models, cam0_to_cam1 = manuals_pair()
+    distance = 0.6
+    found = stereo_overlap.overlap(models[0], models[1], cam0_to_cam1, distance, count=32)
+    in_both, origin, forward = seen_by_both(cameras, cam0_to_cam1, distance)
+    low, high = MANUAL_BOX
     assert not in_both(np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1]) for z in (0.3, 0.6)])).any()
-    points = rng.uniform(low, high, (600_000, 3))
-    hits = in_both(points)
-    monte_carlo = float(np.prod(high - low)) * hits.mean()
-    assert found.volume_m3 == pytest.approx(monte_carlo, rel=0.01)
+    assert found.volume_m3 == pytest.approx(monte_carlo_volume(in_both, MANUAL_BOX, 600_000), rel=0.01)
     # the near distance: a slice 2 mm nearer has no point in both (on a 1 mm grid), one 2 mm further has
     grid = np.stack(np.meshgrid(np.linspace(-0.06, 0.2, 261), np.linspace(-0.05, 0.05, 101)), -1).reshape(-1, 2)
     side = np.cross(forward, [0, 1.0, 0])
@@ -111,3 +127,17 @@ def test_the_manuals_fisheye_pair_against_opencv():
 
     assert 0.02 < found.near_m < 0.05
     assert not in_both(slice_at(found.near_m - 0.002)).any() and in_both(slice_at(found.near_m + 0.002)).any()
+
+
+def test_fast_enough_to_follow_an_edit():
+    """The figures alone equal those with the mesh, and 64 rays a cone of the manual's pair take
+    well under a second even on a loaded machine (about 40 ms on an idle core; the pairwise
+    clipping in Python loops took 3 s): what the scene rebuilds on each edit of a locked pair."""
+    _cameras, models, cam0_to_cam1 = manuals_pair()
+    start = time.perf_counter()
+    figures = stereo_overlap.overlap(*models, cam0_to_cam1, 1.0, 64, mesh=False)
+    seconds = time.perf_counter() - start
+    with_mesh = stereo_overlap.overlap(*models, cam0_to_cam1, 1.0, 64)
+    assert (figures.volume_m3, figures.near_m, figures.rays) == (with_mesh.volume_m3, with_mesh.near_m, 64)
+    assert len(figures.faces) == 0 and len(with_mesh.faces) > 1000
+    assert seconds < 1.0
