@@ -867,8 +867,16 @@ def show_field_of_view(scene: bpy.types.Scene, camera_obj: bpy.types.Object, dis
     model = camera_models.camera_model_from_json(camera_entry(camera_obj).to_json(), camera_obj.name)
     _pixels, rays = field_of_view.outline(model, count, camera_obj.name)
     vertices, faces = field_of_view.cone_mesh(rays, distance_m / metres_per_unit(scene))
+    obj = guide_mesh(f"{camera_obj.name}_fov", camera_obj, vertices, faces, display, (0.2, 0.6, 1.0, 0.25))
+    obj["calibration_fov"] = {"distance_m": float(distance_m), "widest_deg": field_of_view.widest_angle_deg(rays)}
+    return obj
+
+
+def guide_mesh(name: str, camera_obj: bpy.types.Object, vertices: np.ndarray, faces, display: str,
+               colour: tuple) -> bpy.types.Object:
+    """The mesh object ``name`` under ``camera_obj`` from ``vertices`` in the camera's OpenCV
+    frame (scene units): a viewport guide, not rendered, not selectable; made, or remade in place."""
     vertices = vertices @ OPENCV_TO_BLENDER_CAMERA[:3, :3].T  # Blender's camera looks down -Z, Y up
-    name = f"{camera_obj.name}_fov"
     obj = bpy.data.objects.get(name)
     if obj is not None and (obj.type != "MESH" or obj.parent != camera_obj):
         obj = None  # a name taken by something else: make our own beside it
@@ -890,8 +898,7 @@ def show_field_of_view(scene: bpy.types.Scene, camera_obj: bpy.types.Object, dis
     obj.display_type = display
     obj.hide_render = True  # a guide in the viewport, not part of what the cameras see
     obj.show_transparent = True
-    obj.color = (0.2, 0.6, 1.0, 0.25)
-    obj["calibration_fov"] = {"distance_m": float(distance_m), "widest_deg": field_of_view.widest_angle_deg(rays)}
+    obj.color = colour
     return obj
 
 

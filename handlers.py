@@ -1,5 +1,6 @@
-"""Scene handlers: the render resolution and pixel aspect follow the scene camera, and the
-index of rig objects (binding) hears of new objects, undo and new files.
+"""Scene handlers: the render resolution and pixel aspect follow the scene camera, the index
+of rig objects (binding) hears of new objects, undo and new files, a locked stereo pair moves
+as one and its overlap mesh and figures follow its T_0->1 and intrinsics (overlap_mesh).
 
 They are per scene in Blender, so when the scene camera becomes another calibrated camera
 (Look Through, Ctrl+Numpad0, a script), its resolution is applied once. Changes the user makes
@@ -11,7 +12,7 @@ from __future__ import annotations
 import bpy
 from bpy.app.handlers import persistent
 
-from . import binding
+from . import binding, overlap_mesh
 
 #: scene name -> name of the camera last applied
 _last_camera: dict[str, str] = {}
@@ -57,6 +58,14 @@ def keep_stereo_pairs(_scene, depsgraph=None):
 
 
 @persistent
+def keep_stereo_overlaps(scene, *_args):
+    try:
+        overlap_mesh.sync_overlaps(scene)
+    except Exception as err:  # a broken rig must not break every depsgraph update
+        print(f"Camera-IMU Calibration: cannot update a stereo overlap: {err}")
+
+
+@persistent
 def forget_cameras(*_args):
     _last_camera.clear()
     binding.forget_rig_indexes()
@@ -69,6 +78,7 @@ def forget_rig_indexes(*_args):
 
 _HANDLERS = (("depsgraph_update_post", follow_scene_camera), ("depsgraph_update_post", notice_new_objects),
              ("depsgraph_update_pre", keep_stereo_pairs_before_update), ("depsgraph_update_post", keep_stereo_pairs),
+             ("depsgraph_update_post", keep_stereo_overlaps),
              ("load_post", forget_cameras), ("undo_post", forget_rig_indexes), ("redo_post", forget_rig_indexes))
 
 

@@ -8,9 +8,9 @@ written back to the camera's JSON, then the Blender camera follows.
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from . import binding
+from . import binding, overlap_mesh
 from .addon.document import MODEL_COEFFICIENT_COUNTS
 from .addon.errors import CalibrationError
 from .addon.model_conversion import convert_coefficients
@@ -116,6 +116,10 @@ def _set_model(self, value):
     _edit(self, model=model, distortion_coefficients=coefficients)
 
 
+def _overlap_changed(self, context):
+    overlap_mesh.sync_overlap(context.scene, _owner(self))
+
+
 class CalibrationObjectProperties(bpy.types.PropertyGroup):
     role: EnumProperty(name="Role", items=_ROLES, default="NONE", description="What this object is in its calibration rig")
     rig_id: StringProperty(name="Rig", description="Identifies the rig this object belongs to", options={"HIDDEN"})
@@ -135,6 +139,19 @@ class CalibrationObjectProperties(bpy.types.PropertyGroup):
     stereo_json: StringProperty(options={"HIDDEN"}, description="T_0->1 of the locked pair, exact (float64), as JSON")
     stereo_leader: IntProperty(options={"HIDDEN"}, default=0, min=0, max=1,
                                description="The camera of the locked pair moved last: the other one follows it")
+    show_overlap: BoolProperty(
+        name="Show Stereo Overlap",
+        description="Show what both cameras of the locked pair see, up to the overlap distance, as a translucent mesh "
+                    "under cam0 (rebuilt when T_0->1 or the intrinsics change; removed on unlock)",
+        default=False,
+        update=_overlap_changed,
+    )
+    overlap_distance: FloatProperty(
+        name="Overlap Distance",
+        description="How far the stereo overlap reaches, in metres along the pair's forward axis (the mean of the two "
+                    "optical axes, from the midpoint of the camera centres); the volume in the panel is up to it",
+        default=1.0, min=1e-3, soft_max=20.0, update=_overlap_changed,
+    )
     source_text: StringProperty(
         options={"HIDDEN"},
         description="The text of the calibration.json this rig was imported from: an export keeps its spelling of every unchanged value",

@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import extrinsics, field_of_view
+from . import extrinsics, field_of_view, stereo_overlap
 from .camera_models import CameraModel, camera_model_from_json
 from .document import Calibration
 from .errors import CalibrationError
@@ -269,6 +269,9 @@ def pair_numbers(calibration: Calibration, a: int = 0, b: int = 1) -> dict:
         "transform": describe_transform(a_to_b),
         "baseline_mm": float(np.linalg.norm(a_to_b[:3, 3])) * 1000.0,
         "vergence_degrees": vergence_degrees(ma, mb),
+        # what both cameras see within the default distance (stereo_overlap: exact for the 64-ray cones)
+        "overlap": stereo_overlap.pair_overlap(calibration.cameras[a].to_json(), calibration.cameras[b].to_json(), a_to_b,
+                                               path=f"cameras[{a}], cameras[{b}]", mesh=False).figures(),
     }
 
 
@@ -281,8 +284,9 @@ def rig_numbers(calibration: Calibration) -> dict:
         out["T_0_to_1"] = pair["transform"]
         out["baseline_mm"] = pair["baseline_mm"]
         out["vergence_degrees"] = pair["vergence_degrees"]
+        out["overlap"] = pair["overlap"]
     else:
-        out["T_0_to_1"] = out["baseline_mm"] = out["vergence_degrees"] = None
+        out["T_0_to_1"] = out["baseline_mm"] = out["vergence_degrees"] = out["overlap"] = None
     return out
 
 

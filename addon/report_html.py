@@ -206,6 +206,15 @@ def _rig(report: dict, figures: Sequence[Figure], made_by: str) -> str:
         out.append(f"<tr><th>baseline (|t| of T_0-&gt;1)</th>{number('rig.baseline_mm', rig['baseline_mm'], 3, 'mm')}</tr>")
         out.append(f"<tr><th>vergence (cam0 Z vs cam1 Z, IMU frame)</th>"
                    f"{number('rig.vergence_degrees', rig['vergence_degrees'], 4, 'deg')}</tr>")
+    overlap = rig.get("overlap")
+    if overlap is not None:
+        within = f"within {overlap['distance_m']:g} m, {overlap['rays']} rays a cone"
+        out.append(f"<tr><th>stereo overlap volume (both cameras see it, {_e(within)})</th>"
+                   f"{number('rig.overlap.volume_m3', overlap['volume_m3'], 4, 'm³')}</tr>")
+        out.append(f"<tr><th>overlap starts at (depth from the cameras' midpoint)</th>"
+                   f"{number('rig.overlap.near_m', overlap['near_m'], 4, 'm')}</tr>")
+        out.append(f"<tr><th>overlap cut at</th>{number('rig.overlap.distance_m', overlap['distance_m'], 3, 'm')}</tr>")
+        out.append(f"<tr><th>overlap outline rays per camera</th>{number('rig.overlap.rays', overlap['rays'])}</tr>")
     out.append("</table><div class='transforms'>")
     if rig["T_0_to_1"] is not None:
         out.append(_transform("rig.T_0_to_1", "T_0->1 (cam0 to cam1)", rig["T_0_to_1"], "cam0 centre in cam1"))

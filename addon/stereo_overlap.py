@@ -56,6 +56,11 @@ class Overlap:
     forward: np.ndarray  # unit: the pair's forward axis
     rays: int = 0  # outline rays of each cone
 
+    def figures(self) -> dict:
+        """What the panel and the report show: the volume (m^3), the near distance (m, None:
+        no overlap within the distance), the distance it is cut at (m) and the rays per cone."""
+        return {"volume_m3": self.volume_m3, "near_m": self.near_m, "distance_m": self.distance_m, "rays": self.rays}
+
 
 def _wedges(rays: np.ndarray, camera_to_frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The cone's convex wedges as half-spaces ``[n, c]`` (keep ``n . x <= c``) in the frame,
@@ -144,6 +149,16 @@ def _faces(planes, which, corners, triples):
     height = planes[:, :, 3] - (planes[:, :, :3] * inner[:, None]).sum(axis=2)
     volume = (area * height).sum(axis=1) / 3.0
     return key, start, points, how_many, volume
+
+
+def pair_overlap(first_camera: dict, second_camera: dict, first_to_second: np.ndarray,
+                 distance_m: float = DEFAULT_DISTANCE_M, count: int = DEFAULT_RAYS, path: str = "stereo pair",
+                 mesh: bool = True) -> Overlap:
+    """``overlap`` of two ``cameras[]`` entries (their JSON), from their own camera models."""
+    from .camera_models import camera_model_from_json
+
+    models = [camera_model_from_json(camera, f"{path}: camera {i}") for i, camera in enumerate((first_camera, second_camera))]
+    return overlap(*models, first_to_second, distance_m, count, path, mesh)
 
 
 def overlap(first_model, second_model, first_to_second: np.ndarray, distance_m: float, count: int = DEFAULT_RAYS,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from .. import binding
+from .. import binding, overlap_mesh
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -129,6 +129,7 @@ class CALIBRATION_OT_stereo_lock(bpy.types.Operator):
         try:
             imu = binding.find_rig(context.scene, context.active_object, self.rig)
             binding.set_stereo_lock(context.scene, imu, self.lock)
+            overlap_mesh.sync_overlap(context.scene, imu)  # now, not at the next update
         except CalibrationError as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}

@@ -1,11 +1,12 @@
 """Sidebar > Calibration > Extrinsic Identities: the stereo extrinsic of the rig's first two
-cameras, the operators of the manual's identities, and the last tolerance check."""
+cameras (and a locked pair's stereo overlap), the operators of the manual's identities, and
+the last tolerance check."""
 
 from __future__ import annotations
 
 import bpy
 
-from .. import binding
+from .. import binding, overlap_mesh
 from ..addon import extrinsics
 from ..addon.errors import CalibrationError
 from .rig_sub_panel import RigSubPanel
@@ -20,6 +21,24 @@ def _draw_pair(layout, a: int, b: int, a_to_b) -> None:
     box.label(text=f"baseline {pose.baseline_m * 1000.0:.3f} mm, rotation {pose.rotation_deg:.4f} deg")
     x, y, z = (float(v) for v in pose.direction_in_a)
     box.label(text=f"cam{b} from cam{a}: ({x:+.4f}, {y:+.4f}, {z:+.4f})")
+
+
+def _draw_overlap(layout, imu) -> None:
+    """The locked pair's stereo overlap: the toggle, its distance and the cached figures."""
+    box = layout.box()
+    row = box.row(align=True)
+    row.prop(imu.calibration, "show_overlap", text="Show Stereo Overlap", icon="MOD_BOOLEAN")
+    row.prop(imu.calibration, "overlap_distance", text="Distance")
+    figures = overlap_mesh.figures_of(imu)
+    if figures is None:
+        box.label(text="Stereo overlap: not computed yet", icon="INFO")
+    elif "error" in figures:
+        box.label(text=f"Stereo overlap: {figures['error']}", icon="ERROR")
+    elif figures["near_m"] is None:
+        box.label(text=f"No stereo overlap within {figures['distance_m']:g} m")
+    else:
+        box.label(text=f"Overlap volume {figures['volume_m3']:.4f} m³ within {figures['distance_m']:g} m")
+        box.label(text=f"Overlap starts at {figures['near_m'] * 1000.0:.1f} mm")
 
 
 def _draw_tolerance(layout, result: dict) -> None:
@@ -60,6 +79,8 @@ class CALIBRATION_PT_identities(RigSubPanel, bpy.types.Panel):
             props.source, props.target = 0, 1
             props = row.operator("calibration.camera_from_pair", text="cam0 from cam1")
             props.source, props.target = 1, 0
+            if imu.calibration.stereo_locked:
+                _draw_overlap(layout, imu)
         row = layout.row(align=True)
         row.operator("calibration.check_tolerance", icon="CHECKMARK").indoor = False
         row.operator("calibration.check_tolerance", text="Indoor", icon="CHECKMARK").indoor = True

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import document, extrinsics, report, report_figures, report_page
+from addon import document, extrinsics, report, report_figures, report_page, stereo_overlap
 from addon.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
 from samples import MODELS, example, model_document, rotation
@@ -62,6 +62,26 @@ def test_baseline_and_vergence_are_the_sdk_definitions():
     z1 = np.linalg.inv(np.array(doc["cameras"][1]["imuToCamera"]))[:3, :3] @ [0, 0, 1]
     assert turned["vergence_degrees"] == pytest.approx(math.degrees(math.acos(np.dot(z0, z1))), abs=1e-6)
     assert turned["baseline_mm"] == pytest.approx(rig["baseline_mm"], abs=1e-9)  # a turn about cam1's centre
+
+
+def test_the_rig_carries_the_stereo_overlap_of_cam0_and_cam1():
+    """The overlap figures are the core's for cam0 and cam1 within the default 1 m at 64 rays;
+    turning cam1 by 5 degrees about its Y axis moves the start of the overlap nearer one way
+    (toe-in) and further the other."""
+    calibration = _calibration(example())
+    first, second = (c.imu_to_camera_matrix for c in calibration.cameras)
+    models = [camera_model_from_json(c.to_json()) for c in calibration.cameras]
+    core = stereo_overlap.overlap(*models, extrinsics.camera_to_camera(first, second), 1.0, 64, mesh=False)
+    overlap = report.rig_numbers(calibration)["overlap"]
+    assert overlap == {"volume_m3": core.volume_m3, "near_m": core.near_m, "distance_m": 1.0, "rays": 64}
+    near = []
+    for degrees in (5.0, -5.0):
+        doc = example()
+        toe = np.eye(4)
+        toe[:3, :3] = rotation(0.0, math.radians(degrees), 0.0)
+        doc["cameras"][1]["imuToCamera"] = (toe @ np.array(doc["cameras"][1]["imuToCamera"])).tolist()
+        near.append(report.rig_numbers(_calibration(doc))["overlap"]["near_m"])
+    assert min(near) < overlap["near_m"] < max(near)
 
 
 def test_angle_axis_round_trips_through_opencv():
@@ -278,6 +298,7 @@ def test_every_model_makes_a_whole_page(model, count):
     else:
         assert fov["diagonal_degrees"] > fov["horizontal_degrees"]
     assert numbers["rig"]["baseline_mm"] is None and numbers["rig"]["vergence_degrees"] is None
+    assert numbers["rig"]["overlap"] is None and "overlap" not in page
     assert numbers["passed"] is True and numbers["changes"] is None
     figures = re.findall(r'<figure id="fig-([^"]+)"><img alt="[^"]*" src="data:image/png;base64,([^"]+)"', page)
     assert [key for key, _ in figures] == ["cam0-distortion", "cam0-radial", "cam0-valid-region"]

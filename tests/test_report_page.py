@@ -49,6 +49,11 @@ def _check_page(page: browser.Page, numbers: dict, figures: int) -> None:
     # every number shown is the report's, as its text and its full value
     shown = page.numbers
     rig = numbers["rig"]
+    overlap = rig["overlap"]
+    for key in ("volume_m3", "near_m", "distance_m", "rays"):
+        assert json.loads(shown[f"rig.overlap.{key}"][1]) == overlap[key], key
+    assert shown["rig.overlap.volume_m3"][0] == f"{_displayed(overlap['volume_m3'], 4)} m³"
+    assert shown["rig.overlap.near_m"][0] == f"{_displayed(overlap['near_m'], 4)} m"
     assert shown["rig.baseline_mm"] == [f"{_displayed(rig['baseline_mm'], 3)} mm", json.dumps(rig["baseline_mm"])]
     assert shown["rig.vergence_degrees"] == [f"{_displayed(rig['vergence_degrees'], 4)} deg",
                                              json.dumps(rig["vergence_degrees"])]
@@ -89,6 +94,8 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     assert numbers["rig"] == core["rig"] and numbers["changes"] == core["changes"]
     assert [c["field_of_view"] for c in numbers["cameras"]] == [c["field_of_view"] for c in core["cameras"]]
     assert numbers["rig"]["baseline_mm"] == pytest.approx(132.66, abs=0.01)
+    overlap = numbers["rig"]["overlap"]  # the core's, as the scene's panel shows it
+    assert (overlap["distance_m"], overlap["rays"]) == (1.0, 64) and 0.02 < overlap["near_m"] < 0.05
     assert [c["rotation_degrees"]["value"] for c in numbers["changes"]["cameras"]] == pytest.approx([degrees] * 2, abs=1e-9)
     assert numbers["images"]["coverage"]["cam0"]["corners"] == 144
     page = browser.load(output)

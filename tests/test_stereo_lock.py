@@ -4,6 +4,7 @@ unlocked, each moves alone."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -142,3 +143,103 @@ def test_a_locked_pair_costs_blender_one_evaluation_per_move(bpy_scene):
             assert (follower.matrix_world.translation - before.translation).length > 0.01
     finally:
         bpy.app.handlers.depsgraph_update_post.remove(count)
+
+
+# --------------------------------------------------------------------------------------------
+# the locked pair's stereo overlap: mesh <rig>_overlap under cam0 and its figures in the panel
+
+
+def _opencv_pixels(camera: dict, points_in_camera: np.ndarray) -> np.ndarray:
+    import cv2
+
+    k = np.array([[camera["focalLengthX"], 0, camera["principalPointX"]],
+                  [0, camera["focalLengthY"], camera["principalPointY"]], [0, 0, 1.0]])
+    pixels, _ = cv2.fisheye.projectPoints(points_in_camera.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k,
+                                          np.array(camera["distortionCoefficients"], dtype=np.float64))
+    return pixels.reshape(-1, 2)
+
+
+def _assert_in_both_cones(bpy, mesh_obj, distance_m):
+    """Every vertex of the overlap mesh, in each camera's OpenCV frame, in front of it and
+    projected by OpenCV's own fisheye model into its image (within 1.5 px: the 64-ray cone's
+    chords), and no deeper than the distance along the pair's forward axis."""
+    bpy.context.view_layer.update()  # a new object's matrix_world
+    world = np.array(mesh_obj.matrix_world) @ np.c_[np.array([v.co for v in mesh_obj.data.vertices]), np.ones(len(mesh_obj.data.vertices))].T
+    assert world.shape[1] > 100
+    centres, axes = [], []
+    for name in ("cam0", "cam1"):
+        camera_obj = bpy.data.objects[name]
+        entry = json.loads(camera_obj.calibration.data_json)
+        in_camera = np.diag([1.0, -1.0, -1.0, 1.0]) @ np.linalg.inv(np.array(camera_obj.matrix_world)) @ world
+        points = in_camera[:3].T
+        assert (points[:, 2] > 0).all(), name
+        pixels = _opencv_pixels(entry, points)
+        margin = 1.5
+        assert (pixels >= -margin).all() and (pixels[:, 0] <= entry["imageWidth"] - 1 + margin).all() \
+            and (pixels[:, 1] <= entry["imageHeight"] - 1 + margin).all(), name
+        centres.append(np.array(camera_obj.matrix_world.translation))
+        axes.append(-np.array(camera_obj.matrix_world.col[2][:3]))  # a Blender camera looks down -Z
+    forward = (axes[0] + axes[1]) / np.linalg.norm(axes[0] + axes[1])
+    depth = (world[:3].T - (centres[0] + centres[1]) / 2) @ forward
+    assert depth.max() <= distance_m + 1e-5 and depth.min() > 0.0
+
+
+def test_the_overlap_mesh_of_a_locked_pair_follows_it_and_its_edits(bpy_scene):
+    from mathutils import Matrix
+
+    bpy = bpy_scene
+    _scene(bpy, 1.0)
+    imu, cam0, cam1 = (bpy.data.objects[n] for n in ("imu", "cam0", "cam1"))
+    bpy.context.view_layer.update()
+    assert "imu_overlap" not in bpy.data.objects  # off by default: the figures alone
+    imu.calibration.show_overlap = True  # the panel's toggle
+    mesh_obj = bpy.data.objects["imu_overlap"]
+    assert mesh_obj.parent == cam0 and mesh_obj.hide_render and mesh_obj.hide_select
+    _assert_in_both_cones(bpy, mesh_obj, 1.0)
+    imu.calibration.overlap_distance = 0.4
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+    # a rigid move of the locked pair carries it, without a rebuild
+    mesh_data = mesh_obj.data.name
+    cam1.matrix_world = Matrix.Translation((0.3, -0.2, 0.1)) @ Matrix.Rotation(0.7, 4, "Z") @ cam1.matrix_world
+    bpy.context.view_layer.update()
+    assert mesh_obj.data.name == mesh_data
+    _assert_in_both_cones(bpy, mesh_obj, 0.4)
+    # cam1's intrinsics: rebuilt (the handler after the edit's update)
+    volume = json_figures(imu)["volume_m3"]
+    cam1.calibration.focal_length_x = repr(1.5 * float(cam1.calibration.focal_length_x))
+    bpy.context.view_layer.update()
+    assert json_figures(imu)["volume_m3"] < volume and bpy.data.objects["imu_overlap"].data.name != mesh_data
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+    # unlock: removed; turn cam1 about its own centre, lock again: rebuilt with the new T_0->1
+    bpy.ops.calibration.stereo_lock(lock=False, rig="imu")
+    assert "imu_overlap" not in bpy.data.objects and json_figures(imu) is None
+    centre = cam1.matrix_world.translation.copy()
+    cam1.matrix_world = Matrix.Translation(centre) @ Matrix.Rotation(0.15, 4, "Y") @ Matrix.Translation(-centre) @ cam1.matrix_world
+    bpy.context.view_layer.update()
+    assert "imu_overlap" not in bpy.data.objects
+    bpy.ops.calibration.stereo_lock(lock=True, rig="imu")
+    turned = json_figures(imu)["volume_m3"]
+    assert abs(turned - volume) > 1e-3 * volume
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+
+
+def json_figures(imu):
+    return json.loads(imu["calibration_overlap"]) if "calibration_overlap" in imu else None
+
+
+def test_the_identities_panel_shows_the_overlap_volume_and_where_it_starts(bpy_scene):
+    from test_identities import _draw_identities
+
+    from addon import stereo_overlap
+    from addon.camera_models import camera_model_from_json
+
+    bpy = bpy_scene
+    _scene(bpy, 1.0)
+    bpy.context.view_layer.update()  # the handler computes the figures, the panel only draws them
+    cameras = example()["cameras"][:2]
+    core = stereo_overlap.overlap(*(camera_model_from_json(c) for c in cameras), CALIBRATED, 1.0, 64, mesh=False)
+    labels = _draw_identities(bpy, bpy.data.objects["cam1"])
+    assert f"Overlap volume {core.volume_m3:.4f} m³ within 1 m" in labels
+    assert f"Overlap starts at {core.near_m * 1000:.1f} mm" in labels
+    bpy.ops.calibration.stereo_lock(lock=False, rig="imu")
+    assert not any(text.startswith("Overlap") for text in _draw_identities(bpy, bpy.data.objects["cam1"]))
