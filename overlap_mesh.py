@@ -70,8 +70,9 @@ def sync_overlap(scene: bpy.types.Scene, imu: bpy.types.Object) -> None:
     try:
         found = stereo_overlap.pair_overlap(json.loads(cam0.calibration.data_json), json.loads(cam1.calibration.data_json),
                                             binding.cam0_to_cam1(imu), props.overlap_distance, path=imu.name, mesh=show)
-    except CalibrationError as err:
-        imu[FIGURES_KEY] = json.dumps({"key": key, "mesh": False, "error": str(err)})
+    except Exception as err:  # noqa: BLE001 - a guide: say why in the panel, once, not at every update
+        message = str(err) if isinstance(err, CalibrationError) else f"cannot compute it: {type(err).__name__}: {err}"
+        imu[FIGURES_KEY] = json.dumps({"key": key, "mesh": False, "error": message})
         _remove_mesh(imu, cam0)
         return
     built = bool(show and found.faces)

@@ -17,8 +17,9 @@ cannot meet (a plane of one wedge has the other wedge's whole slab piece outside
 first, and each remaining polyhedron is found at once from the corners of all triples of its
 planes (those inside every half-space), its faces ordered around their centres. The only
 approximation is the polyhedral cone itself: it differs from the lens's curved one by the
-chords between outline rays (with 64 rays, about 0.1 % of the volume; with 256, a few parts
-in 10^5).
+chords between outline rays (with 64 rays, about 0.3 % of the volume of the manual's fisheye
+pair; with 256, 0.02 %: the error falls as 1 / rays^2). A cone wider than a half-space (a ray
+past 90 degrees from the forward axis) is also cut sideways, at ``LATERAL_LIMIT``.
 """
 
 from __future__ import annotations
