@@ -39,30 +39,28 @@ def notice_new_objects(_scene, depsgraph=None):
         binding.notice_new_objects(depsgraph)
 
 
+def _guarded(what: str, work, *args) -> None:
+    """``work(*args)``; a broken rig must not break every depsgraph update: say so instead."""
+    try:
+        work(*args)
+    except Exception as err:
+        print(f"Camera-IMU Calibration: cannot {what}: {err}")
+
+
 @persistent
 def keep_stereo_pairs_before_update(scene, *_args):
-    try:
-        binding.keep_stereo_pairs_before_update(scene)
-    except Exception as err:  # a broken rig must not break every depsgraph update
-        print(f"Camera-IMU Calibration: cannot keep a stereo pair together: {err}")
+    _guarded("keep a stereo pair together", binding.keep_stereo_pairs_before_update, scene)
 
 
 @persistent
 def keep_stereo_pairs(_scene, depsgraph=None):
-    if depsgraph is None:
-        return
-    try:
-        binding.keep_stereo_pairs(depsgraph)
-    except Exception as err:  # a broken rig must not break every depsgraph update
-        print(f"Camera-IMU Calibration: cannot keep a stereo pair together: {err}")
+    if depsgraph is not None:
+        _guarded("keep a stereo pair together", binding.keep_stereo_pairs, depsgraph)
 
 
 @persistent
 def keep_stereo_overlaps(scene, *_args):
-    try:
-        overlap_mesh.sync_overlaps(scene)
-    except Exception as err:  # a broken rig must not break every depsgraph update
-        print(f"Camera-IMU Calibration: cannot update a stereo overlap: {err}")
+    _guarded("update a stereo overlap", overlap_mesh.sync_overlaps, scene)
 
 
 @persistent
