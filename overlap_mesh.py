@@ -75,9 +75,9 @@ def sync_overlap(scene: bpy.types.Scene, imu: bpy.types.Object) -> None:
         imu[FIGURES_KEY] = json.dumps({"key": key, "mesh": False, "error": message})
         _remove_mesh(imu, cam0)
         return
-    built = bool(show and found.faces)
+    built = bool(show and len(found.faces))
     if built:
-        obj = binding.guide_mesh(mesh_name(imu), cam0, found.vertices / unit, found.faces, "SOLID", COLOUR)
+        obj = binding.guide_mesh(mesh_name(imu), cam0, found.vertices / unit, found.faces.tolist(), "SOLID", COLOUR)
         obj["calibration_overlap_of"] = props.rig_id
     else:
         _remove_mesh(imu, cam0)

@@ -49,7 +49,7 @@ class Overlap:
     """The overlap of a pair's fields of view, in the first camera's OpenCV frame (metres)."""
 
     vertices: np.ndarray  # (n, 3) of its surface mesh
-    faces: list[tuple[int, int, int]]  # triangles of the outer surface (the wedges' inner cuts left out), outward
+    faces: np.ndarray  # (m, 3) vertex indices: triangles of the outer surface (not the cuts between wedges), outward
     volume_m3: float  # 0 when the cameras see nothing in common up to the distance
     near_m: float | None  # the smallest depth along ``forward`` of a point both see; None: none within the distance
     distance_m: float
@@ -189,7 +189,7 @@ def overlap(first_model, second_model, first_to_second: np.ndarray, distance_m: 
         for direction in (side, -side, np.cross(forward, side), -np.cross(forward, side)):
             limits.append(np.append(direction, direction @ origin + LATERAL_LIMIT * size))
     limits = np.array(limits)
-    empty = Overlap(np.zeros((0, 3)), [], 0.0, None, float(distance_m), origin, forward, count)
+    empty = Overlap(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), 0.0, None, float(distance_m), origin, forward, count)
     if not len(first) or not len(second):
         return empty
     # each wedge within the depth limits, and which pairs of them may meet
@@ -218,13 +218,13 @@ def overlap(first_model, second_model, first_to_second: np.ndarray, distance_m: 
         return empty
     near = max(0.0, float(((corners[solid[which[0]]] - origin) @ forward).min()))
     if not mesh:
-        return Overlap(np.zeros((0, 3)), [], volume, near, float(distance_m), origin, forward, count)
+        return Overlap(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), volume, near, float(distance_m), origin, forward, count)
     outer = solid[key // planes.shape[1]] & ~np.isin(key % planes.shape[1], _WEDGE_CUTS)
     vertices, triangles = _surface(key, start, points, how_many, outer, size)
     return Overlap(vertices, triangles, volume, near, float(distance_m), origin, forward, count)
 
 
-def _surface(key, start, points, how_many, outer, size: float) -> tuple[np.ndarray, list[tuple[int, int, int]]]:
+def _surface(key, start, points, how_many, outer, size: float) -> tuple[np.ndarray, np.ndarray]:
     """The triangles (fans from each face's first corner) of the ``outer`` faces: on a cone's
     surface or a depth limit (the cuts between wedges are inside), their vertices shared where
     they meet."""
@@ -232,7 +232,7 @@ def _surface(key, start, points, how_many, outer, size: float) -> tuple[np.ndarr
     fan = np.nonzero(outer & (rank >= 1) & (rank + 1 < how_many[key]))[0]
     corners = np.stack([start[fan], fan, fan + 1], axis=1)
     if not len(corners):
-        return np.zeros((0, 3)), []
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
     triangles = points[corners.ravel()]
     # one vertex for the points that agree to 1e-9 of the size: sorted by their rounded coordinates
     rounded = np.round(triangles / size, 9)
@@ -244,4 +244,4 @@ def _surface(key, start, points, how_many, outer, size: float) -> tuple[np.ndarr
     first = order[new]
     ids = ids.reshape(-1, 3)
     distinct = (ids[:, 0] != ids[:, 1]) & (ids[:, 1] != ids[:, 2]) & (ids[:, 0] != ids[:, 2])
-    return triangles[first], [tuple(map(int, t)) for t in ids[distinct]]
+    return triangles[first], ids[distinct]

@@ -159,10 +159,10 @@ def _opencv_pixels(camera: dict, points_in_camera: np.ndarray) -> np.ndarray:
     return pixels.reshape(-1, 2)
 
 
-def _assert_in_both_cones(bpy, mesh_obj, distance_m):
+def _assert_in_both_cones(bpy, mesh_obj, distance_m, unit):
     """Every vertex of the overlap mesh, in each camera's OpenCV frame, in front of it and
     projected by OpenCV's own fisheye model into its image (within 1.5 px: the 64-ray cone's
-    chords), and no deeper than the distance along the pair's forward axis."""
+    chords), and reaching to the distance along the pair's forward axis, no further."""
     bpy.context.view_layer.update()  # a new object's matrix_world
     world = np.array(mesh_obj.matrix_world) @ np.c_[np.array([v.co for v in mesh_obj.data.vertices]), np.ones(len(mesh_obj.data.vertices))].T
     assert world.shape[1] > 100
@@ -181,35 +181,37 @@ def _assert_in_both_cones(bpy, mesh_obj, distance_m):
         axes.append(-np.array(camera_obj.matrix_world.col[2][:3]))  # a Blender camera looks down -Z
     forward = (axes[0] + axes[1]) / np.linalg.norm(axes[0] + axes[1])
     depth = (world[:3].T - (centres[0] + centres[1]) / 2) @ forward
-    assert depth.max() <= distance_m + 1e-5 and depth.min() > 0.0
+    assert distance_m - 1e-5 <= depth.max() * unit <= distance_m + 1e-5 and depth.min() > 0.0  # its far cap at the distance
 
 
-def test_the_overlap_mesh_of_a_locked_pair_follows_it_and_its_edits(bpy_scene):
+@pytest.mark.parametrize("unit", [1.0, 0.001])
+def test_the_overlap_mesh_of_a_locked_pair_follows_it_and_its_edits(bpy_scene, unit):
+    """In a metre and a millimetre scene (the mesh is in scene units)."""
     from mathutils import Matrix
 
     bpy = bpy_scene
-    _scene(bpy, 1.0)
+    _scene(bpy, unit)
     imu, cam0, cam1 = (bpy.data.objects[n] for n in ("imu", "cam0", "cam1"))
     bpy.context.view_layer.update()
     assert "imu_overlap" not in bpy.data.objects  # off by default: the figures alone
     imu.calibration.show_overlap = True  # the panel's toggle
     mesh_obj = bpy.data.objects["imu_overlap"]
     assert mesh_obj.parent == cam0 and mesh_obj.hide_render and mesh_obj.hide_select
-    _assert_in_both_cones(bpy, mesh_obj, 1.0)
+    _assert_in_both_cones(bpy, mesh_obj, 1.0, unit)
     imu.calibration.overlap_distance = 0.4
-    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4, unit)
     # a rigid move of the locked pair carries it, without a rebuild
     mesh_data = mesh_obj.data.name
-    cam1.matrix_world = Matrix.Translation((0.3, -0.2, 0.1)) @ Matrix.Rotation(0.7, 4, "Z") @ cam1.matrix_world
+    cam1.matrix_world = Matrix.Translation((0.3 / unit, -0.2 / unit, 0.1 / unit)) @ Matrix.Rotation(0.7, 4, "Z") @ cam1.matrix_world
     bpy.context.view_layer.update()
     assert mesh_obj.data.name == mesh_data
-    _assert_in_both_cones(bpy, mesh_obj, 0.4)
+    _assert_in_both_cones(bpy, mesh_obj, 0.4, unit)
     # cam1's intrinsics: rebuilt (the handler after the edit's update)
     volume = json_figures(imu)["volume_m3"]
     cam1.calibration.focal_length_x = repr(1.5 * float(cam1.calibration.focal_length_x))
     bpy.context.view_layer.update()
     assert json_figures(imu)["volume_m3"] < volume and bpy.data.objects["imu_overlap"].data.name != mesh_data
-    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4, unit)
     # unlock: removed; turn cam1 about its own centre, lock again: rebuilt with the new T_0->1
     bpy.ops.calibration.stereo_lock(lock=False, rig="imu")
     assert "imu_overlap" not in bpy.data.objects and json_figures(imu) is None
@@ -220,7 +222,7 @@ def test_the_overlap_mesh_of_a_locked_pair_follows_it_and_its_edits(bpy_scene):
     bpy.ops.calibration.stereo_lock(lock=True, rig="imu")
     turned = json_figures(imu)["volume_m3"]
     assert abs(turned - volume) > 1e-3 * volume
-    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4)
+    _assert_in_both_cones(bpy, bpy.data.objects["imu_overlap"], 0.4, unit)
 
 
 def json_figures(imu):
