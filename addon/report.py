@@ -269,10 +269,19 @@ def pair_numbers(calibration: Calibration, a: int = 0, b: int = 1) -> dict:
         "transform": describe_transform(a_to_b),
         "baseline_mm": float(np.linalg.norm(a_to_b[:3, 3])) * 1000.0,
         "vergence_degrees": vergence_degrees(ma, mb),
-        # what both cameras see within the default distance (stereo_overlap: exact for the 64-ray cones)
-        "overlap": stereo_overlap.pair_overlap(calibration.cameras[a].to_json(), calibration.cameras[b].to_json(), a_to_b,
-                                               path=f"cameras[{a}], cameras[{b}]", mesh=False).figures(),
+        "overlap": overlap_numbers(calibration, a, b, a_to_b),
     }
+
+
+def overlap_numbers(calibration: Calibration, a: int, b: int, a_to_b) -> dict | None:
+    """What both cameras see within the default distance (``stereo_overlap``: exact for the
+    64-ray cones); None for a pair with no forward axis (back to back) or a lens without an
+    outline, which is no fault of the calibration."""
+    try:
+        return stereo_overlap.pair_overlap(calibration.cameras[a].to_json(), calibration.cameras[b].to_json(), a_to_b,
+                                           path=f"cameras[{a}], cameras[{b}]", mesh=False).figures()
+    except CalibrationError:
+        return None
 
 
 def rig_numbers(calibration: Calibration) -> dict:

@@ -82,6 +82,16 @@ def test_the_rig_carries_the_stereo_overlap_of_cam0_and_cam1():
         doc["cameras"][1]["imuToCamera"] = (toe @ np.array(doc["cameras"][1]["imuToCamera"])).tolist()
         near.append(report.rig_numbers(_calibration(doc))["overlap"]["near_m"])
     assert min(near) < overlap["near_m"] < max(near)
+    # cam1 turned half about Y: nothing in common within 1 m (and exactly back to back with cam0:
+    # no forward axis, no overlap figures), still a report
+    doc = example()
+    doc["cameras"][1]["imuToCamera"] = (np.diag([-1.0, 1.0, -1.0, 1.0]) @ np.array(doc["cameras"][1]["imuToCamera"])).tolist()
+    assert report.rig_numbers(_calibration(doc))["overlap"] == {"volume_m3": 0.0, "near_m": None, "distance_m": 1.0, "rays": 64}
+    back = np.diag([-1.0, 1.0, -1.0, 1.0]) @ np.array(doc["cameras"][0]["imuToCamera"])
+    back[0, 3] -= 0.1
+    doc["cameras"][1]["imuToCamera"] = back.tolist()
+    numbers, page = report_page.make(_calibration(doc), source="back.json", command="calibration report back.json")
+    assert numbers["rig"]["overlap"] is None and numbers["rig"]["baseline_mm"] > 50 and "overlap" not in page
 
 
 def test_angle_axis_round_trips_through_opencv():
