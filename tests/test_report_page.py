@@ -17,7 +17,7 @@ import browser
 from addon import document, report
 from blender_helpers import data_snapshot, import_file
 from samples import EXAMPLE, example
-from test_cli import _json_run, run_launcher
+from test_cli import LAUNCHER, _json_run, run_launcher
 from test_report import _target_frame, rotated_rig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -112,8 +112,8 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     assert verdict.startswith("PASS against base.json" if passed else "FAIL against base.json")
     if not passed:
         assert "cam0 imuToCamera rotation 1.5000 deg, not < 1 (manual)" in page.text
-    # the page and each of its 9 figures name the command and the versions that made them
-    made_by = (f"made by calibration report {EXAMPLE} --base {base} --images {frame} -o {output} --json "
+    # the page and each of its 9 figures name the command as typed and the versions that made them
+    made_by = (f"made by {LAUNCHER} report {EXAMPLE} --base {base} --images {frame} -o {output} --json "
                f"--picture-size 200x125 (Camera-IMU Calibration 0.1.0, OpenCV {cv2.__version__}, Blender ")
     assert page.text.count(made_by) == 1 + 9
 
