@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -90,9 +91,14 @@ def _frames_of(video: bytes, where: Path) -> list[np.ndarray]:
     return frames
 
 
+_MADE_AT = re.compile(rb"\d{4}-\d\d-\d\d \d\d:\d\d UTC")
+
+
 def _same_file(name: str, got: bytes, want: bytes, scratch: Path) -> bool:
     if got == want:
         return True
+    if name.endswith(".html"):  # a page says when it was made: runs a minute apart differ there alone
+        return _MADE_AT.sub(b"", got) == _MADE_AT.sub(b"", want)
     if name.endswith(".mkv"):
         a, b = _frames_of(got, scratch / "a.mkv"), _frames_of(want, scratch / "b.mkv")
         return bool(a) and len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
