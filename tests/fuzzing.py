@@ -11,6 +11,7 @@ Each input must either be refused with a ``CalibrationError`` or be accepted and
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import json
 import os
@@ -75,6 +76,24 @@ class _TimeLimit(Exception):
 
 def _alarm(_signum, _frame):
     raise _TimeLimit()
+
+
+class TookTooLong(AssertionError):
+    """A call ran over its time limit: a hang fails its test instead of stalling the suite."""
+
+
+@contextlib.contextmanager
+def time_limit(seconds: float):
+    """Interrupt the body (SIGALRM) once it has run ``seconds``, raising ``TookTooLong``."""
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    except _TimeLimit:
+        raise TookTooLong(f"still running after {seconds} s") from None
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def mutate_structure(doc, rng: random.Random):

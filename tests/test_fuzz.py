@@ -80,6 +80,9 @@ def test_hostile_json_is_refused_with_file_and_field(text, path, message, tmp_pa
 
 
 KALIBR = (DATA / "euroc_kalibr_imucam_chain_openvins.yaml").read_text()
+#: aliases of aliases that stand for 10**9 values
+BOMB = "".join(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]\n" if i else "l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n"
+               for i in range(10))
 
 YAML_CASES = [
     (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [!!int 1.5, 480]", 1), "cam0.resolution[0]", "cannot read '1.5' as !!int"),
@@ -94,6 +97,14 @@ YAML_CASES = [
     (kalibr.read_kalibr, KALIBR + "deep: " + "[" * 60000 + "]" * 60000 + "\n", None, "nest"),
     (kalibr.read_kalibr, KALIBR + "".join(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]\n" if i else "l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n" for i in range(7)), None, "more than 1000000 values"),
     (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [2147483648, 480]", 1), "cam0.resolution[0]", "at most 65536"),
+    # a value that cannot be made, or a key twice, beside a cycle or a bomb: the YAML path of the
+    # error is searched in the alias graph, once per node (it looped or took 10**9 steps)
+    (kalibr.read_kalibr, "cam0:\n  camera_model: !!int 1.5\nloop: &L [*L]\n", "cam0.camera_model", "cannot read '1.5' as !!int"),
+    (kalibr.read_kalibr, "cam0:\n  camera_model: pinhole\n  camera_model: pinhole\nloop: &L [*L]\n", "cam0.camera_model", "duplicate key 'camera_model'"),
+    (kalibr.read_kalibr, "cam0:\n  camera_model: !!int 1.5\n" + BOMB, "cam0.camera_model", "cannot read '1.5' as !!int"),
+    (kalibr.read_kalibr, "l0: &l0 [0, !!int 1.5]\n" + BOMB[BOMB.index("\n") + 1:], "l0[1]", "cannot read '1.5' as !!int"),
+    (kalibr.read_kalibr, KALIBR + "odd: !!pairs [a: &x [*x]]\n", None, "a cycle"),
+    (opencv_stereo.read_opencv_stereo, "K1: !!opencv-matrix {rows: 1, cols: 1, dt: d, data: &a [*a]}\n", None, "recursive"),
     (ros_camera_info.read_ros_camera_info, (DATA / "euroc_cam0_camera_info.yaml").read_text().replace("image_width: 752", "image_width: .nan"), "image_width", None),
     (opencv_stereo.read_opencv_stereo, (DATA / "euroc_stereo_opencv.yaml").read_text() + "extra: \"\\ud800\"\n", None, "invalid Unicode"),
 ]
@@ -103,10 +114,8 @@ YAML_CASES = [
 def test_hostile_yaml_is_refused_with_file_and_field(reader, text, path, message, tmp_path):
     source = tmp_path / "hostile.yaml"
     source.write_text(text)
-    started = time.perf_counter()
-    with pytest.raises(CalibrationError) as caught:
+    with pytest.raises(CalibrationError) as caught, fuzzing.time_limit(5):
         reader(source)
-    assert time.perf_counter() - started < 5
     err = caught.value
     assert err.file == "hostile.yaml", str(err)
     if message is not None:

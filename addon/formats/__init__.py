@@ -178,8 +178,10 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
 
 def _plain(data):
     """``data`` as JSON values, to be checked like a JSON document: what YAML has besides
-    (OpenCV matrices, dates, binary, sets, keys that are not text) as the nearest JSON value.
-    Only the readers' own fields are taken from a YAML file; the rest need only be harmless."""
+    (OpenCV matrices, dates, binary, sets, pairs, keys that are not text) as the nearest JSON
+    value. Only the readers' own fields are taken from a YAML file; the rest need only be
+    harmless. Called once ``_refuse_shared_nodes`` has bounded the tree (no cycle, depth at most
+    ``MAX_DEPTH``, at most ``MAX_EXPANDED_VALUES`` values written out), so it recurses safely."""
     if isinstance(data, OpenCVMatrix):
         data = data.fields
     if isinstance(data, dict):
@@ -193,6 +195,19 @@ def _plain(data):
     return data
 
 
+def _constructed_children(value) -> list | None:
+    """The values inside a constructed YAML value (a mapping's values, a list's, tuple's or set's
+    items, an OpenCV matrix's fields), or None for a scalar: what ``_refuse_shared_nodes`` walks and
+    ``_plain`` converts, so that the two agree on what a container is."""
+    if isinstance(value, OpenCVMatrix):
+        value = value.fields
+    if isinstance(value, dict):
+        return list(value.values())
+    if isinstance(value, (list, tuple, set, frozenset)):  # !!pairs and !!omap give tuples
+        return list(value)
+    return None
+
+
 #: how many values a YAML file may stand for once its aliases are expanded
 MAX_EXPANDED_VALUES = 1_000_000
 
@@ -201,18 +216,12 @@ def _refuse_shared_nodes(data, file: str | None) -> None:
     """Aliases (``*a``) of mappings and lists: a cycle is refused (it never ends), and so are
     aliases of aliases that stand for more than ``MAX_EXPANDED_VALUES`` values once written
     out ("billion laughs"). An iterative walk that sizes each node once."""
-    def children(value):
-        value = value.fields if isinstance(value, OpenCVMatrix) else value
-        if isinstance(value, dict):
-            return list(value.values())
-        return value if isinstance(value, list) else None
-
     sizes: dict[int, int] = {}
     open_nodes: set[int] = set()
     stack = [(data, 0, False)]
     while stack:
         value, depth, finished = stack.pop()
-        items = children(value)
+        items = _constructed_children(value)
         if items is None:
             continue
         key = id(value)
@@ -235,28 +244,36 @@ def _refuse_shared_nodes(data, file: str | None) -> None:
 
 def _yaml_path(text: str, mark) -> str | None:
     """The YAML path (``cam0.intrinsics[2]``) of the node at ``mark``: found in the composed
-    node tree, which needs no construction (so the failing value cannot fail again)."""
+    node tree, which needs no construction (so the failing value cannot fail again).
+
+    The composed tree is a graph: an alias is the node it names, so a cycle (``&L [*L]``) loops
+    and aliases of aliases stand for exponentially many paths. Each node is visited once (its
+    first path in the text's order) and at most ``MAX_EXPANDED_VALUES`` nodes are looked at."""
     if mark is None:
         return None
     try:
         root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (yaml.YAMLError, RecursionError):
         return None
+    visited: set[int] = set()
     stack = [(root, "")]
-    while stack:
+    while stack and len(visited) < MAX_EXPANDED_VALUES:
         node, path = stack.pop()
-        if node is None:
+        if node is None or id(node) in visited:
             continue
+        visited.add(id(node))
         if node.start_mark.index == mark.index and not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
             return path or None
+        children = []
         if isinstance(node, yaml.MappingNode):
             for key, value in node.value:
                 name = key.value if isinstance(key, yaml.ScalarNode) else "?"
                 if key.start_mark.index == mark.index:
                     return join_path(path, name) if path else name
-                stack.append((value, join_path(path, name) if path else name))
+                children.append((value, join_path(path, name) if path else name))
         elif isinstance(node, yaml.SequenceNode):
-            stack.extend((value, join_path(path, i)) for i, value in enumerate(node.value))
+            children = [(value, join_path(path, i)) for i, value in enumerate(node.value)]
+        stack.extend(reversed(children))  # the first child is looked at first
     return None
 
 
