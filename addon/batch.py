@@ -7,6 +7,7 @@ reported with its field path and the others go on. The command line (``cli.py``)
 from __future__ import annotations
 
 import glob
+import json
 import os
 import re
 import sys
@@ -99,14 +100,20 @@ def one_line(text: str) -> str:
 
 def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
     """``json``, ``kalibr``, ``ros``, ``opencv``, ``kalibr-target`` or ``kalibr-imu``, from the name and
-    content."""
+    content.
+
+    A text that opens with ``{`` or ``[`` is JSON or YAML in flow style (``{cam0: {...}}``, which
+    may also be valid JSON): parsing tells which. JSON with a ``cameras`` field is calibration.json;
+    a text that names no YAML format's fields is read as JSON too, so that a syntax error is
+    reported by the JSON reader, with line and column."""
     name = os.fspath(path).lower()
     if name.endswith(".json"):
         return "json"
     if text is None:
         text = read_input(path).decode("utf-8", errors="replace")
-    head = text.lstrip()
-    if head.startswith("{"):
+    head = text.lstrip("\ufeff \t\r\n")
+    flow = head[:1] in ("{", "[")
+    if flow and _is_calibration_json(head):
         return "json"
     if "camera_model" in text:  # Kalibr, also when copied as OpenCV FileStorage (%YAML:1.0)
         return "kalibr"
@@ -118,10 +125,25 @@ def detect_format(path: str | os.PathLike, text: str | None = None) -> str:
         return "kalibr-target"
     if "gyroscope_noise_density" in text:  # Kalibr's imu.yaml (a recording's IMU noise)
         return "kalibr-imu"
+    if flow:
+        return "json"
     raise CalibrationError(
         "cannot tell the format (not calibration.json, Kalibr camchain, ROS camera_info or OpenCV stereo YAML)",
         file=os.path.basename(os.fspath(path)),
     )
+
+
+def _is_calibration_json(text: str) -> bool:
+    """Whether ``text`` parses as JSON and is not a mapping without ``cameras`` (which may be a
+    YAML format written in JSON's syntax). Nesting too deep for the parser counts as JSON: the
+    JSON reader refuses it with its own message."""
+    try:
+        data = json.loads(text)
+    except RecursionError:
+        return True
+    except ValueError:
+        return False
+    return not isinstance(data, dict) or "cameras" in data
 
 
 def output_format(path: str | os.PathLike, to: str | None) -> str:

@@ -6,6 +6,7 @@ numbers typed here are the published ones.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import stat
@@ -802,3 +803,26 @@ def test_atomic_dump_keeps_existing_file_when_the_write_fails(tmp_path, monkeypa
     assert stat.S_IMODE(os.stat(target).st_mode) == 0o640 and leftovers(tmp_path) == []
     ros_camera_info.dump(document, tmp_path / "info.yaml", 2)
     assert ros_camera_info.load(tmp_path / "info.yaml")["cameras"][0]["model"] == "kannala-brandt4"
+
+
+def test_formats_are_told_apart_by_parsing_not_by_the_first_character(tmp_path):
+    """A camchain in YAML flow style (``{cam0: {...}}``), or in JSON's syntax, is Kalibr; a text
+    that opens like JSON and is neither still gets the JSON reader's error, with line and column."""
+    from addon import batch, document
+
+    expected = kalibr.read_kalibr(EUROC_OPENVINS)
+    flow = yaml.safe_dump(formats.parse_yaml(EUROC_OPENVINS.read_text()), default_flow_style=True)
+    assert flow.startswith("{cam0: {")
+    as_json = yaml.safe_load(flow)
+    for name, text in (("flow-camchain.yaml", flow), ("json-camchain.yaml", json.dumps(as_json))):
+        (tmp_path / name).write_text(text)
+        calibration, found = batch.load_any(tmp_path / name)
+        assert found == "kalibr"
+        assert document.same_values(calibration.to_json(), document.parse_calibration(expected).to_json())
+    (tmp_path / "calibration.yaml").write_text(json.dumps(expected))
+    assert batch.load_any(tmp_path / "calibration.yaml")[1] == "json"
+    for name, text, where in (("broken.yaml", '{"cameras": [1,]}', "line 1 column 15"),
+                              ("broken", '{\n "cameras": [\n  {"imageWidth": 1 "x"}]}', "line 3 column 20")):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(CalibrationError, match=f"^{name}: invalid JSON at {where}"):
+            batch.load_any(tmp_path / name)
