@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import struct
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
@@ -182,9 +183,12 @@ class _Unreadable:
     with a key twice); refused, with its JSON path, once the whole tree is read."""
 
     __slots__ = ("reason",)
+    #: how many were ever made: a parse that made none needs no search for them
+    made = 0
 
     def __init__(self, reason: str):
         self.reason = reason
+        _Unreadable.made += 1
 
 
 def _parse_constant(name: str):
@@ -201,6 +205,8 @@ def _parse_int(text: str):
     digits = len(text) - text.startswith("-")
     if digits > MAX_INTEGER_DIGITS:
         return _Unreadable(f"a whole number of {digits} digits is beyond the range of a double")
+    if digits > 308 and int(text).bit_length() > 1024:
+        return _Unreadable("a whole number beyond the range of a double")
     # "-0" is a negative zero as a double; keep its sign
     return -0.0 if text == "-0" else int(text)
 
@@ -213,103 +219,166 @@ def _parse_float(text: str):
 
 
 def _pairs_without_duplicates(pairs):
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
+    out = dict(pairs)
+    if len(out) == len(pairs):
+        return out
+    seen = set()
+    for key, _value in pairs:
+        if key in seen:
             return _Unreadable(f"field {key!r} appears twice in this object")
-        out[key] = value
+        seen.add(key)
     return out
+
+
+#: what in a JSON text may need the number hooks above (a NaN, -0, a number too long or too big
+#: for a double): a text without any is parsed by ``json``'s C scanner alone, ten times faster.
+#: A match inside a string only costs the slower parse. Separate searches: one alternation of
+#: them all takes twice as long as the five.
+_NEEDS_NUMBER_HOOKS = (re.compile(r"-0(?![.\deE])"), re.compile(r"[eE][-+]?[0-9]{3}"), re.compile(r"[0-9]{210}"))
+
+
+def _parse_json(text: str):
+    """The JSON value of ``text``, as the hooks above read it."""
+    if "NaN" not in text and "Infinity" not in text and not any(p.search(text) for p in _NEEDS_NUMBER_HOOKS):
+        return json.loads(text, object_pairs_hook=_pairs_without_duplicates)
+    return json.loads(text, parse_constant=_parse_constant, parse_int=_parse_int, parse_float=_parse_float,
+                      object_pairs_hook=_pairs_without_duplicates)
 
 
 def refuse_unwritable(data: Any, file: str | None = None) -> None:
     """Raise ``CalibrationError`` (with the JSON path) for the first value in a parsed tree that
     could not be written back: what the parser marked, nesting deeper than ``MAX_DEPTH``, a
     string with a lone surrogate (not UTF-8), a number that is not finite or has too many
-    digits, a value of a type JSON has no word for. Iterative, linear in the tree's size."""
-    stack = [(data, "", 0)]
+    digits, a value of a type JSON has no word for. Iterative, linear in the tree's size; the
+    JSON path of a value is only spelled out for the one refused."""
+    problem = _value_problem(data)
+    if problem is not None:
+        raise CalibrationError(problem, None, file)
+    if type(data) not in (dict, list):
+        return
+    stack = [(data, (), 0)]  # a container, where it is (the keys from the root), its depth
     while stack:
-        value, path, depth = stack.pop()
-        if isinstance(value, _Unreadable):
-            raise CalibrationError(value.reason, path, file)
-        if isinstance(value, str):
-            _check_text(value, path, file)
-        elif isinstance(value, bool) or value is None:
-            continue
-        elif isinstance(value, int):
-            if value.bit_length() > 1024:  # cannot be a double (and its digits may not print)
-                raise CalibrationError("a whole number beyond the range of a double", path, file)
-        elif isinstance(value, float):
-            if not math.isfinite(value):
-                raise CalibrationError(f"must be finite, not {value!r}", path, file)
-        elif isinstance(value, (dict, list)):
-            if depth >= MAX_DEPTH:
-                raise CalibrationError(f"nested more than {MAX_DEPTH} levels deep", path, file)
-            if isinstance(value, dict):
-                for key, item in value.items():
-                    if not isinstance(key, str):
-                        raise CalibrationError(f"field name {key!r} is not text", path, file)
-                    _check_text(key, path, file)
-                    stack.append((item, join_path(path, key), depth + 1))
-            else:
-                stack.extend((item, join_path(path, i), depth + 1) for i, item in enumerate(value))
+        value, where, depth = stack.pop()
+        if depth >= MAX_DEPTH:
+            raise CalibrationError(f"nested more than {MAX_DEPTH} levels deep", _spelled(where), file)
+        if type(value) is dict:
+            for key in value:
+                if type(key) is not str:
+                    raise CalibrationError(f"field name {key!r} is not text", _spelled(where), file)
+                if not key.isascii() and _lone_surrogate(key):
+                    raise CalibrationError(_lone_surrogate(key), _spelled(where), file)
+            members = value.items()
         else:
-            raise CalibrationError(f"{type(value).__name__} is not a JSON value", path, file)
+            members = enumerate(value)
+        for key, item in members:
+            kind = type(item)
+            if kind is dict or kind is list:
+                stack.append((item, (*where, key), depth + 1))
+            elif kind is not float or not math.isfinite(item):  # finite floats: most values, fine
+                problem = _value_problem(item)
+                if problem is not None:
+                    raise CalibrationError(problem, _spelled((*where, key)), file)
 
 
-def _check_text(text: str, path: str, file: str | None) -> None:
+def _value_problem(value: Any) -> str | None:
+    """Why one value (a container's members aside) cannot be written as JSON, or None."""
+    kind = type(value)
+    if kind is str:
+        return None if value.isascii() else _lone_surrogate(value)
+    if kind is float:
+        return None if math.isfinite(value) else f"must be finite, not {value!r}"
+    if kind is int:  # a longer one cannot be a double (and its digits may not print)
+        return None if value.bit_length() <= 1024 else "a whole number beyond the range of a double"
+    if kind is bool or value is None or kind is dict or kind is list:
+        return None
+    if kind is _Unreadable:
+        return value.reason
+    return f"{kind.__name__} is not a JSON value"
+
+
+def _spelled(where: tuple) -> str:
+    """The JSON path (``cameras[0].model``) of the keys ``where`` leads through from the root."""
+    path = ""
+    for key in where:
+        path = join_path(path, key)
+    return path
+
+
+def _lone_surrogate(text: str) -> str | None:
+    """Why ``text`` cannot be written as UTF-8 (a lone surrogate), or None."""
     try:
         text.encode("utf-8")
     except UnicodeEncodeError as err:
-        code = ord(text[err.start])
-        raise CalibrationError(f"a lone surrogate \\u{code:04x} is not a character (not writable as UTF-8)",
-                               path, file) from None
+        return f"a lone surrogate \\u{ord(text[err.start]):04x} is not a character (not writable as UTF-8)"
+    return None
 
 
-def _nesting_position(text: str) -> tuple[int, int]:
-    """(line, column) where brackets first nest deeper than ``MAX_DEPTH``, outside strings."""
-    import re
+def _deepest_nesting(text: str) -> tuple[int, int]:
+    """How deep the brackets of a JSON text nest outside strings, and the character index where
+    they first nest deeper than ``MAX_DEPTH`` (-1 if they never do). Vectorised: a 16 MiB text
+    takes milliseconds, where a loop over its characters took seconds."""
+    # an escaped backslash or quote cannot open or close a string: blank both, same length
+    bare = text.replace("\\\\", "  ").replace('\\"', "  ").encode("utf-8", "surrogatepass")
+    codes = np.frombuffer(bare, dtype=np.uint8)  # brackets and quotes are single bytes in UTF-8
+    outside = (np.cumsum(codes == ord('"'), dtype=np.int64) & 1) == 0
+    opens = ((codes == ord("[")) | (codes == ord("{"))) & outside
+    where = np.flatnonzero(opens | (((codes == ord("]")) | (codes == ord("}"))) & outside))
+    if not len(where):
+        return 0, -1
+    depth = np.cumsum(np.where(opens[where], 1, -1), dtype=np.int64)
+    deepest = int(depth.max())
+    if deepest <= MAX_DEPTH:
+        return deepest, -1
+    byte = int(where[int(np.argmax(depth > MAX_DEPTH))])
+    return deepest, len(bare[:byte].decode("utf-8", "surrogatepass"))
 
-    bare = re.sub(r'"(?:[^"\\]|\\.)*"', lambda m: " " * len(m.group()), text)
-    depth = 0
-    for index, char in enumerate(bare):
-        if char in "[{":
-            depth += 1
-            if depth > MAX_DEPTH:
-                line = text.count("\n", 0, index) + 1
-                return line, index - (text.rfind("\n", 0, index) + 1) + 1
-        elif char in "]}":
-            depth -= 1
-    return 1, 1
+
+def _nesting_error(text: str, index: int, file: str | None) -> CalibrationError:
+    line = text.count("\n", 0, index) + 1
+    column = index - (text.rfind("\n", 0, index) + 1) + 1
+    return CalibrationError(f"nested more than {MAX_DEPTH} levels deep (line {line} column {column})", file=file)
+
+
+#: a JSON escape of a surrogate (paired ones are joined by the parser; lone ones are refused)
+_SURROGATE_ESCAPE = re.compile(r"\\u[dD][89a-fA-F]")
+
+
+def _surely_writable(text: str, unreadable_before: int, from_bytes: bool) -> bool:
+    """Whether a JSON text the parser has just read (``refuse_unwritable`` need not walk it):
+    the parser made no ``_Unreadable``, the text escapes no surrogate and holds none (text
+    decoded from UTF-8 holds none), and its brackets nest at most ``MAX_DEPTH`` deep. Finite
+    numbers, text keys and JSON types the parser gives anyway."""
+    if _Unreadable.made != unreadable_before or _SURROGATE_ESCAPE.search(text):
+        return False
+    if not from_bytes and not text.isascii() and _lone_surrogate(text):
+        return False
+    return text.count("[") + text.count("{") <= MAX_DEPTH or _deepest_nesting(text)[0] <= MAX_DEPTH
 
 
 def loads(text: str | bytes, file: str | None = None) -> Calibration:
     """Parse and validate the text of a ``calibration.json``."""
-    if isinstance(text, bytes):
+    from_bytes = isinstance(text, bytes)
+    if from_bytes:
         try:
             text = text.decode("utf-8-sig")
         except UnicodeDecodeError as err:
             raise CalibrationError(f"not UTF-8 text ({err.reason} at byte {err.start})", file=file) from None
     elif text.startswith("\ufeff"):
         text = text[1:]
+    unreadable_before = _Unreadable.made
     try:
-        data = json.loads(
-            text,
-            parse_constant=_parse_constant,
-            parse_int=_parse_int,
-            parse_float=_parse_float,
-            object_pairs_hook=_pairs_without_duplicates,
-        )
+        data = _parse_json(text)
     except json.JSONDecodeError as err:
         raise CalibrationError(
             f"invalid JSON at line {err.lineno} column {err.colno}: {err.msg}", file=file
         ) from None
     except RecursionError:
-        line, column = _nesting_position(text)
-        raise CalibrationError(f"nested more than {MAX_DEPTH} levels deep (line {line} column {column})",
-                               file=file) from None
+        raise _nesting_error(text, max(_deepest_nesting(text)[1], 0), file) from None
     except ValueError as err:
         raise CalibrationError(f"invalid JSON: {err}", file=file) from None
     try:
+        if _surely_writable(text, unreadable_before, from_bytes):
+            return _checked_calibration(data)
         return parse_calibration(data)
     except CalibrationError as err:
         raise err.with_file(file) if file else err from None
@@ -323,6 +392,11 @@ def load(path: str | os.PathLike) -> Calibration:
 def parse_calibration(data: Any) -> Calibration:
     """Validate a parsed JSON value as a calibration document."""
     refuse_unwritable(data)
+    return _checked_calibration(data)
+
+
+def _checked_calibration(data: Any) -> Calibration:
+    """``parse_calibration`` of a tree already known to be writable (``refuse_unwritable``)."""
     if not isinstance(data, dict):
         raise CalibrationError(f"the document must be a JSON object, not {_kind(data)}")
     if "cameras" not in data:
@@ -364,19 +438,17 @@ def parse_camera(data: Any, path: str) -> Camera:
         raise CalibrationError(f"unknown model {model!r} (known: {known})", path=model_path)
     coefficients_path = join_path(path, "distortionCoefficients")
     has_field = "distortionCoefficients" in data
-    if has_field:
-        coefficients = _number_list(data["distortionCoefficients"], coefficients_path)
-    elif model == "pinhole":
-        coefficients = ()
-    else:
+    if not has_field and model != "pinhole":
         raise CalibrationError(f"missing field (model {model!r} needs it)", path=coefficients_path)
+    listed = data["distortionCoefficients"] if has_field else []
+    if not isinstance(listed, list):
+        raise CalibrationError(f"must be a list of numbers, not {_kind(listed)}", path=coefficients_path)
     counts = MODEL_COEFFICIENT_COUNTS[model]
-    if len(coefficients) not in counts:
+    if len(listed) not in counts:  # before a million elements are looked at
         allowed = " or ".join(str(n) for n in counts)
-        raise CalibrationError(
-            f"model {model!r} takes {allowed} coefficients, not {len(coefficients)}",
-            path=coefficients_path,
-        )
+        raise CalibrationError(f"model {model!r} takes {allowed} coefficients, not {len(listed)}",
+                               path=coefficients_path)
+    coefficients = _number_list(listed, coefficients_path)
     imu_to_camera = parse_rigid_matrix(need("imuToCamera"), join_path(path, "imuToCamera"))
     extra = {k: v for k, v in data.items() if k not in CAMERA_FIELDS}
     return Camera(
@@ -398,17 +470,27 @@ def parse_rigid_matrix(value: Any, path: str, tolerance: float = ROTATION_TOLERA
         rows.append(tuple(_number(v, f"{path}[{i}][{j}]") for j, v in enumerate(row)))
     if tuple(rows[3]) != (0, 0, 0, 1):
         raise CalibrationError("row 4 must be [0, 0, 0, 1]", path=path)
-    rotation = np.array([r[:3] for r in rows[:3]], dtype=np.float64)
-    with np.errstate(all="ignore"):  # huge entries overflow to inf or nan: refused just below
-        error = float(np.max(np.abs(rotation.T @ rotation - np.eye(3))))
+    error, det = rotation_error(rows)
     if not error <= tolerance:
         raise CalibrationError(
             f"the rotation part is not orthonormal (off by {error:.3g}, tolerance {tolerance:g})", path=path
         )
-    det = float(np.linalg.det(rotation))
     if not det > 0:
         raise CalibrationError(f"the rotation part is a reflection (determinant {det:.6g})", path=path)
     return tuple(rows)
+
+
+def rotation_error(rows: Sequence[Sequence]) -> tuple[float, float]:
+    """How far the 3x3 part of ``rows`` (its first three rows and columns, numbers) is from a
+    rotation: the largest entry of |R^T R - I| (NaN when an entry is: huge values overflow) and
+    det R. In float64 without numpy, whose per-call overhead on a 3x3 was a tenth of a file's
+    validation."""
+    (a, b, c), (d, e, f), (g, h, i) = ([float(x) for x in row[:3]] for row in rows[:3])
+    gram = (a * a + d * d + g * g - 1.0, a * b + d * e + g * h, a * c + d * f + g * i,
+            b * b + e * e + h * h - 1.0, b * c + e * f + h * i, c * c + f * f + i * i - 1.0)
+    deviations = [abs(x) for x in gram]
+    error = math.nan if math.isnan(sum(deviations)) else max(deviations)
+    return error, a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def _kind(value: Any) -> str:
@@ -430,13 +512,21 @@ def _kind(value: Any) -> str:
 def _number(value: Any, path: str, positive: bool = False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise CalibrationError(f"must be a number, not {_kind(value)}", path=path)
-    if isinstance(value, int) and value.bit_length() > 1024:
+    if isinstance(value, int) and value.bit_length() > 1023 and not _fits_double(value):
         raise CalibrationError("a whole number beyond the range of a double", path=path)
     if not math.isfinite(value):
         raise CalibrationError(f"must be finite, not {value!r}", path=path)
     if positive and not value > 0:
         raise CalibrationError(f"must be positive, not {value!r}", path=path)
     return value
+
+
+def _fits_double(value: int) -> bool:
+    try:
+        float(value)
+    except OverflowError:
+        return False
+    return True
 
 
 def _image_size(value: Any, path: str) -> int:

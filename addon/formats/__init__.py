@@ -407,13 +407,10 @@ def check_rigid(matrix, path: str | None, file: str | None = None) -> None:
     """Raise unless ``matrix`` (4x4 lists) is a rigid transform."""
     if [float(x) for x in matrix[3]] != [0.0, 0.0, 0.0, 1.0]:
         raise CalibrationError(f"row 4 must be [0, 0, 0, 1], got {list(matrix[3])}", path, file)
-    rotation = np.asarray([row[:3] for row in matrix[:3]], dtype=np.float64)
-    with np.errstate(all="ignore"):  # huge entries overflow to inf or nan: refused just below
-        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
-    if not error <= ROTATION_TOLERANCE or not np.linalg.det(rotation) > 0.0:
+    error, det = document.rotation_error(matrix)
+    if not error <= ROTATION_TOLERANCE or not det > 0.0:
         raise CalibrationError(
-            f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = "
-            f"{np.linalg.det(rotation):.6g})", path, file)
+            f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = {det:.6g})", path, file)
 
 
 # --------------------------------------------------------------------------- transforms
