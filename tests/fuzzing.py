@@ -68,6 +68,8 @@ class Report:
     slow: list = field(default_factory=list)
     mismatches: list = field(default_factory=list)
     unexpected_messages: list = field(default_factory=list)
+    #: how many inputs of each kind of mutation were tried ("yaml-combined", "yaml-flow", ...)
+    kinds: dict = field(default_factory=dict)
 
 
 class _TimeLimit(Exception):
@@ -149,6 +151,52 @@ def mutate_text(text: str, rng: random.Random) -> str:
     return text
 
 
+#: YAML values that cannot be made (each alone is refused with its YAML path)
+BAD_YAML_VALUES = ["!!int 1.5", "!!bool maybe", "!!timestamp 2001-13-45", "!!float abc", "!!binary ===", "!!int 0x"]
+
+
+def alias_bomb(levels: int) -> str:
+    """Aliases of aliases: ``levels`` lines that stand for 10**levels values."""
+    return "".join(f"bomb{i}: &bomb{i} [" + ", ".join([f"*bomb{i - 1}"] * 10) + "]\n" if i
+                   else "bomb0: &bomb0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n" for i in range(levels))
+
+
+def mutate_yaml_combined(text: str, rng: random.Random) -> str:
+    """A value that cannot be made or a key given twice, together with an alias cycle, an alias
+    bomb or another key twice: each alone is refused quickly; together the search for the error's
+    YAML path walked the alias graph (it hung)."""
+    lines = text.split("\n")
+    keyed = [i for i, line in enumerate(lines) if ":" in line and not line.lstrip().startswith(("#", "%", "-"))]
+    if rng.random() < 0.5 and keyed:  # a bad value in place of a key's value
+        i = rng.choice(keyed)
+        key = lines[i].split(":", 1)[0]
+        lines[i] = f"{key}: {rng.choice(BAD_YAML_VALUES)}"
+    elif keyed:  # a key twice in its mapping
+        i = rng.choice(keyed)
+        lines.insert(i + 1, lines[i])
+    companion = rng.random()
+    if companion < 0.4:
+        extra = rng.choice(["loop: &L [*L]", "loop: &L {a: *L}", "loop: &L [[*L]]", "loop: !!pairs [a: &L [*L]]"])
+    elif companion < 0.8:
+        extra = alias_bomb(rng.choice((3, 6, 8, 10)))
+    else:
+        extra = "dup: 1\ndup: 2"
+    position = rng.choice([len(lines)] + [i for i, line in enumerate(lines) if line and not line[0].isspace()])
+    lines.insert(position, extra.rstrip("\n"))
+    return "\n".join(lines) + "\n"
+
+
+def flow_style(text: str) -> str | None:
+    """The same YAML document written in flow style (``{cam0: {...}}``), or None when PyYAML
+    cannot write it (OpenCV's ``!!opencv-matrix``)."""
+    import yaml
+
+    try:
+        return yaml.safe_dump(yaml.safe_load(text.replace("%YAML:1.0", "", 1)), default_flow_style=True, width=100)
+    except yaml.YAMLError:
+        return None
+
+
 def _check(report: Report, label: str, attempt, time_limit: float) -> None:
     report.inputs += 1
     signal.signal(signal.SIGALRM, _alarm)
@@ -224,10 +272,21 @@ def run(json_count: int, yaml_count: int, seed: int, time_limit: float = 5.0, fi
             text = mutate_text(rng.choice(texts), rng)
         _check(report, f"json#{i}", lambda text=text: _json_round_trip(text), time_limit)
     yaml_seeds = [(name, reader, writer, (DATA / f).read_text()) for name, (reader, writer, files) in YAML_READERS.items() for f in files]
+    yaml_seeds += [(name, reader, writer, flow) for name, reader, writer, text in yaml_seeds
+                   for flow in [flow_style(text)] if flow is not None]
     for i in range(yaml_count):
         name, reader, writer, text = rng.choice(yaml_seeds)
-        text = mutate_text(text, rng)
-        _check(report, f"yaml-{name}#{i}", lambda text=text, r=reader, w=writer: _yaml_round_trip(r, w)(text), time_limit)
+        flow = text.startswith("{")
+        roll = rng.random()
+        if roll < 0.25:
+            kind, text = "yaml-combined", mutate_yaml_combined(text, rng)
+        elif roll < 0.3:
+            kind = "yaml-seed"  # as it is: a flow-style one must be accepted and round-trip
+        else:
+            kind, text = "yaml-text", mutate_text(text, rng)
+        kind += "-flow" if flow else ""
+        report.kinds[kind] = report.kinds.get(kind, 0) + 1
+        _check(report, f"{kind}-{name}#{i}", lambda text=text, r=reader, w=writer: _yaml_round_trip(r, w)(text), time_limit)
     return report
 
 
@@ -241,6 +300,7 @@ def main(argv=None) -> int:
     report = run(args.json, args.yaml, args.seed)
     print(f"{report.inputs} inputs in {time.perf_counter() - start:.1f} s: {report.refused} refused, {report.accepted} accepted, "
           f"{len(report.crashes)} crashes, {len(report.slow)} over the time limit, {len(report.mismatches)} round-trip mismatches")
+    print("  YAML inputs by kind: " + ", ".join(f"{kind} {count}" for kind, count in sorted(report.kinds.items())))
     kinds: dict[str, list] = {}
     for label, what, trace in report.crashes:
         kinds.setdefault(what.split(":")[0] + " " + trace.strip().splitlines()[-3].strip()[:120], []).append(label)

@@ -22,14 +22,18 @@ DATA = fuzzing.DATA
 
 
 def test_seeded_fuzz_run_finds_no_crash_hang_or_mismatch():
-    report = fuzzing.run(json_count=2500, yaml_count=800, seed=20261213, time_limit=5.0)
-    assert report.inputs >= 3300
+    report = fuzzing.run(json_count=2500, yaml_count=1500, seed=20261213, time_limit=5.0)
+    assert report.inputs >= 4000
     assert report.crashes == [], report.crashes[:5]
     assert report.slow == [], report.slow[:5]
     assert report.mismatches == [], report.mismatches[:5]
     assert report.unexpected_messages == []
     # the mutations reach both outcomes
     assert report.accepted > 100 and report.refused > 2000
+    # the combined YAML classes (a bad value or a key twice beside a cycle, a bomb or another key
+    # twice), in block and flow style, and the flow-style seeds as they are
+    for kind in ("yaml-combined", "yaml-combined-flow", "yaml-seed-flow", "yaml-text-flow"):
+        assert report.kinds.get(kind, 0) >= 20, report.kinds
 
 
 def _with(path, value):
@@ -95,7 +99,7 @@ YAML_CASES = [
     (kalibr.read_kalibr, KALIBR.replace("cam1:", "cam\u0661:", 1), "cam\u0661", "ASCII digits"),
     (kalibr.read_kalibr, KALIBR + "loop: &a [*a]\n", None, "a cycle"),
     (kalibr.read_kalibr, KALIBR + "deep: " + "[" * 60000 + "]" * 60000 + "\n", None, "nest"),
-    (kalibr.read_kalibr, KALIBR + "".join(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]\n" if i else "l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n" for i in range(7)), None, "more than 1000000 values"),
+    (kalibr.read_kalibr, KALIBR + "".join(f"l{i}: &l{i} [" + ", ".join([f"*l{i - 1}"] * 10) + "]\n" if i else "l0: &l0 [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]\n" for i in range(7)), None, "more than 100000 values"),
     (kalibr.read_kalibr, KALIBR.replace("  resolution: [752, 480]", "  resolution: [2147483648, 480]", 1), "cam0.resolution[0]", "at most 65536"),
     # a value that cannot be made, or a key twice, beside a cycle or a bomb: the YAML path of the
     # error is searched in the alias graph, once per node (it looped or took 10**9 steps)
@@ -201,3 +205,37 @@ def test_extreme_values_import_and_export_exactly_or_are_refused_unchanged(bpy_s
         assert document.same_values(json.loads(out.read_text()), doc)
         imported += 1
     assert imported > 20 and refused > 20, (imported, refused)
+
+
+def _sixteen_mib(prefix: str, unit: str, suffix: str) -> str:
+    return prefix + unit * ((files.MAX_INPUT_BYTES - len(prefix) - len(suffix)) // len(unit)) + suffix
+
+
+HUGE = [
+    # (file name, text, field, message): structural nonsense at the 16 MiB input limit
+    ("rows.json", None, "cameras[0].imuToCamera", "has 1198"),
+    ("coefficients.json", None, "cameras[0].distortionCoefficients", "takes 4 coefficients, not 33"),
+    ("rows-camchain.yaml", _sixteen_mib(KALIBR + "extra: [", "[1, 0, 0, 0], ", "]\n"), None, "more than 100000 values"),
+    ("keys-camchain.yaml", _sixteen_mib(KALIBR, "k: 0\n", ""), None, "more than 100000 values"),
+]
+
+
+@pytest.mark.parametrize("name, text, path, message", HUGE, ids=[case[0] for case in HUGE])
+def test_huge_structural_nonsense_is_refused_in_a_second_of_cpu(name, text, path, message, tmp_path):
+    """A 16 MiB calibration with a million-row matrix took 5.5 s to refuse (and YAML minutes):
+    shapes are checked before elements, the JSON C scanner reads what needs no hook, YAML values
+    are counted from libyaml's events before anything is built."""
+    if name == "rows.json":
+        text = _text_with('"imuToCamera": [', '"imuToCamera": [' + "[1, 0, 0, 0], " * 1_198_000)
+    elif name == "coefficients.json":
+        text = _text_with('"distortionCoefficients": [', '"distortionCoefficients": [' + "0.5, " * 3_300_000)
+    source = tmp_path / name
+    source.write_text(text)
+    assert source.stat().st_size <= files.MAX_INPUT_BYTES
+    from addon import batch
+
+    started = time.process_time()
+    with pytest.raises(CalibrationError) as caught, fuzzing.time_limit(60):
+        batch.load_any(source)
+    assert time.process_time() - started < 2.0  # 0.2 to 1.3 s here; 9 s and more before
+    assert message in caught.value.message and caught.value.path == path, str(caught.value)

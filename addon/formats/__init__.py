@@ -159,6 +159,7 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
     for a value that cannot be made, its YAML path. The values are then checked as a JSON
     document's are (``document.refuse_unwritable``): depth, numbers, text, no aliased nodes."""
     text = _blank_opencv_directive(text)
+    _refuse_many_values(text, file)
     try:
         data = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as err:
@@ -208,8 +209,30 @@ def _constructed_children(value) -> list | None:
     return None
 
 
-#: how many values a YAML file may stand for once its aliases are expanded
-MAX_EXPANDED_VALUES = 1_000_000
+#: how many values a YAML file may hold, and stand for once its aliases are expanded: a
+#: calibration has a few hundred; building one costs PyYAML some microseconds, so this many
+#: are read in well under a second
+MAX_EXPANDED_VALUES = 100_000
+
+
+def _refuse_many_values(text: str, file: str | None) -> None:
+    """More than ``MAX_EXPANDED_VALUES`` values in the text itself are refused from libyaml's
+    events, before PyYAML builds a node or a value of them (a 16 MiB list took minutes). A
+    text of n characters holds at most 2n values (``[:,:]``: a mapping, a key and a value per
+    two characters), so a short one is not scanned."""
+    if 2 * len(text) <= MAX_EXPANDED_VALUES:
+        return
+    values = (yaml.ScalarEvent, yaml.AliasEvent, yaml.SequenceStartEvent, yaml.MappingStartEvent)
+    count = 0
+    try:
+        for event in yaml.parse(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+            if isinstance(event, values):
+                count += 1
+                if count > MAX_EXPANDED_VALUES:
+                    raise CalibrationError(f"more than {MAX_EXPANDED_VALUES} values (a calibration has a few "
+                                           f"hundred)", file=file)
+    except yaml.YAMLError:
+        return  # the reader says what is wrong, with its line
 
 
 def _refuse_shared_nodes(data, file: str | None) -> None:
