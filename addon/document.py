@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import CalibrationError, join_path
+from .errors import CalibrationError, did_you_mean, join_path
 from .files import read_input, write_text_atomic
 
 #: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
@@ -400,7 +400,7 @@ def _checked_calibration(data: Any) -> Calibration:
     if not isinstance(data, dict):
         raise CalibrationError(f"the document must be a JSON object, not {_kind(data)}")
     if "cameras" not in data:
-        raise CalibrationError("missing field", path="cameras")
+        raise CalibrationError("missing field" + did_you_mean("cameras", data, None, TOP_LEVEL_FIELDS), path="cameras")
     cameras_value = data["cameras"]
     if not isinstance(cameras_value, list):
         raise CalibrationError(f"must be a list of cameras, not {_kind(cameras_value)}", path="cameras")
@@ -420,7 +420,7 @@ def parse_camera(data: Any, path: str) -> Camera:
 
     def need(key):
         if key not in data:
-            raise CalibrationError("missing field", path=join_path(path, key))
+            raise CalibrationError("missing field" + did_you_mean(key, data, path, CAMERA_FIELDS), path=join_path(path, key))
         return data[key]
 
     width = _image_size(need("imageWidth"), join_path(path, "imageWidth"))
@@ -439,7 +439,8 @@ def parse_camera(data: Any, path: str) -> Camera:
     coefficients_path = join_path(path, "distortionCoefficients")
     has_field = "distortionCoefficients" in data
     if not has_field and model != "pinhole":
-        raise CalibrationError(f"missing field (model {model!r} needs it)", path=coefficients_path)
+        raise CalibrationError(f"missing field (model {model!r} needs it)"
+                               + did_you_mean("distortionCoefficients", data, path, CAMERA_FIELDS), path=coefficients_path)
     listed = data["distortionCoefficients"] if has_field else []
     if not isinstance(listed, list):
         raise CalibrationError(f"must be a list of numbers, not {_kind(listed)}", path=coefficients_path)

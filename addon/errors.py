@@ -34,3 +34,30 @@ def join_path(base: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{base}[{key}]"
     return f"{base}.{key}" if base else key
+
+
+def did_you_mean(missing: str, present, where: str | None, known=()) -> str:
+    """For a missing field ``missing``: `` (cameras[0] has 'imageWidht': did you mean 'imageWidth'?)``
+    when one of the ``present`` keys of its object at ``where`` that is not a ``known`` field is
+    one edit from it (a letter added, dropped, changed or two swapped, or only the case differs),
+    else ``""``."""
+    for key in present:
+        if isinstance(key, str) and key != missing and key not in known and _one_edit_apart(key, missing):
+            return f" ({where or 'the file'} has {key!r}: did you mean {missing!r}?)"
+    return ""
+
+
+def _one_edit_apart(a: str, b: str) -> bool:
+    if a.lower() == b.lower():
+        return True
+    if abs(len(a) - len(b)) > 1:
+        return False
+    start = 0
+    while start < min(len(a), len(b)) and a[start] == b[start]:
+        start += 1
+    if len(a) == len(b):
+        rest_a, rest_b = a[start + 1:], b[start + 1:]
+        swapped = a[start:start + 2] == b[start:start + 2][::-1] and a[start + 2:] == b[start + 2:]
+        return rest_a == rest_b or swapped
+    longer, shorter = (a, b) if len(a) > len(b) else (b, a)
+    return longer[start + 1:] == shorter[start:]

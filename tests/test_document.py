@@ -190,3 +190,32 @@ def test_small_rotation_round_off_is_accepted():
     doc["cameras"][0]["imuToCamera"][0][0] += 4e-4  # within the 1e-3 tolerance
     calibration = document.parse_calibration(doc)
     assert np.isclose(calibration.cameras[0].imu_to_camera_matrix[0, 0], doc["cameras"][0]["imuToCamera"][0][0], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("known, typed, container", [
+    ("imageWidth", "imageWidht", "cameras[0]"),  # two letters swapped
+    ("focalLengthY", "focallengthY", "cameras[0]"),  # the case
+    ("model", "modl", "cameras[0]"),  # a letter dropped
+    ("distortionCoefficients", "distortionCoefficientss", "cameras[0]"),  # a letter added
+    ("cameras", "camera", None),
+])
+def test_a_misspelled_known_field_is_named_with_did_you_mean(known, typed, container):
+    doc = example()
+    holder = doc if container is None else doc["cameras"][0]
+    holder[typed] = holder.pop(known)
+    with pytest.raises(CalibrationError) as caught:
+        document.loads(json.dumps(doc), file="c.json")
+    where = f"{container}.{known}" if container else known
+    assert str(caught.value).startswith(f"c.json: {where}: missing field")
+    assert caught.value.message.endswith(f"({container or 'the file'} has '{typed}': did you mean '{known}'?)")
+
+
+def test_an_unknown_field_near_a_known_one_still_round_trips_when_nothing_is_missing():
+    doc = example()
+    doc["cameras"][0]["imageWidht"] = 7
+    again = json.loads(document.dumps(document.loads(json.dumps(doc))))
+    assert document.same_values(again, doc)
+    doc["cameras"][0]["imageWidthX"] = 1  # two edits from any known field: no suggestion
+    del doc["cameras"][0]["imageHeight"]
+    with pytest.raises(CalibrationError, match=r"imageHeight: missing field$"):
+        document.loads(json.dumps(doc))

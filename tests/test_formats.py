@@ -826,3 +826,21 @@ def test_formats_are_told_apart_by_parsing_not_by_the_first_character(tmp_path):
         (tmp_path / name).write_text(text)
         with pytest.raises(CalibrationError, match=f"^{name}: invalid JSON at {where}"):
             batch.load_any(tmp_path / name)
+
+
+@pytest.mark.parametrize("old, new, path, typed", [
+    ("  camera_model:", "  camera_modle:", "cam0.camera_model", "camera_modle"),
+    ("  intrinsics:", "  Intrinsics:", "cam0.intrinsics", "Intrinsics"),
+])
+def test_kalibr_misspelled_field_is_named_with_did_you_mean(old, new, path, typed):
+    text = KALIBR_WIKI.read_text().replace(old, new, 1)
+    with pytest.raises(CalibrationError) as caught:
+        kalibr.read_kalibr(text, file="c.yaml")
+    assert caught.value.path == path
+    assert caught.value.message == f"missing field (cam0 has '{typed}': did you mean '{path.split('.')[1]}'?)"
+
+
+def test_ros_misspelled_field_is_named_with_did_you_mean():
+    text = ROS_EUROC.read_text().replace("image_width:", "image_widht:", 1)
+    with pytest.raises(CalibrationError, match=r"did you mean 'image_width'\?\)$"):
+        ros_camera_info.read_ros_camera_info(text, file="c.yaml")

@@ -33,7 +33,7 @@ import yaml
 
 from .. import document
 from ..document import MODEL_COEFFICIENT_COUNTS
-from ..errors import CalibrationError, join_path
+from ..errors import CalibrationError, did_you_mean, join_path
 from ..files import read_input, write_text_atomic  # noqa: F401  (write_text_atomic: for the format modules)
 
 
@@ -348,7 +348,7 @@ class Fields:
             return mapping[key]
         if default is not _MISSING:
             return default
-        raise self.error("missing field", join_path(path, key))
+        raise self.error("missing field" + did_you_mean(key, mapping, path), join_path(path, key))
 
     def mapping(self, value, path: str) -> dict:
         if not isinstance(value, dict):
