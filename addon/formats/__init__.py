@@ -172,8 +172,13 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
         raise CalibrationError(f"not valid YAML: {err}", file=file) from None
     except RecursionError:
         raise CalibrationError(f"not valid YAML: nested more than {document.MAX_DEPTH} levels deep", file=file) from None
-    _refuse_shared_nodes(data, file)
-    document.refuse_unwritable(_plain(data), file)
+    if "*" in text:  # an alias: without one no node is shared (the walk was a third of a read)
+        _refuse_shared_nodes(data, file)
+    try:
+        plain = _plain(data)
+    except RecursionError:
+        raise CalibrationError(f"nested more than {document.MAX_DEPTH} levels deep", file=file) from None
+    document.refuse_unwritable(plain, file)
     return data
 
 
@@ -181,8 +186,9 @@ def _plain(data):
     """``data`` as JSON values, to be checked like a JSON document: what YAML has besides
     (OpenCV matrices, dates, binary, sets, pairs, keys that are not text) as the nearest JSON
     value. Only the readers' own fields are taken from a YAML file; the rest need only be
-    harmless. Called once ``_refuse_shared_nodes`` has bounded the tree (no cycle, depth at most
-    ``MAX_DEPTH``, at most ``MAX_EXPANDED_VALUES`` values written out), so it recurses safely."""
+    harmless. Called once ``_refuse_shared_nodes`` has bounded a tree with aliases (no cycle,
+    depth at most ``MAX_DEPTH``, at most ``MAX_EXPANDED_VALUES`` values written out); a tree
+    without is as deep as libyaml lets it be, at worst a RecursionError here."""
     if isinstance(data, OpenCVMatrix):
         data = data.fields
     if isinstance(data, dict):
