@@ -821,9 +821,11 @@ def test_formats_are_told_apart_by_parsing_not_by_the_first_character(tmp_path):
         assert document.same_values(calibration.to_json(), document.parse_calibration(expected).to_json())
     (tmp_path / "calibration.yaml").write_text(json.dumps(expected))
     assert batch.load_any(tmp_path / "calibration.yaml")[1] == "json"
-    for name, text, where in (("broken.yaml", '{"cameras": [1,]}', "line 1 column 15"),
-                              ("broken", '{\n "cameras": [\n  {"imageWidth": 1 "x"}]}', "line 3 column 20")):
+    for name, text in (("broken.yaml", '{"cameras": [1,]}'), ("broken", '{\n "cameras": [\n  {"imageWidth": 1 "x"}]}')):
         (tmp_path / name).write_text(text)
+        with pytest.raises(json.JSONDecodeError) as syntax:
+            json.loads(text)
+        where = f"line {syntax.value.lineno} column {syntax.value.colno}"  # Python 3.13 and 3.11 differ
         with pytest.raises(CalibrationError, match=f"^{name}: invalid JSON at {where}"):
             batch.load_any(tmp_path / name)
 
