@@ -6,6 +6,7 @@ numbers typed here are the published ones.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import stat
@@ -802,3 +803,46 @@ def test_atomic_dump_keeps_existing_file_when_the_write_fails(tmp_path, monkeypa
     assert stat.S_IMODE(os.stat(target).st_mode) == 0o640 and leftovers(tmp_path) == []
     ros_camera_info.dump(document, tmp_path / "info.yaml", 2)
     assert ros_camera_info.load(tmp_path / "info.yaml")["cameras"][0]["model"] == "kannala-brandt4"
+
+
+def test_formats_are_told_apart_by_parsing_not_by_the_first_character(tmp_path):
+    """A camchain in YAML flow style (``{cam0: {...}}``), or in JSON's syntax, is Kalibr; a text
+    that opens like JSON and is neither still gets the JSON reader's error, with line and column."""
+    from addon import batch, document
+
+    expected = kalibr.read_kalibr(EUROC_OPENVINS)
+    flow = yaml.safe_dump(formats.parse_yaml(EUROC_OPENVINS.read_text()), default_flow_style=True)
+    assert flow.startswith("{cam0: {")
+    as_json = yaml.safe_load(flow)
+    for name, text in (("flow-camchain.yaml", flow), ("json-camchain.yaml", json.dumps(as_json))):
+        (tmp_path / name).write_text(text)
+        calibration, found = batch.load_any(tmp_path / name)
+        assert found == "kalibr"
+        assert document.same_values(calibration.to_json(), document.parse_calibration(expected).to_json())
+    (tmp_path / "calibration.yaml").write_text(json.dumps(expected))
+    assert batch.load_any(tmp_path / "calibration.yaml")[1] == "json"
+    for name, text in (("broken.yaml", '{"cameras": [1,]}'), ("broken", '{\n "cameras": [\n  {"imageWidth": 1 "x"}]}')):
+        (tmp_path / name).write_text(text)
+        with pytest.raises(json.JSONDecodeError) as syntax:
+            json.loads(text)
+        where = f"line {syntax.value.lineno} column {syntax.value.colno}"  # Python 3.13 and 3.11 differ
+        with pytest.raises(CalibrationError, match=f"^{name}: invalid JSON at {where}"):
+            batch.load_any(tmp_path / name)
+
+
+@pytest.mark.parametrize("old, new, path, typed", [
+    ("  camera_model:", "  camera_modle:", "cam0.camera_model", "camera_modle"),
+    ("  intrinsics:", "  Intrinsics:", "cam0.intrinsics", "Intrinsics"),
+])
+def test_kalibr_misspelled_field_is_named_with_did_you_mean(old, new, path, typed):
+    text = KALIBR_WIKI.read_text().replace(old, new, 1)
+    with pytest.raises(CalibrationError) as caught:
+        kalibr.read_kalibr(text, file="c.yaml")
+    assert caught.value.path == path
+    assert caught.value.message == f"missing field (cam0 has '{typed}': did you mean '{path.split('.')[1]}'?)"
+
+
+def test_ros_misspelled_field_is_named_with_did_you_mean():
+    text = ROS_EUROC.read_text().replace("image_width:", "image_widht:", 1)
+    with pytest.raises(CalibrationError, match=r"did you mean 'image_width'\?\)$"):
+        ros_camera_info.read_ros_camera_info(text, file="c.yaml")

@@ -33,7 +33,7 @@ import yaml
 
 from .. import document
 from ..document import MODEL_COEFFICIENT_COUNTS
-from ..errors import CalibrationError, join_path
+from ..errors import CalibrationError, did_you_mean, join_path
 from ..files import read_input, write_text_atomic  # noqa: F401  (write_text_atomic: for the format modules)
 
 
@@ -159,6 +159,7 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
     for a value that cannot be made, its YAML path. The values are then checked as a JSON
     document's are (``document.refuse_unwritable``): depth, numbers, text, no aliased nodes."""
     text = _blank_opencv_directive(text)
+    _refuse_many_values(text, file)
     try:
         data = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as err:
@@ -171,15 +172,23 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
         raise CalibrationError(f"not valid YAML: {err}", file=file) from None
     except RecursionError:
         raise CalibrationError(f"not valid YAML: nested more than {document.MAX_DEPTH} levels deep", file=file) from None
-    _refuse_shared_nodes(data, file)
-    document.refuse_unwritable(_plain(data), file)
+    if "*" in text:  # an alias: without one no node is shared (the walk was a third of a read)
+        _refuse_shared_nodes(data, file)
+    try:
+        plain = _plain(data)
+    except RecursionError:
+        raise CalibrationError(f"nested more than {document.MAX_DEPTH} levels deep", file=file) from None
+    document.refuse_unwritable(plain, file)
     return data
 
 
 def _plain(data):
     """``data`` as JSON values, to be checked like a JSON document: what YAML has besides
-    (OpenCV matrices, dates, binary, sets, keys that are not text) as the nearest JSON value.
-    Only the readers' own fields are taken from a YAML file; the rest need only be harmless."""
+    (OpenCV matrices, dates, binary, sets, pairs, keys that are not text) as the nearest JSON
+    value. Only the readers' own fields are taken from a YAML file; the rest need only be
+    harmless. Called once ``_refuse_shared_nodes`` has bounded a tree with aliases (no cycle,
+    depth at most ``MAX_DEPTH``, at most ``MAX_EXPANDED_VALUES`` values written out); a tree
+    without is as deep as libyaml lets it be, at worst a RecursionError here."""
     if isinstance(data, OpenCVMatrix):
         data = data.fields
     if isinstance(data, dict):
@@ -193,26 +202,55 @@ def _plain(data):
     return data
 
 
-#: how many values a YAML file may stand for once its aliases are expanded
-MAX_EXPANDED_VALUES = 1_000_000
+def _constructed_children(value) -> list | None:
+    """The values inside a constructed YAML value (a mapping's values, a list's, tuple's or set's
+    items, an OpenCV matrix's fields), or None for a scalar: what ``_refuse_shared_nodes`` walks and
+    ``_plain`` converts, so that the two agree on what a container is."""
+    if isinstance(value, OpenCVMatrix):
+        value = value.fields
+    if isinstance(value, dict):
+        return list(value.values())
+    if isinstance(value, (list, tuple, set, frozenset)):  # !!pairs and !!omap give tuples
+        return list(value)
+    return None
+
+
+#: how many values a YAML file may hold, and stand for once its aliases are expanded: a
+#: calibration has a few hundred; building one costs PyYAML some microseconds, so this many
+#: are read in well under a second
+MAX_EXPANDED_VALUES = 100_000
+
+
+def _refuse_many_values(text: str, file: str | None) -> None:
+    """More than ``MAX_EXPANDED_VALUES`` values in the text itself are refused from libyaml's
+    events, before PyYAML builds a node or a value of them (a 16 MiB list took minutes). A
+    text of n characters holds at most 2n values (``[:,:]``: a mapping, a key and a value per
+    two characters), so a short one is not scanned."""
+    if 2 * len(text) <= MAX_EXPANDED_VALUES:
+        return
+    values = (yaml.ScalarEvent, yaml.AliasEvent, yaml.SequenceStartEvent, yaml.MappingStartEvent)
+    count = 0
+    try:
+        for event in yaml.parse(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+            if isinstance(event, values):
+                count += 1
+                if count > MAX_EXPANDED_VALUES:
+                    raise CalibrationError(f"more than {MAX_EXPANDED_VALUES} values (a calibration has a few "
+                                           f"hundred)", file=file)
+    except yaml.YAMLError:
+        return  # the reader says what is wrong, with its line
 
 
 def _refuse_shared_nodes(data, file: str | None) -> None:
     """Aliases (``*a``) of mappings and lists: a cycle is refused (it never ends), and so are
     aliases of aliases that stand for more than ``MAX_EXPANDED_VALUES`` values once written
     out ("billion laughs"). An iterative walk that sizes each node once."""
-    def children(value):
-        value = value.fields if isinstance(value, OpenCVMatrix) else value
-        if isinstance(value, dict):
-            return list(value.values())
-        return value if isinstance(value, list) else None
-
     sizes: dict[int, int] = {}
     open_nodes: set[int] = set()
     stack = [(data, 0, False)]
     while stack:
         value, depth, finished = stack.pop()
-        items = children(value)
+        items = _constructed_children(value)
         if items is None:
             continue
         key = id(value)
@@ -235,28 +273,36 @@ def _refuse_shared_nodes(data, file: str | None) -> None:
 
 def _yaml_path(text: str, mark) -> str | None:
     """The YAML path (``cam0.intrinsics[2]``) of the node at ``mark``: found in the composed
-    node tree, which needs no construction (so the failing value cannot fail again)."""
+    node tree, which needs no construction (so the failing value cannot fail again).
+
+    The composed tree is a graph: an alias is the node it names, so a cycle (``&L [*L]``) loops
+    and aliases of aliases stand for exponentially many paths. Each node is visited once (its
+    first path in the text's order) and at most ``MAX_EXPANDED_VALUES`` nodes are looked at."""
     if mark is None:
         return None
     try:
         root = yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except (yaml.YAMLError, RecursionError):
         return None
+    visited: set[int] = set()
     stack = [(root, "")]
-    while stack:
+    while stack and len(visited) < MAX_EXPANDED_VALUES:
         node, path = stack.pop()
-        if node is None:
+        if node is None or id(node) in visited:
             continue
+        visited.add(id(node))
         if node.start_mark.index == mark.index and not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
             return path or None
+        children = []
         if isinstance(node, yaml.MappingNode):
             for key, value in node.value:
                 name = key.value if isinstance(key, yaml.ScalarNode) else "?"
                 if key.start_mark.index == mark.index:
                     return join_path(path, name) if path else name
-                stack.append((value, join_path(path, name) if path else name))
+                children.append((value, join_path(path, name) if path else name))
         elif isinstance(node, yaml.SequenceNode):
-            stack.extend((value, join_path(path, i)) for i, value in enumerate(node.value))
+            children = [(value, join_path(path, i)) for i, value in enumerate(node.value)]
+        stack.extend(reversed(children))  # the first child is looked at first
     return None
 
 
@@ -308,7 +354,7 @@ class Fields:
             return mapping[key]
         if default is not _MISSING:
             return default
-        raise self.error("missing field", join_path(path, key))
+        raise self.error("missing field" + did_you_mean(key, mapping, path), join_path(path, key))
 
     def mapping(self, value, path: str) -> dict:
         if not isinstance(value, dict):
@@ -390,13 +436,10 @@ def check_rigid(matrix, path: str | None, file: str | None = None) -> None:
     """Raise unless ``matrix`` (4x4 lists) is a rigid transform."""
     if [float(x) for x in matrix[3]] != [0.0, 0.0, 0.0, 1.0]:
         raise CalibrationError(f"row 4 must be [0, 0, 0, 1], got {list(matrix[3])}", path, file)
-    rotation = np.asarray([row[:3] for row in matrix[:3]], dtype=np.float64)
-    with np.errstate(all="ignore"):  # huge entries overflow to inf or nan: refused just below
-        error = float(np.abs(rotation.T @ rotation - np.eye(3)).max())
-    if not error <= ROTATION_TOLERANCE or not np.linalg.det(rotation) > 0.0:
+    error, det = document.rotation_error(matrix)
+    if not error <= ROTATION_TOLERANCE or not det > 0.0:
         raise CalibrationError(
-            f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = "
-            f"{np.linalg.det(rotation):.6g})", path, file)
+            f"the 3x3 part is not a rotation (|R^T R - I| = {error:.2g}, det = {det:.6g})", path, file)
 
 
 # --------------------------------------------------------------------------- transforms
