@@ -1,6 +1,7 @@
 """Camera-IMU Calibration: author, review and convert Spectacular AI calibration.json files."""
 
-from . import cli, handlers, operators, panels, preferences, properties
+from .blender import cli, handlers, preferences, properties
+from . import operators, panels
 
 _modules = (preferences, properties, operators, panels, handlers, cli)
 

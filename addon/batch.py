@@ -1,7 +1,7 @@
 """Batch work on calibration files without Blender: validate, convert, compose, check.
 
 Each operation takes many inputs and returns one :class:`FileResult` per file; a bad file is
-reported with its field path and the others go on. The command line (``cli.py``) prints them.
+reported with its field path and the others go on. The command line (``blender/cli.py``) prints them.
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from . import document, extrinsics
-from .document import Calibration
+from .calibration import document, json_text
+from .geometry import extrinsics
+from .calibration.document import Calibration
 from .errors import CalibrationError
-from . import files
-from .files import read_input
+from .calibration import files
+from .calibration.files import read_input
 
 #: format name -> (reader module attribute, default output suffix)
 FORMATS = ("json", "kalibr", "ros", "opencv")
@@ -196,11 +197,11 @@ def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple
 
 def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0) -> None:
     """Write atomically in ``fmt``; an existing file is only replaced by a complete new one."""
-    from .formats import kalibr, opencv_stereo, ros_camera_info
+    from .calibration.formats import kalibr, opencv_stereo, ros_camera_info
 
     data = calibration.to_json()
     if fmt == "json":
-        document.dump(calibration, path)
+        json_text.dump(calibration, path)
     elif fmt == "kalibr":
         kalibr.dump(data, path)
     elif fmt == "ros":
@@ -212,7 +213,7 @@ def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera
 
 
 def _readers() -> dict[str, Callable[..., dict]]:
-    from .formats import kalibr, opencv_stereo, ros_camera_info
+    from .calibration.formats import kalibr, opencv_stereo, ros_camera_info
 
     return {"kalibr": kalibr.read_kalibr, "ros": ros_camera_info.read_ros_camera_info,
             "opencv": opencv_stereo.read_opencv_stereo}
@@ -421,12 +422,12 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
     def work(path):
         found = fmt or detect_format(path)
         if found == "kalibr-target":
-            from .formats import kalibr_target
+            from .calibration.formats import kalibr_target
 
             target = kalibr_target.load(path)
             return FileResult(path, True, found, details={"summary": target_summary(target)})
         if found == "kalibr-imu":
-            from .trajectory import load_imu_noise
+            from .synthetic.trajectory import load_imu_noise
 
             noise = load_imu_noise(path)
             return FileResult(path, True, found, details={"summary": "IMU noise: " + ", ".join(
@@ -438,7 +439,7 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
 
 
 def target_summary(target) -> str:
-    from .formats import kalibr_target
+    from .calibration.formats import kalibr_target
 
     if isinstance(target, kalibr_target.AprilGrid):
         return (f"AprilGrid {target.tag_cols}x{target.tag_rows}, tagSize {target.tag_size:.6g} m, spacing {target.tag_spacing:g}, "
@@ -451,7 +452,7 @@ def make_target(kind: str, cols: int, rows: int, output: str, *, tag_size: float
                 row_spacing: float | None = None) -> FileResult:
     """Write a Kalibr target YAML. For an AprilGrid give ``tag_size``, or the ``measured_width``
     of the whole printed or on-screen grid, edge to edge (tagSize = width / (cols + (cols + 1) spacing))."""
-    from .formats import kalibr_target
+    from .calibration.formats import kalibr_target
 
     def work(_):
         files.check_output(output)

@@ -31,7 +31,7 @@ KALIBR_MODELS = [("pinhole", 0), ("brown-conrady", 4), ("kannala-brandt4", 4), (
 
 def make_files(folder: Path, count: int) -> None:
     sys.path.insert(0, str(ROOT))
-    from addon.formats import kalibr
+    from addon.calibration.formats import kalibr
 
     for i in range(count):
         model, n = KALIBR_MODELS[i % len(KALIBR_MODELS)]
@@ -51,8 +51,8 @@ def make_files(folder: Path, count: int) -> None:
 def worst_cases() -> dict[str, str]:
     """File name -> text of the slowest hostile inputs, each at most the input limit."""
     sys.path.insert(0, str(ROOT))
-    from addon import files
-    from addon.formats import kalibr
+    from addon.calibration import files
+    from addon.calibration.formats import kalibr
 
     room = files.MAX_INPUT_BYTES - 4000
     base = json.loads((ROOT / "examples" / "calibration.json").read_text())
@@ -131,13 +131,13 @@ def main() -> int:
         quiet = io.StringIO()
         with contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
             started = time.perf_counter()
-            validate_code = package.cli.cli_handler(["validate", str(folder)])
+            validate_code = package.blender.cli.cli_handler(["validate", str(folder)])
             validate = time.perf_counter() - started
             json_files = [str(p) for p in sorted(folder.glob("*.json"))]
             yaml_files = [str(p) for p in sorted(folder.glob("*.yaml"))]
             started = time.perf_counter()
-            kalibr_code = package.cli.cli_handler(["convert", *json_files, "-o", str(Path(temp) / "kalibr"), "--to", "kalibr"])
-            json_code = package.cli.cli_handler(["convert", *yaml_files, "-o", str(Path(temp) / "json"), "--to", "json"])
+            kalibr_code = package.blender.cli.cli_handler(["convert", *json_files, "-o", str(Path(temp) / "kalibr"), "--to", "kalibr"])
+            json_code = package.blender.cli.cli_handler(["convert", *yaml_files, "-o", str(Path(temp) / "json"), "--to", "json"])
             convert = time.perf_counter() - started
         if validate_code or kalibr_code or json_code:
             print(quiet.getvalue()[-3000:])

@@ -29,8 +29,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from addon import maps  # noqa: E402
-from addon.camera_models import camera_model_from_json, pinhole, remap_table  # noqa: E402
+from addon.lenses import maps  # noqa: E402
+from addon.lenses.camera_models import camera_model_from_json, pinhole  # noqa: E402
+from addon.lenses.maps import remap_table  # noqa: E402
 
 W, H = 1280, 800
 N_RAYS = 1_000_000

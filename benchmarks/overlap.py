@@ -1,4 +1,4 @@
-"""Benchmark the stereo overlap volume (addon/stereo_overlap.py) of the manual's fisheye pair
+"""Benchmark the stereo overlap volume (addon/lenses/stereo_overlap.py) of the manual's fisheye pair
 within 0.6 m: the exact polyhedral overlap at 64 and 256 outline rays per cone, with and
 without its surface mesh, beside a Monte Carlo count of 600,000 points through OpenCV's own
 fisheye projection (the reference the tests hold it to).
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from addon import stereo_overlap  # noqa: E402
+from addon.lenses import stereo_overlap  # noqa: E402
 from test_stereo_overlap import MANUAL_BOX, manuals_pair, monte_carlo_volume, seen_by_both  # noqa: E402
 
 DISTANCE_M = 0.6

@@ -105,7 +105,7 @@ def _read(path):
 
 def pinhole_render(bpy, scene, cam0, engine, samples, scale, out):
     """Blender's render of cam0's pinhole view (its Blender camera); seconds and RGBA pixels."""
-    from bl_ext.user_default.camera_imu_calibration import compat, preview_render
+    from bl_ext.user_default.camera_imu_calibration.blender import compat, preview as preview_render
 
     assert bpy.ops.calibration.look_through(camera=cam0.name) == {"FINISHED"}
     render = scene.render
@@ -133,7 +133,7 @@ CPU = []
 
 
 def preview(scene, cam0, engine, samples, scale, **options):
-    from bl_ext.user_default.camera_imu_calibration import preview_render
+    from bl_ext.user_default.camera_imu_calibration.blender import preview as preview_render
 
     started, cpu = time.perf_counter(), time.process_time()
     result = preview_render.render_preview(scene, cam0, samples=samples, scale=scale, engine=engine, device="CPU",
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
     quick, quick_workbench = [], []
     for _ in range(0 if args.no_quick else args.repeats):
         started = time.perf_counter()
-        from bl_ext.user_default.camera_imu_calibration import preview_render
+        from bl_ext.user_default.camera_imu_calibration.blender import preview as preview_render
 
         quick_result = preview_render.render_preview(scene, cam0, quick=True, device="CPU")
         quick.append(time.perf_counter() - started)

@@ -33,9 +33,9 @@ def main() -> int:
     import blender_session
 
     _bpy, package = blender_session.start()
-    recording = sys.modules[package.__name__ + ".recording"] if package.__name__ + ".recording" in sys.modules \
-        else __import__(package.__name__ + ".recording", fromlist=["record_file"])
-    target_cli = package.cli
+    recording = sys.modules[package.__name__ + ".blender.recording"] if package.__name__ + ".blender.recording" in sys.modules \
+        else __import__(package.__name__ + ".blender.recording", fromlist=["record_file"])
+    target_cli = package.blender.cli
     calibration = str(ROOT / "examples" / "calibration.json")
     print(f"{'samples':>7} {'supersample':>11} {'first image s':>13} {'next images s':>13} {'images':>6}")
     with tempfile.TemporaryDirectory() as folder:

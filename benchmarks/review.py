@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from addon import document, rectification, stereo_check  # noqa: E402
+from addon.calibration import document  # noqa: E402
+from addon.review import rectification, stereo_check  # noqa: E402
 from test_review import trace  # noqa: E402
 
 REPEATS = 20

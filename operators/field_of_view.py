@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 from . import polls
 

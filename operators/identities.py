@@ -11,8 +11,10 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from .. import binding
-from ..addon import batch, extrinsics, intrinsics
+from ..blender import binding
+from ..addon import batch
+from ..addon.geometry import extrinsics
+from ..addon.lenses import intrinsics
 from ..addon.errors import CalibrationError
 from . import polls
 

@@ -10,8 +10,11 @@ from bpy.props import BoolProperty, CollectionProperty, StringProperty
 from bpy.types import OperatorFileListElement
 from bpy_extras.io_utils import ExportHelper, ImportHelper, poll_file_object_drop
 
-from .. import binding, preferences
-from ..addon import batch, document, files, intrinsics, output_frame
+from ..blender import binding, preferences
+from ..addon import batch
+from ..addon.calibration import json_text, files
+from ..addon.lenses import intrinsics
+from ..addon.geometry import output_frame
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -170,7 +173,7 @@ class CALIBRATION_OT_export_json(bpy.types.Operator, ExportHelper):
             if self.write_vio_config:  # read and checked first: a bad vio_config.yaml writes nothing
                 vio = os.path.join(os.path.dirname(os.path.abspath(path)), output_frame.VIO_CONFIG_NAME)
                 vio_text = output_frame.prepare_vio_config(vio, output_frame.output_camera_pose_for(calibration))
-            document.dump(calibration, path, keep_text=keep)
+            json_text.dump(calibration, path, keep_text=keep)
             if vio is not None:
                 files.write_text_atomic(vio, vio_text)
         except CalibrationError as err:

@@ -50,7 +50,7 @@ class CALIBRATION_OT_occlusion_check(bpy.types.Operator):
         return polls.answer(cls, polls.rig_camera(context))
 
     def execute(self, context):
-        from .. import occlusion_render
+        from ..blender import occlusion as occlusion_render
 
         scene = context.scene
         obj, why_not = polls.chosen_rig_camera(context, self.camera)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty
 
-from .. import binding
-from ..addon import output_frame
+from ..blender import binding
+from ..addon.geometry import output_frame
 from ..addon.errors import CalibrationError
 from . import polls
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import bpy
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 
 NO_RIG = "no calibration rig in the scene"

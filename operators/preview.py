@@ -14,7 +14,7 @@ import time
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, StringProperty
 
-from .. import preferences
+from ..blender import preferences
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -141,7 +141,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
         return context.window_manager.invoke_props_dialog(self, confirm_text="Render")
 
     def execute(self, context):
-        from .. import preview_render  # heavy (OpenCV): only when used
+        from ..blender import preview as preview_render  # heavy (OpenCV): only when used
 
         self._user_defaults(context, ("samples", "supersample", "engine"))  # a script's scale is its own: 1 unless given
 
@@ -200,7 +200,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
     # the render job, from the UI ----------------------------------------------------------
 
     def _start(self, context, obj):
-        from .. import preview_render
+        from ..blender import preview as preview_render
 
         wm = context.window_manager
         wm.progress_begin(0, 100)
@@ -234,7 +234,7 @@ class CALIBRATION_OT_render_preview(bpy.types.Operator):
             raise
 
     def _step(self, context, event):
-        from .. import preview_render
+        from ..blender import preview as preview_render
 
         job = self._job
         if event.type in CANCEL_EVENTS and event.value == "PRESS":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import FloatProperty, IntProperty, StringProperty
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -46,8 +46,8 @@ class CALIBRATION_OT_record(bpy.types.Operator):
         return context.window_manager.invoke_props_dialog(self, width=420)
 
     def execute(self, context):
-        from .. import recording
-        from ..addon import trajectory
+        from ..blender import recording
+        from ..addon.synthetic import trajectory
 
         scene = context.scene
         imu = binding.imu_of(context.active_object, scene)

@@ -7,7 +7,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -43,8 +43,10 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def execute(self, context):
-        from .. import report_render
-        from ..addon import batch, files, report, report_page
+        from ..blender import report as report_render
+        from ..addon import batch
+        from ..addon.calibration import files
+        from ..addon.review.report import numbers as report, page as report_page
 
         scene = context.scene
         imu = binding.imu_of(context.active_object, scene)

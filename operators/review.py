@@ -11,7 +11,7 @@ import numpy as np
 from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
@@ -62,7 +62,7 @@ imuToCamera' = g(R_i) . imuToCamera_i), drawn as a ghost over the original; expo
         return polls.answer(cls, _pair_reason(context))
 
     def execute(self, context):
-        from ..addon import rectification, stereo_check
+        from ..addon.review import rectification, stereo_check
 
         try:
             context.view_layer.update()
@@ -108,7 +108,7 @@ and show it as the camera's background: looking through the camera, the scene ov
         return polls.answer(cls, polls.rig_camera(context))
 
     def execute(self, context):
-        from ..addon import stereo_check
+        from ..addon.review import stereo_check
 
         obj, why_not = polls.chosen_rig_camera(context, self.camera, "select the camera that took the photo")
         if obj is None:
@@ -178,7 +178,7 @@ and measure their vertical disparity: RMS, median, 95th percentile, pass or fail
         return context.window_manager.invoke_props_dialog(self)
 
     def execute(self, context):
-        from ..addon import stereo_check
+        from ..addon.review import stereo_check
 
         scene = context.scene
         if bool(self.left) != bool(self.right):
@@ -223,7 +223,7 @@ and measure their vertical disparity: RMS, median, 95th percentile, pass or fail
 
     def _previews(self, context, imu):
         """The two distortion previews of the scene, as 8-bit BGR images."""
-        from .. import preview_render
+        from ..blender import preview as preview_render
 
         cameras = {o.calibration.index: o for o in binding.rig_members(context.scene, imu)
                    if binding.role(o) == binding.ROLE_CAMERA}

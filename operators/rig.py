@@ -5,7 +5,7 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from .. import binding, overlap_mesh
+from ..blender import binding, stereo_overlap as overlap_mesh
 from ..addon.errors import CalibrationError
 from . import polls
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from .. import binding
+from ..blender import binding
 from ..addon.errors import CalibrationError
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import bpy
 
-from .. import binding, overlap_mesh
-from ..addon import extrinsics
+from ..blender import binding, stereo_overlap as overlap_mesh
+from ..addon.geometry import extrinsics
 from ..addon.errors import CalibrationError
 from .rig_sub_panel import RigSubPanel
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import bpy
 
-from .. import binding
+from ..blender import binding
 from .rig_sub_panel import RigSubPanel
 
 

@@ -3,7 +3,7 @@ object of a rig."""
 
 from __future__ import annotations
 
-from .. import binding
+from ..blender import binding
 
 
 class RigSubPanel:

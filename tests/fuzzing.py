@@ -25,9 +25,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from addon import document  # noqa: E402
+from addon.calibration import document, json_text  # noqa: E402
 from addon.errors import CalibrationError  # noqa: E402
-from addon.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
+from addon.calibration.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "formats"
 EXAMPLE = ROOT / "examples" / "calibration.json"
@@ -228,7 +228,7 @@ class _Mismatch(Exception):
 
 def _json_round_trip(text: str) -> None:
     calibration = document.loads(text, file="fuzz.json")
-    written = document.dumps(calibration).encode("utf-8")  # as a file holds it
+    written = json_text.dumps(calibration).encode("utf-8")  # as a file holds it
     again = document.loads(written, file="fuzz-again.json")
     if not document.same_values(calibration.to_json(), again.to_json()):
         raise _Mismatch("written and read again, the values differ")

@@ -39,7 +39,7 @@ preview = os.path.join(work, "cam0_preview.png")
 result["preview"] = sorted(bpy.ops.calibration.render_preview(camera="cam0", filepath=preview, samples=1, scale=0.05))
 result["preview_written"] = os.path.getsize(preview) if os.path.exists(preview) else 0
 camchain = os.path.join(work, "camchain.yaml")
-result["convert_exit"] = addon.cli.cli_handler(["convert", source, camchain])
+result["convert_exit"] = addon.blender.cli.cli_handler(["convert", source, camchain])
 result["camchain"] = open(camchain).read() if os.path.exists(camchain) else ""
 
 import cv2  # noqa: E402  (now from the extension's own site-packages)

@@ -11,7 +11,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from addon import document  # noqa: E402
+from addon.calibration import document  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "calibration.json"
 

@@ -17,7 +17,7 @@ from samples import EXAMPLE, example, same_bits
 
 
 def _binding(extension):
-    return importlib.import_module(extension.__name__ + ".binding")
+    return importlib.import_module(extension.__name__ + ".blender.binding")
 
 
 def test_the_index_follows_duplicates_renames_deletions_and_collection_changes(bpy_scene, extension, tmp_path):

@@ -11,7 +11,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from addon.camera_models import camera_model_from_json, pinhole, remap_table  # noqa: E402
+from addon.lenses.camera_models import camera_model_from_json, pinhole  # noqa: E402
+from addon.lenses.maps import remap_table  # noqa: E402
 from addon.errors import CalibrationError  # noqa: E402
 
 W, H = 1280, 800

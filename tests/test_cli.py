@@ -213,7 +213,7 @@ def test_a_folder_of_one_file_converts_into_a_folder(extension, tmp_path, capsys
     folder.mkdir()
     (folder / "rig.json").write_text(EXAMPLE.read_text())
     out = tmp_path / "kalibr"
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     for inputs in ([str(folder)], [str(folder / "*.json")]):
         assert handler(["convert", *inputs, "-o", str(out), "--to", "kalibr"]) == 0
         assert sorted(p.name for p in out.iterdir()) == ["rig-camchain.yaml"]
@@ -236,7 +236,7 @@ def _json_run(handler, capfd, *args):
 def test_every_subcommand_prints_one_json_document(extension, tmp_path, capfd):
     """--json: stdout is exactly one JSON document for every subcommand, Blender's own log
     lines ("Read blend", "Saved", render progress) go to stderr; `passed` says how it went."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     rig_blend = tmp_path / "rig.blend"
     runs = [
         (0, ["validate", EXAMPLE]),
@@ -271,7 +271,7 @@ def test_every_subcommand_prints_one_json_document(extension, tmp_path, capfd):
 
 
 def test_usage_errors_exit_2_and_explain(extension, capfd):
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     assert handler(["convert", str(EXAMPLE)]) == 2
     out, err = capfd.readouterr()
     assert out == "" and "give IN OUT" in err
@@ -294,7 +294,7 @@ def test_a_batch_of_hostile_files_converts_the_good_ones(extension, tmp_path, ca
     (folder / os.fsdecode(b"bad-\xff.json")).write_text("{")
     (folder / "big.yaml").write_bytes(b"#" * 3_000_000)
     out = tmp_path / "out"
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     assert handler(["convert", str(folder), "-o", str(out), "--to", "kalibr", "--max-size", "2"]) == 1
     stdout, _ = capfd.readouterr()
     lines = stdout.splitlines()
@@ -316,7 +316,7 @@ def test_glob_does_not_follow_symlink_loops_and_bad_output_folders_are_refused(e
     (folder / "a" / "b").mkdir(parents=True)
     (folder / "a" / "b" / "rig.json").write_text(EXAMPLE.read_text())
     (folder / "a" / "b" / "loop").symlink_to(folder, target_is_directory=True)
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     assert handler(["validate", str(folder / "**" / "*.json")]) == 0
     assert capfd.readouterr().out.count("OK") == 1
     blocker = tmp_path / "file"
@@ -342,7 +342,7 @@ def test_an_internal_error_is_one_files_error_and_the_batch_goes_on(extension, t
     monkeypatch.setattr(batch, "load_any", flaky)
     for name in ("a.json", "bad.json", "c.json"):
         (tmp_path / name).write_text(EXAMPLE.read_text())
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     assert handler(["convert", str(tmp_path / "*.json"), "-o", str(tmp_path / "out"), "--to", "json"]) == 1
     out, err = capfd.readouterr()
     assert "FAIL" in out and "internal error, please report it: TypeError: simulated bug" in out
@@ -375,7 +375,7 @@ def _one_json_usage_error(handler, capfd, *args) -> str:
 def test_max_size_is_mib_and_a_bad_value_is_a_usage_error(extension, tmp_path, capfd):
     """nan, inf, 1e400 (inf as a float), negative, zero, a limit under one byte, over the ceiling:
     exit 2 with the usage error, no traceback; the value is MiB (2^20 bytes) and lasts one run."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     for value in ("nan", "inf", "1e400", "-1", "0", "1e-9", "2000", "lots"):
         message = _one_json_usage_error(handler, capfd, "validate", EXAMPLE, "--max-size", value)
         assert message.startswith(f"argument --max-size: '{value}'"), message
@@ -394,7 +394,7 @@ def test_an_output_naming_one_file_with_several_inputs_is_a_usage_error(extensio
     """rectify examples/ -o OUT/r.json once made r.json a folder and wrote two inputs into one
     file; a file name as -o with several inputs (or a folder or glob) is a usage error, and
     nothing is written or made."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     blocker = tmp_path / "taken.txt"
     blocker.write_text("mine")
     cases = [
@@ -426,7 +426,7 @@ def _two_rigs_of_one_name(tmp_path: Path) -> tuple[Path, dict, dict]:
 def test_inputs_of_one_name_in_different_folders_get_their_own_outputs(extension, tmp_path, capfd):
     """The input tree is mirrored under -o, relative to the inputs' common folder, for convert,
     rectify, undistort and export: no output is lost to another of the same name."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     inputs, first, second = _two_rigs_of_one_name(tmp_path)
     code, report, _ = _json_run(handler, capfd, "convert", inputs, "-o", tmp_path / "kalibr", "--to", "kalibr")
     assert code == 0 and [f["outputs"] for f in report["files"]] == [
@@ -466,7 +466,7 @@ def test_two_inputs_that_would_write_one_output_both_fail_and_nothing_is_written
     writes rig_cam0.yaml, as rig_cam0.json does: each such input fails naming the other, before
     anything is written, and the other inputs go on. An output that is another input of the run
     (it would be replaced) fails too."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     folder = tmp_path / "in"
     folder.mkdir()
     (folder / "rig.json").write_text(EXAMPLE.read_text())
@@ -548,7 +548,7 @@ def test_usage_lines_name_the_command_as_it_was_typed(extension, capfd):
                          env=env, cwd=ROOT, timeout=600)
     assert job.returncode == 2 and job.stderr.startswith("usage: bin/calibration validate [-h]")
     assert "bin/calibration validate: error: argument --max-size" in job.stderr and "blender" not in job.stderr
-    handler = extension.cli.cli_handler  # what Blender runs keeps its own name
+    handler = extension.blender.cli.cli_handler  # what Blender runs keeps its own name
     assert handler(["--help"]) == 0
     assert capfd.readouterr().out.startswith("usage: blender -b -c calibration [-h]")
     assert handler(["convert", "--help"]) == 0

@@ -35,7 +35,7 @@ def _matrix(record) -> np.ndarray:
 
 
 def test_poses_example_converts_in_the_handler(extension, tmp_path, capfd):
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     sources = [json.loads(line) for line in POSES.read_text().splitlines()]
     code, report, _err = _json_run(handler, capfd, "poses", POSES, "-o", tmp_path / "ned.jsonl")
     assert code == 0 and report["passed"] and report["files"][0]["poses"] == len(sources)
@@ -55,7 +55,7 @@ def test_poses_example_converts_in_the_handler(extension, tmp_path, capfd):
 
 
 def test_a_bad_pose_line_fails_with_its_line_number(extension, tmp_path, capfd):
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     bad = tmp_path / "bad.jsonl"
     lines = POSES.read_text().splitlines()
     lines.insert(2, '{"time": 0.15, "position": [1, 2, 3], "orientation": {"w": 1, "x": 0, "y": "0", "z": 0}}')

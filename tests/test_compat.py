@@ -1,4 +1,4 @@
-"""The one place that knows Blender releases apart (compat.py), and that it is the only one."""
+"""The one place that knows Blender releases apart (blender/compat.py), and that it is the only one."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_still_image_format_is_set_and_restored_on_this_blender(bpy_scene, extension):
     import importlib
 
-    compat = importlib.import_module(extension.__name__ + ".compat")
+    compat = importlib.import_module(extension.__name__ + ".blender.compat")
     image = bpy_scene.context.scene.render.image_settings
     names = compat.image_format_attributes(image)
     assert names[-1] == "file_format"
@@ -31,7 +31,7 @@ def test_still_image_format_is_set_and_restored_on_this_blender(bpy_scene, exten
 def test_no_other_module_tells_blender_releases_apart():
     sources = [p for p in ROOT.glob("**/*.py") if ".venv" not in p.parts[len(ROOT.parts):][0] and p.name != "compat.py"
                and p.parts[len(ROOT.parts)] not in ("tests", "tools", "benchmarks")]
-    assert any(p.name == "binding.py" for p in sources)
+    assert any(p.parent.name == "binding" for p in sources)
     version_check = re.compile(r"bpy\.app\.version\b|hasattr\((image|render|scene|bpy\.types)|\bmedia_type\b")
     offenders = [f"{p.relative_to(ROOT)}:{n}" for p in sources for n, line in enumerate(p.read_text().splitlines(), 1)
                  if version_check.search(line)]
@@ -43,7 +43,7 @@ def _background_python(code: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "BLENDER_USER_RESOURCES"}
     prologue = ("import os, sys; sys.path.insert(0, 'tools'); import importlib, blender_session\n"
                 "bpy, package = blender_session.start()\n"
-                "compat = importlib.import_module(package.__name__ + '.compat')\n")
+                "compat = importlib.import_module(package.__name__ + '.blender.compat')\n")
     return subprocess.run([sys.executable, "-c", prologue + code], cwd=ROOT, env=env, capture_output=True, text=True,
                           timeout=300)
 

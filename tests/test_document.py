@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from addon import document
+from addon.calibration import document, json_text
 from addon.errors import CalibrationError
 from samples import EXAMPLE, MODELS, example, model_document, mutated, rigid_list, same_bits
 
@@ -16,7 +16,7 @@ from samples import EXAMPLE, MODELS, example, model_document, mutated, rigid_lis
 def test_manual_example_round_trip_is_bit_for_bit(tmp_path):
     calibration = document.load(EXAMPLE)
     out = tmp_path / "out.json"
-    document.dump(calibration, out)
+    json_text.dump(calibration, out)
     assert same_bits(json.loads(out.read_text()), example())
     # the manual's -0.0 keeps its sign
     assert str(json.loads(out.read_text())["imuToOutput"][0][3]) == "-0.0"
@@ -30,7 +30,7 @@ def test_every_model_round_trips(tmp_path, model, count):
     calibration = document.load(path)
     assert [len(c.distortion_coefficients) for c in calibration.cameras] == [count, count]
     out = tmp_path / "out.json"
-    document.dump(calibration, out)
+    json_text.dump(calibration, out)
     assert same_bits(json.loads(out.read_text()), source)
     # unknown fields survive at the top level and per camera, in place
     assert json.loads(out.read_text())["deviceModel"]["tags"] == ["a", "b"]
@@ -46,15 +46,15 @@ def test_integers_and_awkward_floats_keep_type_and_bits(tmp_path):
     camera["distortionCoefficients"] = [1e-300, -2.2250738585072014e-308, 123456789.12345679, 0.0]
     text = json.dumps(doc).replace('"focalLengthY": 689.7791814512566', '"focalLengthY": 6.897791814512566e2')
     calibration = document.loads(text, file="x.json")
-    again = json.loads(document.dumps(calibration))
+    again = json.loads(json_text.dumps(calibration))
     assert same_bits(again, json.loads(text))
     assert again["cameras"][0]["focalLengthX"] == 700 and isinstance(again["cameras"][0]["focalLengthX"], int)
 
 
 def test_writing_is_deterministic_and_readable():
     calibration = document.load(EXAMPLE)
-    first = document.dumps(calibration)
-    assert first == document.dumps(document.loads(first))
+    first = json_text.dumps(calibration)
+    assert first == json_text.dumps(document.loads(first))
     # matrix rows on one line each, like the manual
     assert '      [0.0, 0.0, 0.0, 1.0]' in first
     assert first.endswith("}\n")
@@ -74,7 +74,7 @@ def test_write_failure_keeps_existing_file(tmp_path):
     bad = example()
     bad["cameras"][0]["focalLengthX"] = float("nan")
     with pytest.raises(CalibrationError):
-        document.dump(bad, out)
+        json_text.dump(bad, out)
     assert out.read_text() == "precious"
     assert os.listdir(tmp_path) == ["calibration.json"]  # no temp file left
 
@@ -82,7 +82,7 @@ def test_write_failure_keeps_existing_file(tmp_path):
 def test_write_replaces_whole_file(tmp_path):
     out = tmp_path / "calibration.json"
     out.write_text("x" * 100000)
-    document.dump(document.load(EXAMPLE), out)
+    json_text.dump(document.load(EXAMPLE), out)
     assert same_bits(json.loads(out.read_text()), example())
 
 
@@ -213,7 +213,7 @@ def test_a_misspelled_known_field_is_named_with_did_you_mean(known, typed, conta
 def test_an_unknown_field_near_a_known_one_still_round_trips_when_nothing_is_missing():
     doc = example()
     doc["cameras"][0]["imageWidht"] = 7
-    again = json.loads(document.dumps(document.loads(json.dumps(doc))))
+    again = json.loads(json_text.dumps(document.loads(json.dumps(doc))))
     assert document.same_values(again, doc)
     doc["cameras"][0]["imageWidthX"] = 1  # two edits from any known field: no suggestion
     del doc["cameras"][0]["imageHeight"]

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from addon.extrinsics import camera_to_camera
-from addon.transforms import edited_imu_to_sensor, invert_rigid, nearest_rotation, rigid, rigid_part, sensor_centre
+from addon.geometry.extrinsics import camera_to_camera
+from addon.geometry.transforms import (edited_imu_to_sensor, invert_rigid, nearest_rotation, rigid, rigid_part,
+                                       sensor_centre)
 from blender_helpers import export_file, import_file, matrix
 from samples import EXAMPLE, example, rotation, same_bits
 

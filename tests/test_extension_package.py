@@ -50,7 +50,7 @@ def package(tmp_path_factory):
 
 def test_zip_holds_the_extension_and_its_wheels_only(package):
     names = zipfile.ZipFile(package).namelist()
-    assert {"blender_manifest.toml", "LICENSE", "__init__.py", "binding.py", "addon/document.py"} <= set(names)
+    assert {"blender_manifest.toml", "LICENSE", "__init__.py", "blender/binding/__init__.py", "addon/calibration/document.py"} <= set(names)
     wheels = sorted(n for n in names if n.startswith("wheels/"))
     # the linux wheels only: OpenCV's main modules (abi3, every Python) and PyYAML for 3.11 and 3.13
     assert [w.split("-")[0] for w in wheels] == ["wheels/opencv_python_headless", "wheels/pyyaml", "wheels/pyyaml"]
@@ -59,7 +59,7 @@ def test_zip_holds_the_extension_and_its_wheels_only(package):
     development = ("tests/", "tools/", "benchmarks/", "requirements/", "docs/", "examples/", "bin/", ".venv", ".ci/", "Makefile", "README.md", ".gitignore")
     assert not [n for n in names if n.startswith(development) or n.endswith((".pyc", ".txt", ".zip"))]
     top = {n.split("/")[0] for n in names}
-    assert top <= {"blender_manifest.toml", "LICENSE", "wheels", "addon", "operators", "panels"} | {p.name for p in ROOT.glob("*.py")}
+    assert top <= {"blender_manifest.toml", "LICENSE", "wheels", "addon", "blender", "operators", "panels"} | {p.name for p in ROOT.glob("*.py")}
 
 
 def test_every_bundled_wheel_is_named_in_the_manifest_for_each_python_and_platform():

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from addon import camera_models, field_of_view
+from addon.lenses import camera_models, field_of_view
 from blender_helpers import export_file, import_file, write
 from samples import example, same_bits
 

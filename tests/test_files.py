@@ -1,4 +1,4 @@
-"""``addon/files.py``: the one atomic writer's modes (never a symlink target's, never setuid),
+"""``addon/calibration/files.py``: the one atomic writer's modes (never a symlink target's, never setuid),
 stale temp files of killed runs removed and live ones kept, and outputs that cannot be written
 refused before the work, naming the output."""
 
@@ -17,7 +17,8 @@ import pytest
 
 from samples import EXAMPLE
 
-from addon import files, recording
+from addon.calibration import files
+from addon.synthetic import recording
 from addon.errors import CalibrationError
 
 
@@ -146,7 +147,7 @@ def test_outputs_that_cannot_be_written_are_refused_naming_the_output(tmp_path, 
 
 def _cli(extension, capfd, *args) -> tuple[int, str, float]:
     started = time.perf_counter()
-    code = extension.cli.cli_handler([*map(str, args)])
+    code = extension.blender.cli.cli_handler([*map(str, args)])
     seconds = time.perf_counter() - started
     out, err = capfd.readouterr()
     return code, out + err, seconds
@@ -187,5 +188,5 @@ def test_import_saves_a_blend_atomically_with_the_output_mode(extension, tmp_pat
     out.write_bytes(b"an old scene")
     out.chmod(0o640)
     assert _cli(extension, capfd, "import", calibration, "-o", out)[0] == 0
-    assert _mode(out) == 0o640 and extension.binding.rigs(extension.binding.open_blend(str(out)))
+    assert _mode(out) == 0o640 and extension.blender.binding.rigs(extension.blender.binding.open_blend(str(out)))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["calibration.json", "rig.blend"]  # no rig.blend1, no temp

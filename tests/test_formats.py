@@ -21,9 +21,9 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from addon import formats  # noqa: E402
+from addon.calibration import formats  # noqa: E402
 from addon.errors import CalibrationError  # noqa: E402
-from addon.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
+from addon.calibration.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
 
 DATA = Path(__file__).resolve().parent / "data" / "formats"
 EUROC_MSCKF = DATA / "euroc_camchain-imucam_msckf_vio.yaml"
@@ -791,7 +791,7 @@ def test_atomic_dump_keeps_existing_file_when_the_write_fails(tmp_path, monkeypa
     def broken_replace(source, destination):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(formats.os, "replace", broken_replace)
+    monkeypatch.setattr(formats.common.os, "replace", broken_replace)
     with pytest.raises(CalibrationError, match="camchain.yaml: no space left on device"):  # names the output
         kalibr.dump({"cameras": representable_cameras(rng)}, target)
     assert target.read_text() == "previous content\n" and leftovers(tmp_path) == []
@@ -808,7 +808,8 @@ def test_atomic_dump_keeps_existing_file_when_the_write_fails(tmp_path, monkeypa
 def test_formats_are_told_apart_by_parsing_not_by_the_first_character(tmp_path):
     """A camchain in YAML flow style (``{cam0: {...}}``), or in JSON's syntax, is Kalibr; a text
     that opens like JSON and is neither still gets the JSON reader's error, with line and column."""
-    from addon import batch, document
+    from addon import batch
+    from addon.calibration import document
 
     expected = kalibr.read_kalibr(EUROC_OPENVINS)
     flow = yaml.safe_dump(formats.parse_yaml(EUROC_OPENVINS.read_text()), default_flow_style=True)

@@ -13,9 +13,9 @@ import time
 import pytest
 
 import fuzzing
-from addon import document, files
+from addon.calibration import document, json_text, files
 from addon.errors import CalibrationError
-from addon.formats import kalibr, opencv_stereo, ros_camera_info
+from addon.calibration.formats import kalibr, opencv_stereo, ros_camera_info
 from samples import EXAMPLE, example
 
 DATA = fuzzing.DATA
@@ -148,7 +148,7 @@ def test_many_unknown_fields_and_cameras_stay_linear():
     for i in range(100_000):
         doc[f"unknown{i}"] = i
     started = time.perf_counter()
-    text = document.dumps(document.loads(json.dumps(doc)))
+    text = json_text.dumps(document.loads(json.dumps(doc)))
     assert time.perf_counter() - started < 10  # was 52 s (quadratic key ordering)
     assert document.same_values(json.loads(text), doc)
     many = example()

@@ -14,8 +14,8 @@ import pytest
 from blender_helpers import data_snapshot, export_file, import_file, matrix, pixel_errors, write
 from samples import EXAMPLE, example, same_bits
 
-from addon import extrinsics
-from addon.transforms import invert_rigid, rigid
+from addon.geometry import extrinsics
+from addon.geometry.transforms import invert_rigid, rigid
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNED = ROOT / "examples" / "as-designed.json"

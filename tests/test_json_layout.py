@@ -8,7 +8,7 @@ import difflib
 import json
 import random
 
-from addon import document, json_layout
+from addon.calibration import document, json_text, json_text as json_layout
 from samples import EXAMPLE
 
 # a file as people write them: one line here, spaces there, 1e-05, 0.10, -0, unknown fields
@@ -78,7 +78,7 @@ def test_any_edit_reads_back_as_the_new_data():
 
 def test_dump_with_keep_text_writes_the_original_bytes(tmp_path):
     target = tmp_path / "out.json"
-    document.dump(document.loads(ODD), target, keep_text=ODD)
+    json_text.dump(document.loads(ODD), target, keep_text=ODD)
     assert target.read_text() == ODD
-    document.dump(document.loads(ODD), target)
-    assert target.read_text() == document.dumps(document.loads(ODD))
+    json_text.dump(document.loads(ODD), target)
+    assert target.read_text() == json_text.dumps(document.loads(ODD))

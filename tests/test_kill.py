@@ -26,7 +26,7 @@ import pytest
 
 from samples import EXAMPLE
 
-from addon import files
+from addon.calibration import files
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCHER = ROOT / "bin" / "calibration"

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from addon.camera_models import camera_model_from_json
-from addon.document import MODEL_COEFFICIENT_COUNTS
+from addon.lenses.camera_models import camera_model_from_json
+from addon.calibration.document import MODEL_COEFFICIENT_COUNTS
 from addon.errors import CalibrationError
-from addon.model_conversion import COEFFICIENT_MEANINGS, coefficient_names, convert_coefficients
+from addon.lenses.model_conversion import COEFFICIENT_MEANINGS, coefficient_names, convert_coefficients
 from samples import COEFFICIENTS, example
 
 KB4 = (-0.042199872, -0.0024873, -0.0156296, 0.008040966)

@@ -10,8 +10,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from addon import occlusion as core
-from addon.camera_models import camera_model_from_json
+from addon.synthetic import occlusion as core
+from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
 from blender_helpers import FLIP, data_snapshot, write
 from samples import EXAMPLE, example
@@ -106,7 +106,7 @@ def rig(bpy_scene, tmp_path):
 
 def test_a_half_plane_in_front_covers_what_the_model_predicts(rig, extension, tmp_path):
     bpy, camera_obj, model = rig
-    occlusion_render = _module(extension, "occlusion_render")
+    occlusion_render = _module(extension, "blender.occlusion")
     _add_plane(bpy, camera_obj, _half_plane(0.2))
     expected, pixels = _predicted(model, 4, 0.2, 0.5)
     assert 0.45 < expected < 0.55  # the principal point is near the centre
@@ -121,7 +121,7 @@ def test_a_half_plane_in_front_covers_what_the_model_predicts(rig, extension, tm
 
 def test_geometry_beyond_the_distance_does_not_occlude(rig, extension):
     bpy, camera_obj, model = rig
-    occlusion_render = _module(extension, "occlusion_render")
+    occlusion_render = _module(extension, "blender.occlusion")
     _add_plane(bpy, camera_obj, _half_plane(0.6))
     scene = bpy.context.scene
     assert occlusion_render.check_occlusion(scene, camera_obj, 4, 0.5).fraction == 0.0
@@ -133,7 +133,7 @@ def test_geometry_beyond_the_distance_does_not_occlude(rig, extension):
 
 def test_the_distance_is_in_metres_whatever_the_unit_scale(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    occlusion_render = _module(extension, "occlusion_render")
+    occlusion_render = _module(extension, "blender.occlusion")
     bpy.context.scene.unit_settings.scale_length = 0.001  # millimetres
     assert bpy.ops.import_scene.calibration_json(filepath=str(write(tmp_path, example()))) == {"FINISHED"}
     bpy.context.view_layer.update()
@@ -173,7 +173,7 @@ def test_operator_writes_the_mask(rig, extension, tmp_path):
 
 def test_occlusion_file_fails_above_max_fraction_and_on_bad_input(rig, extension, tmp_path):
     bpy, camera_obj, model = rig
-    occlusion_render = _module(extension, "occlusion_render")
+    occlusion_render = _module(extension, "blender.occlusion")
     _add_plane(bpy, camera_obj, _half_plane(0.2))
     blend = tmp_path / "device.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend))
@@ -221,6 +221,6 @@ def test_the_field_of_view_cones_are_not_parts_of_the_device(bpy_scene, extensio
     assert bpy.ops.calibration.show_field_of_view(distance=0.3) == {"FINISHED"}
     bpy.context.view_layer.update()
     assert "cam0_fov" in bpy.data.objects and "cam1_fov" in bpy.data.objects
-    occlusion_render = _module(extension, "occlusion_render")
+    occlusion_render = _module(extension, "blender.occlusion")
     result = occlusion_render.check_occlusion(bpy.context.scene, bpy.data.objects["cam0"], step=16, max_distance=0.5)
     assert result.fraction == 0.0 and result.pixels > 0

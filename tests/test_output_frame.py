@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from samples import example, rotation
-from addon import document, output_frame
+from addon.calibration import document
+from addon.geometry import output_frame
 from addon.errors import CalibrationError
 
 IMU_TO_CAMERA = np.array(example()["cameras"][0]["imuToCamera"], dtype=np.float64)
@@ -61,7 +62,7 @@ def test_vio_config_text_keeps_other_keys_and_comments():
     assert appended == "useSlam: true\nfps: 30\noutputCameraPose: true\n"
     # a layout a line edit cannot handle: the values are kept
     flow = output_frame.vio_config_text("{useSlam: true, outputCameraPose: true}\n", False)
-    from addon.formats import parse_yaml
+    from addon.calibration.formats import parse_yaml
 
     assert parse_yaml(flow) == {"useSlam": True, "outputCameraPose": False}
 

@@ -46,7 +46,7 @@ def test_preset_places_the_output_and_exports_it_bit_for_bit(bpy_scene, tmp_path
     assert np.abs(stored - expected).max() < 1e-12
     # export writes what the operator computed, bit for bit
     package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
-    computed = package.addon.output_frame.imu_to_output_preset(preset, imu_to_camera, d, l, h)
+    computed = package.addon.geometry.output_frame.imu_to_output_preset(preset, imu_to_camera, d, l, h)
     assert _bits(out["imuToOutput"]) == _bits(computed)
     if preset == "CAMERA":
         assert _bits(out["imuToOutput"]) == _bits(example()["cameras"][1]["imuToCamera"])

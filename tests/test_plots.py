@@ -1,4 +1,4 @@
-"""Figures drawn with OpenCV (addon/plots.py): what they show is what they were given."""
+"""Figures drawn with OpenCV (addon/review/plots.py): what they show is what they were given."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import plots
+from addon.review import plots
 
 BAR = np.array(plots.BAR, np.uint8)
 

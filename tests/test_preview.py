@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from addon import preview as core
-from addon.camera_models import camera_model_from_json
+from addon.synthetic import preview as core
+from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
 from blender_helpers import FLIP, data_snapshot, write
 from samples import example
@@ -297,7 +297,7 @@ CASES = [
 @pytest.mark.parametrize("name, entry, scale, kinds", CASES, ids=[c[0] for c in CASES])
 def test_preview_geometry_matches_the_model(bpy_scene, extension, tmp_path, name, entry, scale, kinds):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, centres = _scene_with_blobs(bpy, tmp_path, entry, _spots(entry), blob_px=2.4 / scale)
     options = {"kinds": kinds} if kinds else {}
     started = time.perf_counter()
@@ -343,7 +343,7 @@ def test_perspective_views_geometry_matches_the_model(bpy_scene, extension, tmp_
     a wide lens), with each engine: the spheres land where ``model.project`` says, across the
     tiles' seams."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, centres = _scene_with_blobs(bpy, tmp_path, entry, _spots(entry), blob_px=2.4 / scale)
     scene = bpy.context.scene
     _flat_white_on_black(bpy, scene)
@@ -364,7 +364,7 @@ def test_cycles_panorama_maps_directions_as_documented(bpy_scene, extension, tmp
     """The ideal render on its own: Cycles' panoramas put each ray where IdealCamera.project says,
     also for an off-centre equirectangular window (which tells the signs apart)."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     if kind == core.FISHEYE:
         ideal = core.IdealCamera(core.FISHEYE, 120, 120, 120 / math.radians(200), 59.5, 59.5, 1.0, fov=math.radians(200))
     else:
@@ -400,7 +400,7 @@ def test_cycles_panorama_maps_directions_as_documented(bpy_scene, extension, tmp
 
 def test_scene_is_unchanged_but_for_the_preview_image(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
     scene = bpy.context.scene
     scene.camera = scene.objects["cam0"]
@@ -471,7 +471,7 @@ def _settings(scene) -> dict:
 
 def test_prepare_then_cleanup_leaves_the_scene_exactly_as_it_was(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -491,7 +491,7 @@ def test_prepare_then_cleanup_leaves_the_scene_exactly_as_it_was(bpy_scene, exte
 
 def test_the_steps_make_the_image_of_the_one_call_path(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -537,7 +537,7 @@ def test_a_cancelled_render_leaves_the_scene_as_it_was(bpy_scene, extension, tmp
     status bar's stop button), when Esc or right mouse gives it up, or when an undo stopped it:
     the scene exactly as it was, no temporary camera, image, file or handler left."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -569,7 +569,7 @@ def test_the_non_blocking_render_makes_the_same_preview(bpy_scene, extension, tm
     """start_render (here, in background mode, Blender renders at once), render_status, finish:
     the one-call path's image, the scene as it was, the render view preference untouched."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:3])
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -594,7 +594,7 @@ def test_the_non_blocking_render_makes_the_same_preview(bpy_scene, extension, tm
 
 def test_not_a_calibration_camera_is_refused(bpy_scene, extension):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     data = bpy.data.cameras.new("plain")
     obj = bpy.data.objects.new("plain", data)
     bpy.context.scene.collection.objects.link(obj)
@@ -632,7 +632,7 @@ def test_operator_renders_into_an_image_and_a_file(bpy_scene, operator, tmp_path
 
 def test_preview_file_imports_into_a_scene_or_uses_its_rig(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     doc = example()
     path = write(tmp_path, doc)
     # a .blend with a set but no rig: the calibration is imported into it
@@ -661,7 +661,7 @@ def test_nothing_in_view_warns_in_the_text_and_the_json(bpy_scene, extension, tm
     assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
     rig_blend = tmp_path / "rig.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(rig_blend))
-    handler, out = extension.cli.cli_handler, tmp_path / "cam0.png"
+    handler, out = extension.blender.cli.cli_handler, tmp_path / "cam0.png"
     arguments = ["preview", str(path), "--camera", "0", "--scene", str(rig_blend), "--samples", "1", "--scale", "0.05",
                  "-o", str(out)]
     capfd.readouterr()
@@ -690,7 +690,7 @@ def test_nothing_in_view_warns_in_the_text_and_the_json(bpy_scene, extension, tm
 
 def test_preview_file_bad_input_names_the_file_and_field(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     doc = example()
     good = write(tmp_path, doc)
     before = data_snapshot(bpy)
@@ -792,13 +792,13 @@ def test_eevee_renders_only_where_there_is_a_gpu(bpy_scene, extension, tmp_path)
     """EEVEE is refused, with nothing changed, on a machine without a GPU (this one: OpenGL on
     llvmpipe, or a Blender that cannot tell); with a GPU it renders the rasteriser's layout."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     errors = _module(extension, "addon.errors")
     camera_obj, centres = _scene_with_blobs(bpy, tmp_path, PINHOLE, _spots(PINHOLE))
     scene = bpy.context.scene
     _users_settings(bpy, scene)
     before, settings = data_snapshot(bpy), _settings(scene)
-    device = _module(extension, "compat").gpu_device()
+    device = _module(extension, "blender.compat").gpu_device()
     if device is None or device[0] == "SOFTWARE":
         with pytest.raises(errors.CalibrationError, match="EEVEE needs a GPU") as refused:
             preview_render.render_preview(scene, camera_obj, samples=4, engine="EEVEE")
@@ -812,7 +812,7 @@ def test_eevee_renders_only_where_there_is_a_gpu(bpy_scene, extension, tmp_path)
 
 def test_unknown_engine_and_missing_gpu_are_refused(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     errors = _module(extension, "addon.errors")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, PINHOLE, [])
     before = data_snapshot(bpy)
@@ -830,7 +830,7 @@ def test_unknown_engine_and_missing_gpu_are_refused(bpy_scene, extension, tmp_pa
 
 def test_quick_preset_is_half_size_few_samples_denoised(bpy_scene, extension, tmp_path):
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, centres = _scene_with_blobs(bpy, tmp_path, PINHOLE, _spots(PINHOLE), blob_px=4.8)
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -848,7 +848,7 @@ def test_repeated_previews_of_a_camera_reuse_its_layout(bpy_scene, extension, tm
     """A moving rig renders the same camera frame after frame: the layout and remap are made
     once (the same objects come back); a changed coefficient or setting makes new ones."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:2])
     scene = bpy.context.scene
     first = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5)
@@ -860,8 +860,8 @@ def test_repeated_previews_of_a_camera_reuse_its_layout(bpy_scene, extension, tm
         job.cleanup()
     other = preview_render.render_preview(scene, camera_obj, samples=1, scale=0.5, supersample=1.3)
     assert other.layout is not first.layout and other.layout.density == pytest.approx(1.3)
-    cameras = _module(extension, "binding").camera_entry(camera_obj).to_json()
-    model = _module(extension, "addon.preview")
+    cameras = _module(extension, "blender.binding").camera_entry(camera_obj).to_json()
+    model = _module(extension, "addon.synthetic.preview")
     changed = dict(cameras, distortionCoefficients=[-0.02, 0.002, 0.0, 0.0])
     key_layout = model.cached_layout(changed, 0.5, 1.0, model.DEFAULT_MAX_PIXELS, model.ALL_KINDS)[1]
     assert key_layout is not first.layout
@@ -872,7 +872,7 @@ def test_tiles_render_one_after_the_other_with_progress(bpy_scene, extension, tm
     as Blender's render jobs (start_render, render_status starting each next view): the same
     image, and the scene as it was."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, _spots(FISHEYE_190)[:4])
     scene = bpy.context.scene
     _flat_white_on_black(bpy, scene)
@@ -905,7 +905,7 @@ def test_tiles_render_one_after_the_other_with_progress(bpy_scene, extension, tm
 def test_a_cancel_between_views_leaves_the_scene_as_it_was(bpy_scene, extension, tmp_path):
     """Esc after the first view: the next is not started, and the scene is as it was."""
     bpy = bpy_scene
-    preview_render = _module(extension, "preview_render")
+    preview_render = _module(extension, "blender.preview")
     camera_obj, _ = _scene_with_blobs(bpy, tmp_path, FISHEYE_190, [])
     scene = bpy.context.scene
     _users_settings(bpy, scene)
@@ -932,7 +932,7 @@ def test_operator_takes_the_engine_and_the_quick_preset(bpy_scene, extension, op
     assert prefs.preview_engine == "CYCLES" and prefs.preview_supersample == 1.0
     prefs.preview_engine = "EEVEE"
     try:
-        if _module(extension, "compat").gpu_device() in (None,) or _module(extension, "compat").gpu_device()[0] == "SOFTWARE":
+        if _module(extension, "blender.compat").gpu_device() in (None,) or _module(extension, "blender.compat").gpu_device()[0] == "SOFTWARE":
             with pytest.raises(RuntimeError, match="EEVEE needs a GPU"):
                 operator(camera="cam0", scale=0.05)
         assert operator(camera="cam1", quick=True, engine="WORKBENCH") == {"FINISHED"}
@@ -943,7 +943,7 @@ def test_operator_takes_the_engine_and_the_quick_preset(bpy_scene, extension, op
 
 def test_eevee_engine_id_is_the_one_this_blender_accepts(bpy_scene, extension):
     bpy = bpy_scene
-    compat = _module(extension, "compat")
+    compat = _module(extension, "blender.compat")
     scene = bpy.context.scene
     engine = scene.render.engine
     scene.render.engine = compat.eevee_engine()  # a TypeError if this release has no such id
@@ -957,7 +957,7 @@ def test_cli_preview_engine_quick_and_progress(bpy_scene, extension, tmp_path, c
     """``preview --engine``, ``--quick``: one JSON document on stdout, the progress (a line per
     view) on stderr; EEVEE without a GPU is refused (exit 1) with the field, nothing written."""
     path = write(tmp_path, example())
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     out = tmp_path / "cam0.png"
     code = handler(["preview", str(path), "--engine", "WORKBENCH", "--quick", "--scale", "0.05", "-o", str(out), "--json"])
     stdout, stderr = capfd.readouterr()
@@ -969,7 +969,7 @@ def test_cli_preview_engine_quick_and_progress(bpy_scene, extension, tmp_path, c
     import cv2
 
     assert cv2.imread(str(out), cv2.IMREAD_UNCHANGED).shape[:2] == (40, 64)
-    device = _module(extension, "compat").gpu_device()
+    device = _module(extension, "blender.compat").gpu_device()
     if device is None or device[0] == "SOFTWARE":
         refused = tmp_path / "eevee.png"
         code = handler(["preview", str(path), "--engine", "EEVEE", "-o", str(refused), "--json"])

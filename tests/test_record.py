@@ -22,11 +22,11 @@ import yaml
 
 from samples import EXAMPLE
 
-from addon import targets, trajectory
-from addon.camera_models import camera_model_from_json
+from addon.synthetic import targets, trajectory
+from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
-from addon.transforms import rotation_angle
-from addon.formats import kalibr, kalibr_target
+from addon.geometry.transforms import rotation_angle
+from addon.calibration.formats import kalibr, kalibr_target
 
 SAMPLES = 8  # Cycles samples: the fisheye's corners need the antialiasing
 STEREO_SAMPLES = 6
@@ -96,7 +96,7 @@ def kb4(extension, tmp_path_factory):
             "--fps", FPS, "--seed", 3, "--samples", SAMPLES]
     reports = []
     for frames in (["--frames", "0:8"], ["--frames", "8:"], []):
-        code, report = _handler_json(extension.cli.cli_handler, args + frames)
+        code, report = _handler_json(extension.blender.cli.cli_handler, args + frames)
         assert code == 0, report
         reports.append(report["files"][0])
     return out, reports
@@ -108,7 +108,7 @@ def stereo(extension, tmp_path_factory):
     (folder / "calibration.json").write_text(json.dumps(_stereo_calibration()))
     (folder / "checkerboard.yaml").write_text(CHECKERBOARD)
     out = folder / "recording"
-    code, report = _handler_json(extension.cli.cli_handler, [
+    code, report = _handler_json(extension.blender.cli.cli_handler, [
         "record", folder / "calibration.json", "--target", folder / "checkerboard.yaml", "-o", out, "--length", LENGTH,
         "--fps", FPS, "--seed", 1, "--samples", STEREO_SAMPLES, "--time-offset", TIME_OFFSET])
     assert code == 0, report
@@ -459,7 +459,7 @@ def test_bad_options_are_refused_by_name():
 
 
 def test_record_command_refuses_bad_input_and_writes_nothing(extension, tmp_path, capfd):
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     (tmp_path / "aprilgrid.yaml").write_text(APRILGRID)
     (tmp_path / "bad-target.yaml").write_text("target_type: 'aprilgrid'\ntagCols: 4\ntagRows: 3\ntagSpacing: 0.3\n")
     (tmp_path / "bad-imu.yaml").write_text("gyroscope_noise_density: fast\n")
@@ -581,8 +581,8 @@ def test_a_scene_with_the_file_imported_twice_is_refused_naming_the_operator(bpy
     import importlib
 
     bpy = bpy_scene
-    recording = importlib.import_module(extension.__name__ + ".recording")
-    preview_render = importlib.import_module(extension.__name__ + ".preview_render")
+    recording = importlib.import_module(extension.__name__ + ".blender.recording")
+    preview_render = importlib.import_module(extension.__name__ + ".blender.preview")
     path = tmp_path / "rig.json"
     path.write_text(Path(EXAMPLE).read_text())
     for _ in range(2):

@@ -8,8 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import document, rectification
-from addon import camera_models
+from addon.calibration import document, json_text
+from addon.review import rectification
+from addon.lenses import camera_models
 from addon.errors import CalibrationError
 from samples import EXAMPLE, example, rotation
 
@@ -399,11 +400,9 @@ def test_rectify_is_bit_reproducible(tmp_path):
             result = rectification.stereo_rectify(calibration, 0, 1, alpha)
             result.maps[0]
             if alpha == 0.0:
-                outputs.add(document.dumps(result.rectified))
+                outputs.add(json_text.dumps(result.rectified))
         assert len(outputs) == 1, path
         texts |= outputs
-    script = ("import sys; sys.path.insert(0, '.'); from addon import batch, document, rectification; "
-              "c, _ = batch.load_any('examples/calibration.json'); "
-              "print(document.dumps(rectification.stereo_rectify(c, 0, 1, 0.0).rectified), end='')")
+    script = ("import sys; sys.path.insert(0, '.'); from addon import batch; from addon.calibration import json_text; from addon.review import rectification; c, _ = batch.load_any('examples/calibration.json'); print(json_text.dumps(rectification.stereo_rectify(c, 0, 1, 0.0).rectified), end='')")
     fresh = subprocess.run([sys.executable, "-c", script], cwd=root, capture_output=True, text=True, check=True).stdout
     assert fresh in texts

@@ -1,4 +1,4 @@
-"""The report's numbers (``addon/report.py``), checked against independent computations and
+"""The report's numbers (``addon/review/report/numbers.py``), checked against independent computations and
 OpenCV, and its figures' hook for the stereo check; no Blender here (``test_report_page.py``
 runs the command, the operator and the browser)."""
 
@@ -13,8 +13,11 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import document, extrinsics, report, report_figures, report_page, stereo_overlap
-from addon.camera_models import camera_model_from_json
+from addon.calibration import document
+from addon.geometry import extrinsics
+from addon.review.report import numbers as report, figures as report_figures, page as report_page
+from addon.lenses import stereo_overlap
+from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
 from samples import MODELS, example, model_document, rotation
 
@@ -318,7 +321,7 @@ def test_every_model_makes_a_whole_page(model, count):
 
 
 def test_checkerboard_corners_from_a_kalibr_target(tmp_path):
-    from addon.formats import kalibr_target
+    from addon.calibration.formats import kalibr_target
 
     target_path = tmp_path / "checkerboard.yaml"
     kalibr_target.dump(kalibr_target.Checkerboard(7, 5, 0.03, 0.03), target_path)  # 7 x 5 inner corners

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import browser
-from addon import document, report
+from addon.calibration import document
+from addon.review.report import numbers as report
 from blender_helpers import data_snapshot, import_file
 from samples import EXAMPLE, example
 from test_cli import LAUNCHER, _json_run, run_launcher
@@ -120,7 +121,7 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
 
 def test_command_errors_name_the_file_and_keep_an_old_page(extension, tmp_path, capfd):
     """In this process, through the handler ``blender -b -c calibration`` calls."""
-    handler = extension.cli.cli_handler
+    handler = extension.blender.cli.cli_handler
     output = tmp_path / "report.html"
     output.write_text("the old report")
     one_camera = _write(tmp_path / "one.json", dict(example(), cameras=example()["cameras"][:1]))
@@ -185,7 +186,7 @@ def test_command_with_a_stereo_pair_shows_its_check_and_fails_a_turned_calibrati
     """``--left``/``--right``: the page holds the stereo check of the pair (its numbers are the
     check's own; the rectified pair, the matches and the histogram as figures), and a calibration
     whose cam1 is turned 0.2 degrees about the baseline fails the verdict on it."""
-    from addon import stereo_check
+    from addon.review import stereo_check
 
     stereo = ROOT / "examples" / "stereo"
     calibration_path = stereo / "calibration.json"

@@ -15,7 +15,9 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import camera_models, document, maps, rectification, stereo_check
+from addon.lenses import camera_models, maps
+from addon.calibration import document, json_text
+from addon.review import rectification, stereo_check
 from addon.errors import CalibrationError
 from samples import COEFFICIENTS, EXAMPLE
 from test_rectification import EUROC, EUROC_COEFFICIENTS, opencv_inputs, points_seen_by_both, camera_points, stereo
@@ -45,7 +47,7 @@ def test_opencv_tables_equal_the_core(key, rotation):
     target = camera_models.pinhole(600, 380, 350.0, 350.0, 299.5, 189.5)
     assert maps.opencv_builds(source, target)
     fast = maps.undistort_rectify_map(source, target, rotation)
-    core = camera_models.remap_table(source, target, rotation)
+    core = maps.remap_table(source, target, rotation)
     assert fast.dtype == np.float32 and fast.shape == (380, 600, 2)
     valid = core[..., 0] > -1e4
     assert valid.mean() > 0.9
@@ -59,7 +61,7 @@ def test_tables_mark_what_the_lens_cannot_see():
     source = model("brown-conrady", [-0.9, 0.4, 0.0, 0.0, 0.0], f=300.0)
     target = camera_models.pinhole(640, 400, 90.0, 90.0, 319.5, 199.5)
     fast = maps.undistort_rectify_map(source, target)
-    core = camera_models.remap_table(source, target)
+    core = maps.remap_table(source, target)
     valid = core[..., 0] > -1e4
     assert 0.05 < valid.mean() < 0.95
     assert np.array_equal(fast[..., 0] > -1e4, valid)
@@ -67,7 +69,7 @@ def test_tables_mark_what_the_lens_cannot_see():
     # a fisheye whose polynomial folds back at 60 degrees, behind a 74 degree target
     folding = model("kannala-brandt4", [-0.3, 0.0, 0.0, 0.0], f=200.0)
     fast = maps.undistort_rectify_map(folding, target)
-    core = camera_models.remap_table(folding, target)
+    core = maps.remap_table(folding, target)
     valid = core[..., 0] > -1e4
     assert 0.05 < valid.mean() < 0.95
     assert np.array_equal(fast[..., 0] > -1e4, valid)
@@ -76,7 +78,7 @@ def test_tables_mark_what_the_lens_cannot_see():
     fisheye = model("kannala-brandt4", COEFFICIENTS[("kannala-brandt4", 4)], f=200.0)
     turned = rectification.rotation_from_vector([0.0, math.radians(70), 0.0])
     assert np.array_equal(maps.undistort_rectify_map(fisheye, target, turned),
-                          camera_models.remap_table(fisheye, target, turned))
+                          maps.remap_table(fisheye, target, turned))
 
 
 def test_tables_built_again_are_the_same_and_each_camera_is_checked_for_itself(monkeypatch):
@@ -88,13 +90,13 @@ def test_tables_built_again_are_the_same_and_each_camera_is_checked_for_itself(m
     first = maps.undistort_rectify_map(folding, target, fill=-7.0)
     again = maps.undistort_rectify_map(folding, target, fill=-7.0)
     assert np.array_equal(first, again) and (again == -7.0).any()
-    assert np.array_equal(maps.undistort_rectify_map(folding, target, TURN), camera_models.remap_table(folding, target, TURN, -1.0e5))
+    assert np.array_equal(maps.undistort_rectify_map(folding, target, TURN), maps.remap_table(folding, target, TURN, -1.0e5))
     # an OpenCV that computes another model (here: the wrong k1) is caught, once and for all
     source = model("brown-conrady", [-0.2, 0.05, 0.0, 0.0, 0.0], f=420.0)
     small = camera_models.pinhole(300, 190, 175.0, 175.0, 149.5, 94.5)
     real = maps._opencv_coefficients
     monkeypatch.setattr(maps, "_opencv_coefficients", lambda s: (real(s)[0] * 1.01,) + tuple(real(s)[1:]))
-    core = camera_models.remap_table(source, small)
+    core = maps.remap_table(source, small)
     for _ in range(2):
         assert np.array_equal(maps.undistort_rectify_map(source, small), core)
 
@@ -104,11 +106,11 @@ def test_models_opencv_lacks_use_the_core(key):
     source = model(key[0], COEFFICIENTS[key], f=420.0 * (1.9 if key[0] == "omnidir" else 0.7))
     target = camera_models.pinhole(320, 200, 180.0, 180.0, 159.5, 99.5)
     assert not maps.opencv_builds(source, target)
-    assert np.array_equal(maps.undistort_rectify_map(source, target, TURN), camera_models.remap_table(source, target, TURN))
+    assert np.array_equal(maps.undistort_rectify_map(source, target, TURN), maps.remap_table(source, target, TURN))
     # kannala-brandt18 without its extra terms is kannala-brandt4: OpenCV builds it
     plain = model("kannala-brandt18", COEFFICIENTS[("kannala-brandt4", 4)] + [0.0] * 14, f=300.0)
     assert maps.opencv_builds(plain, target)
-    fast, core = maps.undistort_rectify_map(plain, target, TURN), camera_models.remap_table(plain, target, TURN)
+    fast, core = maps.undistort_rectify_map(plain, target, TURN), maps.remap_table(plain, target, TURN)
     assert np.abs(fast - core).max() < 1e-4
 
 
@@ -253,7 +255,7 @@ def test_stereo_check_of_traced_pairs(tmp_path, model_name):
     assert pair.shape == (300, 2 * 480 + 8, 3)
     assert (pair[16, :, 1] > 200).mean() > 0.9 and (pair[16 + 32, :, 1] > 200).mean() > 0.9  # the lines
     # what the review report takes of it
-    from addon import report_figures
+    from addon.review.report import figures as report_figures
 
     section, pictures = report_figures.stereo_section(checked)
     assert section["passed"] is True
@@ -351,9 +353,9 @@ def run_launcher(*args):
 def test_stereo_check_and_undistort_subcommands(tmp_path):
     calibration = small_pair()
     calib = tmp_path / "pair.json"
-    document.dump(calibration, calib)
+    json_text.dump(calibration, calib)
     wrong = tmp_path / "wrong.json"
-    document.dump(rotated_about_baseline(calibration, 0.2), wrong)
+    json_text.dump(rotated_about_baseline(calibration, 0.2), wrong)
     for k in (0, 1):  # two pairs of the same views, 8 and 16 bits, paired by sorted name
         cv2.imwrite(str(tmp_path / f"left_{k}.png"), trace(calibration, 0, np.uint16 if k else np.uint8))
         cv2.imwrite(str(tmp_path / f"right_{k}.png"), trace(calibration, 1, np.uint16 if k else np.uint8))

@@ -12,7 +12,8 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import document, rectification
+from addon.calibration import document, json_text
+from addon.review import rectification
 from blender_helpers import FLIP, data_snapshot, export_file, import_file, matrix
 from review_scene import pair_calibration, textured_scene  # tools/: the README's example pair is made so
 from samples import EXAMPLE, same_bits
@@ -36,14 +37,14 @@ def draw_review_panel(bpy, active) -> list[str]:
 def import_pair(bpy, tmp_path, model_name):
     calibration = pair_calibration(model_name)
     path = tmp_path / f"{model_name}.json"
-    document.dump(calibration, path)
+    json_text.dump(calibration, path)
     import_file(bpy, path)
     return calibration, path
 
 
 def run_cli(extension, capfd, *args) -> tuple[int, dict]:
     capfd.readouterr()
-    code = extension.cli.main([str(a) for a in args])
+    code = extension.blender.cli.main([str(a) for a in args])
     out = capfd.readouterr().out
     return code, json.loads(out)
 
@@ -114,7 +115,7 @@ def test_rectify_stereo_adds_a_ghost_rig_that_exports_the_rectified_calibration(
 def test_vertical_pair_is_rectified_with_epipolar_columns(bpy_scene, tmp_path):
     bpy = bpy_scene
     calibration = stereo(translation=(0.0015, -0.10, 0.002))
-    document.dump(calibration, tmp_path / "vertical.json")
+    json_text.dump(calibration, tmp_path / "vertical.json")
     import_file(bpy, tmp_path / "vertical.json")
     assert bpy.ops.calibration.rectify_stereo() == {"FINISHED"}
     ghost = next(o for o in bpy.data.collections["vertical rectified"].objects if o.calibration.role == "IMU")
@@ -170,7 +171,7 @@ def test_stereo_check_of_brown_conrady_previews_and_the_undistorted_photo(bpy_sc
     assert code == 0 and again["passed"] and again["vertical_disparity_rms_px"] < 0.1
     # ... one with T_0->1 turned 0.2 degrees about the baseline fails (exit 1)
     wrong = tmp_path / "wrong.json"
-    document.dump(rotated_about_baseline(calibration, 0.2), wrong)
+    json_text.dump(rotated_about_baseline(calibration, 0.2), wrong)
     code, failed = run_cli(extension, capfd, "stereo-check", wrong, "--left", out / "left.png",
                            "--right", out / "right.png", "-o", tmp_path / "cli-wrong", "--json")
     assert code == 1 and failed["passed"] is False and failed["vertical_disparity_rms_px"] > 1.0
@@ -224,7 +225,7 @@ def test_stereo_check_of_kannala_brandt_previews(bpy_scene, tmp_path, extension,
     assert report["passed"] and report["matches"] > 100
     assert report["vertical_disparity_rms_px"] < 0.1
     wrong = tmp_path / "wrong.json"
-    document.dump(rotated_about_baseline(calibration, 0.2), wrong)
+    json_text.dump(rotated_about_baseline(calibration, 0.2), wrong)
     code, failed = run_cli(extension, capfd, "stereo-check", wrong, "--left", out / "left.png",
                            "--right", out / "right.png", "-o", tmp_path / "cli-wrong", "--json")
     assert code == 1 and failed["passed"] is False and failed["vertical_disparity_rms_px"] > 1.0

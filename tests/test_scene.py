@@ -376,13 +376,13 @@ def test_camera_changed_by_hand_is_noticed_and_reset(bpy_scene, tmp_path):
     import_file(bpy, EXAMPLE)
     cam0 = _objects(bpy)["cam0"]
     package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
-    assert package.binding.camera_in_sync(cam0)
+    assert package.blender.binding.camera_in_sync(cam0)
     cam0.data.lens = 50.0
     cam0.data.shift_x = 0.2
-    assert not package.binding.camera_in_sync(cam0)
+    assert not package.blender.binding.camera_in_sync(cam0)
     assert same_bits(export_file(bpy, tmp_path / "out.json"), example())  # the calibration is the truth
     assert bpy.ops.calibration.reset_camera(camera="cam0") == {"FINISHED"}
-    assert package.binding.camera_in_sync(cam0)
+    assert package.blender.binding.camera_in_sync(cam0)
     assert pixel_errors(bpy, cam0, _objects(bpy)["imu"], example()["cameras"][0]).max() < 1e-3
 
 
@@ -970,7 +970,7 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
     Keep Unchanged Text off (or `export --reformat`) it writes this add-on's own layout."""
     import difflib
 
-    from addon import document
+    from addon.calibration import document, json_text
     from test_json_layout import ODD
 
     bpy = bpy_scene
@@ -981,7 +981,7 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
     assert bpy.ops.export_scene.calibration_json(filepath=str(out)) == {"FINISHED"}
     assert out.read_text() == ODD
     assert bpy.ops.export_scene.calibration_json(filepath=str(out), keep_text=False) == {"FINISHED"}
-    assert out.read_text() == document.dumps(document.loads(ODD))
+    assert out.read_text() == json_text.dumps(document.loads(ODD))
 
     example_copy = tmp_path / "calibration.json"
     example_copy.write_text(EXAMPLE.read_text())

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from addon.extrinsics import camera_to_camera
+from addon.geometry.extrinsics import camera_to_camera
 from blender_helpers import export_file, import_file
 from samples import EXAMPLE, example, same_bits
 
@@ -232,8 +232,8 @@ def json_figures(imu):
 def test_the_identities_panel_shows_the_overlap_volume_and_where_it_starts(bpy_scene):
     from test_identities import _draw_identities
 
-    from addon import stereo_overlap
-    from addon.camera_models import camera_model_from_json
+    from addon.lenses import stereo_overlap
+    from addon.lenses.camera_models import camera_model_from_json
 
     bpy = bpy_scene
     _scene(bpy, 1.0)

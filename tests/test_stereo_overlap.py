@@ -1,4 +1,4 @@
-"""The overlap of a stereo pair's fields of view (addon/stereo_overlap.py): against the volume and
+"""The overlap of a stereo pair's fields of view (addon/lenses/stereo_overlap.py): against the volume and
 near distance worked out by hand for two parallel pinholes, and against OpenCV's own projection
 of the manual's fisheye pair (points sampled at random, and on depth slices)."""
 
@@ -11,10 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from addon import stereo_overlap
-from addon.camera_models import camera_model_from_json
+from addon.lenses import stereo_overlap
+from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
-from addon.transforms import invert_rigid
+from addon.geometry.transforms import invert_rigid
 from samples import EXAMPLE
 
 

@@ -23,6 +23,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: what the zip holds: the packages and files of the extension (the build adds the wheels)
+INCLUDE = ("blender_manifest.toml", "LICENSE", "__init__.py", "addon", "blender", "operators", "panels")
+
 #: manifest platform -> the wheel platform tags that serve it
 PLATFORM_TAGS = {
     "linux-x64": ("manylinux", "x86_64"),
@@ -76,7 +79,12 @@ def stage(platforms: list[str], manifest: dict, wheels: list[str], folder: Path)
     """A copy of the extension whose manifest lists only ``platforms``."""
     source = folder / "camera_imu_calibration"
     ignore = shutil.ignore_patterns(".git", ".venv", ".venv-*", "dist", "out", "wheels", "__pycache__", ".pytest_cache", "*.zip")
-    shutil.copytree(ROOT, source, ignore=ignore, symlinks=False)
+    source.mkdir()
+    for name in INCLUDE:
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, source / name, ignore=ignore, symlinks=False)
+        else:
+            shutil.copy2(ROOT / name, source / name)
     (source / "wheels").mkdir()
     for wheel in wheels:
         shutil.copy2(ROOT / wheel, source / wheel)

@@ -15,7 +15,7 @@ def run(argv) -> int:
     argv = list(argv)
     prog = argv.pop(0)[len("--prog="):] if argv and argv[0].startswith("--prog=") else sys.argv[0]
     _bpy, package = blender_session.enable(blender_session.prepare_user_folder(private_temp=True))
-    return package.cli.main(argv, prog)
+    return package.blender.cli.main(argv, prog)
 
 
 def flush_quietly() -> None:

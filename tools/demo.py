@@ -163,7 +163,7 @@ def main(argv=None) -> int:
     exported = out / "calibration.json"
     bpy.context.view_layer.objects.active = cameras[0]
     assert bpy.ops.export_scene.calibration_json(filepath=str(exported)) == {"FINISHED"}
-    identical = package.addon.document.same_values(json.loads(exported.read_text()), json.loads(Path(args.calibration).read_text()))
+    identical = package.addon.calibration.document.same_values(json.loads(exported.read_text()), json.loads(Path(args.calibration).read_text()))
     print(f"exported {exported}: {'bit-for-bit identical to' if identical else 'DIFFERENT from'} {args.calibration}")
     bpy.ops.wm.save_as_mainfile(filepath=str(out / "demo.blend"))
     print(f"saved {out / 'demo.blend'}")

@@ -64,8 +64,8 @@ def render_overview(bpy, source_scene, filepath, width=960, height=600, parts=()
 
     import blender_session
 
-    picture = importlib.import_module(blender_session.PACKAGE + ".report_render")
-    compat = importlib.import_module(blender_session.PACKAGE + ".compat")
+    picture = importlib.import_module(blender_session.PACKAGE + ".blender.report")
+    compat = importlib.import_module(blender_session.PACKAGE + ".blender.compat")
 
     rig = [o for o in source_scene.objects if o.calibration.role in ("IMU", "CAMERA", "OUTPUT")]
     if not rig:

@@ -20,9 +20,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from addon import document  # noqa: E402
-from addon.rectification import rotation_from_vector  # noqa: E402
-from addon.transforms import rigid  # noqa: E402
+from addon.calibration import document, json_text  # noqa: E402
+from addon.review.rectification import rotation_from_vector  # noqa: E402
+from addon.geometry.transforms import rigid  # noqa: E402
 
 SIZE = dict(imageWidth=320, imageHeight=200, principalPointX=161.3, principalPointY=98.7)
 #: IMU to the left camera: the camera looks along the IMU's x axis, its y axis down
@@ -93,7 +93,7 @@ def main() -> None:
     bpy, _ = blender_session.start()
     folder = ROOT / "examples" / "stereo"
     folder.mkdir(parents=True, exist_ok=True)
-    document.dump(pair_calibration("brown-conrady"), folder / "calibration.json")
+    json_text.dump(pair_calibration("brown-conrady"), folder / "calibration.json")
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.import_scene.calibration_json(filepath=str(folder / "calibration.json"))
     textured_scene(bpy, bpy.data.objects["cam0"])

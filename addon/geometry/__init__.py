@@ -1,0 +1,1 @@
+"""Rigid transforms, the manual's identities between frames, and the output frame."""

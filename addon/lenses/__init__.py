@@ -1,0 +1,1 @@
+"""Lenses: camera models, remap tables, Blender intrinsics, model conversion, field of view."""

@@ -1,0 +1,1 @@
+"""Reviewing a calibration: stereo rectification, the stereo check, plots and the report."""

@@ -1,0 +1,1 @@
+"""The review report: its numbers, figures, HTML and the whole page."""

@@ -1,0 +1,2 @@
+"""Synthetic images of a designed rig: distortion previews, occlusion masks, calibration
+targets, trajectories and recordings (the maths; blender/ renders)."""
