@@ -29,7 +29,7 @@ $(VENV)/.installed: $(REQUIREMENTS)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r $(REQUIREMENTS)
 	touch $@
 
-# The report's test (tests/test_report_page.py) loads pages in headless Chromium: Debian's
+# The report's test (tests/review/test_report_page.py) loads pages in headless Chromium: Debian's
 # package, installed here when it is missing (as root, else with sudo).
 browser:
 	@[ -x /usr/bin/chromium ] || command -v chromium >/dev/null 2>&1 || { \

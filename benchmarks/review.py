@@ -7,7 +7,7 @@ Run from the repository root:
     .venv/bin/python benchmarks/review.py
 
 The pair is ray-traced from the manual's example calibration (two textured planes), as in
-tests/test_review.py.
+tests/review/test_review.py.
 """
 
 from __future__ import annotations

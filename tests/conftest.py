@@ -15,6 +15,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+# the tests mirror the layout (tests/calibration/, tests/lenses/, ...) and import each other's
+# helpers by module name (``from test_cli import run_launcher``), whichever file runs alone
+for _folder in sorted((ROOT / "tests").iterdir()):
+    if _folder.is_dir() and any(_folder.glob("test_*.py")):
+        sys.path.insert(0, str(_folder))
 
 sys.path.insert(0, str(ROOT / "tools"))
 import blender_session  # noqa: E402

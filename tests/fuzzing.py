@@ -2,7 +2,7 @@
 OpenCV stereo YAML and Kalibr targets.
 
 Each input must either be refused with a ``CalibrationError`` or be accepted and round-trip
-(written again, read again, same values), within a time limit. Used by tests/test_fuzz.py
+(written again, read again, same values), within a time limit. Used by tests/calibration/test_fuzz.py
 (a few thousand inputs per run) and runnable on its own for longer runs:
 
     .venv/bin/python tests/fuzzing.py --json 20000 --yaml 5000 --seed 7

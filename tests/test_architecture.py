@@ -121,3 +121,41 @@ def test_init_files_of_the_packages_only_re_export():
         logic = [n for n in body if not isinstance(n, (ast.Import, ast.ImportFrom))
                  and not (isinstance(n, ast.Assign) and [t.id for t in n.targets if isinstance(t, ast.Name)] == ["__all__"])]
         assert not logic, f"{path.relative_to(ROOT)} holds more than re-exports"
+
+
+def cycles(modules=None) -> list[list[str]]:
+    """Import cycles between the extension's modules (lazy imports count), each as the modules
+    around it; a package's ``__init__`` re-exporting its own modules is no cycle of theirs."""
+    modules = modules or MODULES
+    graph = {}
+    for name, path in modules.items():
+        graph[name] = sorted({m for _, m in imports_of(name, path)
+                              if m in modules and m != name and not name.startswith(m + ".")})
+    found, state, stack = [], {}, []
+
+    def visit(node):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in graph[node]:
+            if state.get(nxt) == "open":
+                found.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = "done"
+
+    for name in sorted(graph):
+        if name not in state:
+            visit(name)
+    return found
+
+
+def test_no_import_cycle():
+    assert cycles() == []
+
+
+def test_an_import_cycle_is_caught(tmp_path):
+    (tmp_path / "a.py").write_text("from .b import f\n")
+    (tmp_path / "b.py").write_text("def f():\n    from .a import g\n")
+    found = cycles({"addon.calibration.a": tmp_path / "a.py", "addon.calibration.b": tmp_path / "b.py"})
+    assert found == [["addon.calibration.a", "addon.calibration.b", "addon.calibration.a"]]

@@ -52,6 +52,8 @@ METHODS = ("SIFT", "ORB")
 DEFAULT_RATIO = 0.75
 #: RANSAC on the fundamental matrix of the matches: inlier distance to the epipolar line (px)
 RANSAC_THRESHOLD_PX = 1.0
+#: OpenCV's RNG seed for matching (the same figures for the same pair, run after whatever else)
+MATCH_SEED = 20260611
 #: features detected per image at most
 MAX_FEATURES = 5000
 #: fewer matches than this measure nothing (the fundamental matrix needs 8)
@@ -210,6 +212,9 @@ def match_features(left: np.ndarray, right: np.ndarray, method: str = "SIFT", ra
 
     if method not in METHODS:
         raise CalibrationError(f"method must be one of {', '.join(METHODS)}, not {method!r}", "method")
+    # FLANN's randomised trees and RANSAC draw from OpenCV's RNG, whose state is whatever ran
+    # before in this thread: seeded, one pair gives the same matches in every process
+    cv2.setRNGSeed(MATCH_SEED)
     if method == "SIFT":
         detector = cv2.SIFT_create(nfeatures=MAX_FEATURES)
         # FLANN's k-d trees: a tenth of the brute-force time for thousands of SIFT descriptors

@@ -20,7 +20,7 @@ down, Z forward) to OpenCV pixel centres (rows top to bottom) as ``pixel = f * g
   camera-to-panorama rotation makes its ``u`` grow with the camera's X and its ``v`` with the
   camera's up (OpenCV -Y), both over [0, 1] across the whole image, the circle inscribed in it.
   With rows counted from the top and pixel centres at ``(i + 0.5) / N`` that is the formula above
-  (checked against renders in tests/test_preview.py).
+  (checked against renders in tests/synthetic/test_preview.py).
 * ``EQUIRECTANGULAR``: ``g = (atan2(X, Z), asin(Y))``, longitude to the right and latitude
   downwards; Cycles spreads ``[longitude_min, longitude_max]`` over the width (left to right) and
   ``[latitude_min, latitude_max]`` over the height (bottom to top), so ``f = W / (lon_max -

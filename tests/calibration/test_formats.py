@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from addon.calibration import formats  # noqa: E402
 from addon.errors import CalibrationError  # noqa: E402
 from addon.calibration.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
 
-DATA = Path(__file__).resolve().parent / "data" / "formats"
+DATA = Path(__file__).resolve().parents[1] / "data" / "formats"
 EUROC_MSCKF = DATA / "euroc_camchain-imucam_msckf_vio.yaml"
 EUROC_OPENVINS = DATA / "euroc_kalibr_imucam_chain_openvins.yaml"
 TUMVI = DATA / "tumvi_512_kalibr_imucam_chain_openvins.yaml"

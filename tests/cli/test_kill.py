@@ -28,7 +28,7 @@ from samples import EXAMPLE
 
 from addon.calibration import files
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCHER = ROOT / "bin" / "calibration"
 KILLS = 2
 

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from addon.lenses.camera_models import camera_model_from_json, pinhole  # noqa: E402
 from addon.lenses.maps import remap_table  # noqa: E402

@@ -22,7 +22,7 @@ from addon.errors import CalibrationError
 from samples import COEFFICIENTS, EXAMPLE
 from test_rectification import EUROC, EUROC_COEFFICIENTS, opencv_inputs, points_seen_by_both, camera_points, stereo
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCHER = ROOT / "bin" / "calibration"
 
 
@@ -394,3 +394,23 @@ def test_stereo_check_and_undistort_subcommands(tmp_path):
     assert run.returncode == 1
     error = json.loads(run.stdout)["files"][0]["error"]
     assert error["file"] == "pair.json" and error["path"] == "cameras" and "no camera 7" in error["message"]
+
+
+def test_matches_do_not_depend_on_what_used_opencvs_random_numbers_before():
+    """FLANN's trees and RANSAC draw from OpenCV's RNG: the stereo check seeds it, so a pair
+    gives the same matches whatever ran before in the process (a report in a fresh process and
+    the same check in a long test run agreed only by chance)."""
+    import cv2
+
+    from addon.review import stereo_check
+
+    stereo = ROOT / "examples" / "stereo"
+    left, right = (cv2.imread(str(stereo / name)) for name in ("left.png", "right.png"))
+    runs = []
+    for draws in (0, 7, 1000):
+        cv2.setRNGSeed(draws)
+        cv2.randu(np.zeros(draws + 1), 0, 1)  # whatever else used the RNG
+        runs.append(stereo_check.match_features(left, right))
+    assert len(runs[0][0]) > 100
+    for pl, pr in runs[1:]:
+        assert np.array_equal(pl, runs[0][0]) and np.array_equal(pr, runs[0][1])

@@ -706,7 +706,7 @@ def test_collection_exporter_exports_its_collections_rig(bpy_scene, tmp_path):
     assert same_bits(json.loads((tmp_path / "left_exported.json").read_text()), example())
 
 
-FORMATS_DATA = Path(__file__).parent / "data" / "formats"
+FORMATS_DATA = Path(__file__).resolve().parents[1] / "data" / "formats"
 
 
 @pytest.mark.parametrize("name,fmt", [("euroc_kalibr_imucam_chain_openvins.yaml", "kalibr"),
@@ -971,7 +971,7 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
     import difflib
 
     from addon.calibration import document, json_text
-    from test_json_layout import ODD
+    from test_json_text import ODD
 
     bpy = bpy_scene
     source = tmp_path / "odd.json"

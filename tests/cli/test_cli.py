@@ -14,7 +14,7 @@ import pytest
 
 from samples import EXAMPLE, MODELS, example, model_document, mutated, same_bits
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCHER = ROOT / "bin" / "calibration"
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from test_cli import run_launcher
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 POSES = ROOT / "examples" / "poses-enu.jsonl"
 ENU_TO_NED = np.array([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]], dtype=np.float64)
 

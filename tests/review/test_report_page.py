@@ -21,7 +21,7 @@ from samples import EXAMPLE, example
 from test_cli import LAUNCHER, _json_run, run_launcher
 from test_report import _target_frame, rotated_rig
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _write(path: Path, doc: dict) -> Path:

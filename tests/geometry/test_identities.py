@@ -17,7 +17,7 @@ from samples import EXAMPLE, example, same_bits
 from addon.geometry import extrinsics
 from addon.geometry.transforms import invert_rigid, rigid
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DESIGNED = ROOT / "examples" / "as-designed.json"
 DEVICE = ROOT / "examples" / "device.json"
 INTRINSIC_FIELDS = ("imageWidth", "imageHeight", "focalLengthX", "focalLengthY", "principalPointX", "principalPointY",

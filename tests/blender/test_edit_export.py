@@ -18,7 +18,7 @@ from addon.geometry.transforms import (edited_imu_to_sensor, invert_rigid, neare
 from blender_helpers import export_file, import_file, matrix
 from samples import EXAMPLE, example, rotation, same_bits
 
-EUROC = Path(__file__).resolve().parent / "data" / "formats" / "euroc_kalibr_imucam_chain_openvins.yaml"
+EUROC = Path(__file__).resolve().parents[1] / "data" / "formats" / "euroc_kalibr_imucam_chain_openvins.yaml"
 RIGS = pytest.mark.parametrize("source", [EUROC, EXAMPLE], ids=["euroc", "example"])
 SCALES = pytest.mark.parametrize("metres_per_unit", [1.0, 0.001], ids=["metres", "millimetres"])
 
