@@ -221,10 +221,11 @@ HUGE = [
 
 
 @pytest.mark.parametrize("name, text, path, message", HUGE, ids=[case[0] for case in HUGE])
-def test_huge_structural_nonsense_is_refused_in_a_second_of_cpu(name, text, path, message, tmp_path):
+def test_huge_structural_nonsense_is_refused_naming_what_is_wrong(name, text, path, message, tmp_path):
     """A 16 MiB calibration with a million-row matrix took 5.5 s to refuse (and YAML minutes):
     shapes are checked before elements, the JSON C scanner reads what needs no hook, YAML values
-    are counted from libyaml's events before anything is built."""
+    are counted from libyaml's events before anything is built. How fast is the benchmark's
+    (``benchmarks/batch.py --worst-only``; the README has its figures); here only a hang guard."""
     if name == "rows.json":
         text = _text_with('"imuToCamera": [', '"imuToCamera": [' + "[1, 0, 0, 0], " * 1_198_000)
     elif name == "coefficients.json":
@@ -234,8 +235,6 @@ def test_huge_structural_nonsense_is_refused_in_a_second_of_cpu(name, text, path
     assert source.stat().st_size <= files.MAX_INPUT_BYTES
     from addon import batch
 
-    started = time.process_time()
     with pytest.raises(CalibrationError) as caught, fuzzing.time_limit(60):
         batch.load_any(source)
-    assert time.process_time() - started < 2.0  # 0.2 to 1.3 s here; 9 s and more before
     assert message in caught.value.message and caught.value.path == path, str(caught.value)
