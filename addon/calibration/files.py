@@ -39,7 +39,10 @@ def read_input(path, limit: int | None = None) -> bytes:
         if info.st_size > limit:
             raise CalibrationError(f"{info.st_size} bytes, over the input limit of {limit} bytes", file=name)
         with open(path, "rb") as handle:
-            data = handle.read(limit + 1)
+            # sized by the file: a buffer of the whole limit cost a small file's read twice over
+            data = handle.read(info.st_size + 1)
+            if len(data) > info.st_size:  # it grew since: read on to just over the limit
+                data += handle.read(limit + 1 - len(data))
     except OSError as err:
         raise CalibrationError(f"cannot read: {err.strerror or err}", file=name) from None
     if len(data) > limit:  # it grew while we looked

@@ -17,6 +17,7 @@ from .. import document
 from ..document import MODEL_COEFFICIENT_COUNTS
 from ...errors import CalibrationError, did_you_mean, join_path
 from ..files import read_input
+from . import plain_yaml
 
 
 # OpenCV order of the brown-conrady coefficients, for error messages.
@@ -144,6 +145,12 @@ def parse_yaml(text: str, file: str | None = None) -> Any:
     document's are (``document.refuse_unwritable``): depth, numbers, text, no aliased nodes."""
     text = _blank_opencv_directive(text)
     _refuse_many_values(text, file)
+    data = plain_yaml.read_plain(text, _Loader)  # the plain block YAML Kalibr writes, 3x faster
+    if data is not None:
+        if "*" in text:  # in a comment: the plain subset has no alias, but the checks stay the same
+            _refuse_shared_nodes(data, file)
+        document.refuse_unwritable(data, file)  # JSON values already: _plain would copy them
+        return data
     try:
         data = yaml.load(text, Loader=_Loader)
     except yaml.MarkedYAMLError as err:
