@@ -255,13 +255,13 @@ def _yaml_round_trip(reader, writer):
     return attempt
 
 
-def run(json_count: int, yaml_count: int, seed: int, time_limit: float = 5.0, fixed=()) -> Report:
+def inputs(json_count: int, yaml_count: int, seed: int):
+    """The inputs of a seeded run, in order: ``(kind, label, text, reader, writer)`` with kind
+    ``json`` or a YAML mutation's (``yaml-combined``, ``yaml-text-flow``, ...); reader and writer
+    are None for JSON."""
     rng = random.Random(seed)
-    report = Report()
     base = json.loads(EXAMPLE.read_text())
     texts = [EXAMPLE.read_text()]
-    for label, text in fixed:
-        _check(report, label, lambda text=text: _json_round_trip(text), time_limit)
     for i in range(json_count):
         if rng.random() < 0.5:
             try:
@@ -270,7 +270,7 @@ def run(json_count: int, yaml_count: int, seed: int, time_limit: float = 5.0, fi
                 continue
         else:
             text = mutate_text(rng.choice(texts), rng)
-        _check(report, f"json#{i}", lambda text=text: _json_round_trip(text), time_limit)
+        yield "json", f"json#{i}", text, None, None
     yaml_seeds = [(name, reader, writer, (DATA / f).read_text()) for name, (reader, writer, files) in YAML_READERS.items() for f in files]
     yaml_seeds += [(name, reader, writer, flow) for name, reader, writer, text in yaml_seeds
                    for flow in [flow_style(text)] if flow is not None]
@@ -285,8 +285,19 @@ def run(json_count: int, yaml_count: int, seed: int, time_limit: float = 5.0, fi
         else:
             kind, text = "yaml-text", mutate_text(text, rng)
         kind += "-flow" if flow else ""
+        yield kind, f"{kind}-{name}#{i}", text, reader, writer
+
+
+def run(json_count: int, yaml_count: int, seed: int, time_limit: float = 5.0, fixed=()) -> Report:
+    report = Report()
+    for label, text in fixed:
+        _check(report, label, lambda text=text: _json_round_trip(text), time_limit)
+    for kind, label, text, reader, writer in inputs(json_count, yaml_count, seed):
+        if reader is None:
+            _check(report, label, lambda text=text: _json_round_trip(text), time_limit)
+            continue
         report.kinds[kind] = report.kinds.get(kind, 0) + 1
-        _check(report, f"{kind}-{name}#{i}", lambda text=text, r=reader, w=writer: _yaml_round_trip(r, w)(text), time_limit)
+        _check(report, label, lambda text=text, r=reader, w=writer: _yaml_round_trip(r, w)(text), time_limit)
     return report
 
 
