@@ -62,6 +62,11 @@ _FLOAT_FIRST_ALTERNATIVE = r"^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+][0-9]+
 MAX_PLAIN_DEPTH = 20
 
 
+#: the longest text tried here: a calibration has a few kB; a longer text (a hostile one of up
+#: to 16 MiB) goes to PyYAML alone, so that declining late never reads a big text twice
+MAX_PLAIN_TEXT = 256 * 1024
+
+
 class _NotPlain(Exception):
     """The text is outside the subset: PyYAML reads it."""
 
@@ -69,7 +74,7 @@ class _NotPlain(Exception):
 def read_plain(text: str, loader) -> dict | None:
     """The mapping ``yaml.load(text, Loader=loader)`` gives, when ``text`` is plain block YAML
     and every scalar of it is made the common way; else None (then PyYAML reads the text)."""
-    if not _TEXT.fullmatch(text):
+    if len(text) > MAX_PLAIN_TEXT or not _TEXT.fullmatch(text):
         return None
     resolvers = loader.yaml_implicit_resolvers
     if resolvers.get(None) or loader.yaml_path_resolvers:
