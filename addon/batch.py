@@ -174,14 +174,11 @@ def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibrati
     return calibration, fmt
 
 
-def load_any_with_text(path: str | os.PathLike, fmt: str | None = None,
-                       data: bytes | None = None) -> tuple[Calibration, str, str | None]:
+def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str, str | None]:
     """``load_any``, and the file's text when it is a calibration.json (for an export that keeps
-    the spelling of unchanged values, ``document.dump(..., keep_text=)``). ``data``: the file's
-    bytes, when the caller has read them already (with ``read_input``)."""
+    the spelling of unchanged values, ``document.dump(..., keep_text=)``)."""
     name = os.path.basename(os.fspath(path))
-    if data is None:
-        data = read_input(path)  # once: a FIFO, a device or a huge file is refused here
+    data = read_input(path)  # once: a FIFO, a device or a huge file is refused here
     fmt = fmt or detect_format(path, data.decode("utf-8", errors="replace"))
     if fmt == "json":
         calibration = document.loads(data, file=name)
@@ -423,8 +420,7 @@ def internal_error(err: Exception, file: str | None = None) -> CalibrationError:
 
 def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
     def work(path):
-        data = None if fmt else read_input(path)  # read once, to tell the format and to load
-        found = fmt or detect_format(path, data.decode("utf-8", errors="replace"))
+        found = fmt or detect_format(path)
         if found == "kalibr-target":
             from .calibration.formats import kalibr_target
 
@@ -436,7 +432,7 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
             noise = load_imu_noise(path)
             return FileResult(path, True, found, details={"summary": "IMU noise: " + ", ".join(
                 f"{key} {getattr(noise, key):g}" for key in ("gyroscope_noise_density", "accelerometer_noise_density"))})
-        calibration, found, _text = load_any_with_text(path, found, data)
+        calibration, found = load_any(path, found)
         return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
 
     return run_each(paths, work)
