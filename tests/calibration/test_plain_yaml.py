@@ -19,7 +19,7 @@ import fuzzing
 from addon.calibration.formats import common, plain_yaml
 from addon.errors import CalibrationError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: scalars whose reading depends on YAML 1.1's resolver and PyYAML's constructor
 TRICKY_SCALARS = [
