@@ -190,7 +190,7 @@ def dump(calibration: Calibration | dict, path: str | os.PathLike, keep_text: st
     """Validate and write atomically; an existing file is only replaced by a complete new one.
 
     ``keep_text``: the text of the file the calibration came from; every value that did not
-    change is then written as it was spelled there, with its spacing (``json_layout``)."""
+    change is then written as it was spelled there, with its spacing (``json_text``)."""
     data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
     parse_calibration(data)  # never write a document we would not read back
     if keep_text:
