@@ -236,8 +236,23 @@ def recording_arguments(p) -> None:
     p.add_argument("--time-offset", type=float, default=0.0, metavar="S",
                    help="frame stamps = exposure midpoints + S, in the IMU's clock (default 0)")
     p.add_argument("--frames", metavar="A:B", help="render frames A to B-1 only (a shard); the rest is written too")
-    p.add_argument("--samples", type=int, default=4, help="Cycles samples per pixel (default %(default)s)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="Cycles samples per pixel of each render (default 4; --quick: 1)")
     p.add_argument("--supersample", type=float, default=1.0, help="ideal-render pixels per frame pixel (default %(default)g)")
+    p.add_argument("--no-room", dest="room", action="store_false",
+                   help="no room around the target (default: a textured room with furniture, without --scene)")
+    p.add_argument("--exposure", type=float, default=None, metavar="S",
+                   help="exposure time: motion blur over it (default 0.005; --quick: 0)")
+    p.add_argument("--readout", type=float, default=None, metavar="S",
+                   help="rolling shutter readout, first row to last (default 0: global shutter)")
+    p.add_argument("--read-noise", type=float, default=None, metavar="LEVELS",
+                   help="read noise, standard deviation in 8-bit levels (default 1; --quick: 0)")
+    p.add_argument("--gain", type=float, default=None, metavar="LEVELS",
+                   help="8-bit levels per electron: shot noise of variance gain * level (default 0.1; --quick: 0)")
+    p.add_argument("--subframes", type=int, default=0, metavar="N",
+                   help="renders per frame over the exposure and readout (default 0: about one per 4 ms)")
+    p.add_argument("--quick", action="store_true",
+                   help="for tries: 1 sample, no motion blur, no noise (explicit options win)")
 
 
 def _colour(text: str) -> tuple[float, ...]:
@@ -407,7 +422,11 @@ def _dispatch(args) -> list[batch.FileResult]:
 
         return [recording.record_file(args.input, args.target, args.output, args.scene, args.length, args.fps,
                                       args.imu_rate, args.seed, args.imu_noise, args.time_offset, args.frames,
-                                      args.samples, args.supersample, progress=_progress_on_stderr)]
+                                      args.samples, args.supersample, progress=_progress_on_stderr,
+                                      formation=recording.formation_options(args.exposure, args.readout,
+                                                                            args.read_noise, args.gain,
+                                                                            args.subframes, args.quick),
+                                      room=args.room, quick=args.quick)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

@@ -18,16 +18,20 @@ from typing import Callable
 import bpy
 import numpy as np
 
-from . import binding, compat, preview as preview_render
+from . import binding, compat, preview as preview_render, room as room_render
 from ..addon import batch
 from ..addon.calibration import files
-from ..addon.synthetic import targets, trajectory
+from ..addon.synthetic import imaging, room as room_core, targets, trajectory
 from ..addon.synthetic import recording as core
 from ..addon.errors import CalibrationError
 
 Progress = Callable[[float, str], None]
 
 DEFAULT_SAMPLES = 4
+#: a real camera's defaults (what the SDK's VIO tracks in the README's measurements)
+DEFAULT_FORMATION = {"exposure": 0.005, "readout": 0.0, "read_noise": 1.0, "gain": 0.1}
+#: ``--quick``: for tries, one sample, no blur, no noise
+QUICK = {"samples": 1, "exposure": 0.0, "readout": 0.0, "read_noise": 0.0, "gain": 0.0}
 DEFAULT_SUPERSAMPLE = 1.0  # the preview's default: about one ideal pixel per frame pixel, bicubic remap
 TARGET_NAME = "calibration target (recording)"
 
@@ -140,10 +144,14 @@ def _set_linear_view(scene):
 def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, timing: trajectory.Timing,
            seed: int = 0, noise: trajectory.ImuNoise | None = None, frames: str | None = None,
            samples: int = DEFAULT_SAMPLES, supersample: float = DEFAULT_SUPERSAMPLE, target_name: str = "target.yaml",
-           progress: Progress | None = None) -> dict:
+           progress: Progress | None = None, formation: imaging.ImageFormation | None = None,
+           room: bool = False) -> dict:
     """Record the rig of ``imu`` in ``scene`` into ``out_dir``; renders frames ``frames`` (``A:B``,
     default all) that are not on disk yet, writes everything else, and the videos once every
-    frame is there. Returns a report (dict). Raises CalibrationError for bad options."""
+    frame is there. ``formation`` is the camera's image formation (exposure, readout, noise;
+    default: an instant global shutter without noise); ``room`` builds a room around the target
+    and the path for the time of the renders (``blender/room.py``). Returns a report (dict).
+    Raises CalibrationError for bad options."""
     report = progress or (lambda fraction, text: None)
     started = time.perf_counter()
     calibration = binding.read_rig(imu, scene)
@@ -153,6 +161,9 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         raise CalibrationError(f"must be a whole number from 1, got {samples!r}", "--samples")
     if not (isinstance(supersample, (int, float)) and 0.1 <= supersample <= 8.0):
         raise CalibrationError(f"must be a number from 0.1 to 8, got {supersample!r}", "--supersample")
+    formation = formation or imaging.ImageFormation()
+    imaging.check(formation.exposure, formation.readout, formation.read_noise, formation.gain, formation.subframes,
+                  timing.fps)
     out_dir = os.path.abspath(out_dir)
     core.write_metadata(plan, out_dir, target_name)
     todo = [k for k in wanted if not core.frame_done(plan, out_dir, k)]
@@ -164,7 +175,8 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         raise CalibrationError(f"rig {imu.name!r} has {len(cameras)} camera objects for {plan.camera_count} cameras")
     render_seconds = []
     if todo:
-        render_seconds = _render_frames(scene, imu, cameras, plan, out_dir, todo, samples, supersample, report)
+        render_seconds = _render_frames(scene, imu, cameras, plan, out_dir, todo, samples, supersample, report,
+                                        formation, room_core.make_room(plan) if room else None)
     videos = []
     missing = core.missing_frames(plan, out_dir)
     if not missing:
@@ -179,11 +191,13 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         "imuSamples": int(len(timing.imu_times())), "secondsPerFrame": per_frame,
         "secondsPerImage": per_frame / plan.camera_count if per_frame else None,
         "seconds": time.perf_counter() - started, "trajectoryScale": plan.trajectory.scale,
+        "subframes": formation.subframe_count(timing.fps), "room": bool(room),
     }
 
 
 def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: list[int], samples: int,
-                   supersample: float, report: Progress) -> list[float]:
+                   supersample: float, report: Progress, formation: imaging.ImageFormation,
+                   room: room_core.Room | None) -> list[float]:
     unit = binding.metres_per_unit(scene)
     world_to_scene = _world_to_scene(scene, imu)
     had_previews = {preview_render.preview_image_name(c) for c in cameras
@@ -192,23 +206,38 @@ def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: lis
     view_state = _view_state(scene)
     scale = np.diag(list(np.asarray(imu.matrix_world.to_scale())) + [1.0])  # the rig root's own scale stays
     stamps = plan.frame_stamps_ns()
-    poses = plan.trajectory.motion(plan.timing.frame_times()[todo]).imu_to_world
+    frame_times = plan.timing.frame_times()  # the exposure midpoints (the stamps less the time offset)
+    count = formation.subframe_count(plan.timing.fps)
     seconds = []
     target_obj = _TargetInScene(scene, plan.layout, world_to_scene @ plan.trajectory.target_to_world, unit)
+    room_obj = None
     try:
+        if room is not None:
+            room_obj = room_render.RoomInScene(scene, room, world_to_scene, unit)
         _set_linear_view(scene)
-        for done, (number, pose) in enumerate(zip(todo, poses)):
+        for done, number in enumerate(todo):
             frame_started = time.perf_counter()
-            imu.matrix_world = binding.to_blender(_scene_matrix(world_to_scene, pose, unit) @ scale)
-            bpy.context.view_layer.update()
-            for camera_index, camera_obj in enumerate(cameras):
-                result = preview_render.render_preview(scene, camera_obj, None, samples=samples,
-                                                       supersample=supersample, fill=(0.0, 0.0, 0.0, 1.0))
-                core.write_frame(core.frame_path(out_dir, camera_index, stamps[number]), core.to_gray8(result.pixels))
+            times = imaging.subframe_times(formation, float(frame_times[number]), count)
+            poses = plan.trajectory.motion(times).imu_to_world
+            renders = [[] for _ in cameras]
+            for pose in poses:
+                imu.matrix_world = binding.to_blender(_scene_matrix(world_to_scene, pose, unit) @ scale)
+                bpy.context.view_layer.update()
+                for camera_index, camera_obj in enumerate(cameras):
+                    result = preview_render.render_preview(scene, camera_obj, None, samples=samples,
+                                                           supersample=supersample, fill=(0.0, 0.0, 0.0, 1.0))
+                    renders[camera_index].append(result.pixels)
+            for camera_index, subframes in enumerate(renders):
+                weights = imaging.row_weights(formation, times, float(frame_times[number]), subframes[0].shape[0])
+                gray = core.to_gray8(imaging.compose(subframes, weights))
+                gray = imaging.add_noise(gray, formation, plan.seed, number, camera_index)
+                core.write_frame(core.frame_path(out_dir, camera_index, stamps[number]), gray)
             seconds.append(time.perf_counter() - frame_started)
             report((done + 1) / len(todo), f"frame {number} ({done + 1} of {len(todo)}) in {seconds[-1]:.1f} s")
     finally:
         target_obj.remove()
+        if room_obj is not None:
+            room_obj.remove()
         _restore_pose(imu, pose_state)
         for name, value in view_state:
             setattr(scene.view_settings, name, value)
@@ -224,6 +253,16 @@ def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: lis
 # the command line
 
 
+def formation_options(exposure=None, readout=None, read_noise=None, gain=None, subframes=0,
+                      quick: bool = False) -> imaging.ImageFormation:
+    """The image formation from the options given (None: the default, or the quick preset's);
+    checked, CalibrationError naming the option."""
+    preset = QUICK if quick else DEFAULT_FORMATION
+    given = {"exposure": exposure, "readout": readout, "read_noise": read_noise, "gain": gain}
+    values = {k: (preset[k] if v is None else v) for k, v in given.items()}
+    return imaging.check(subframes=subframes, **values)
+
+
 def load_options(target_path: str, imu_noise_path: str | None):
     """The target and the IMU noise (or none): CalibrationError naming the file and field."""
     target = targets.load(target_path)
@@ -234,11 +273,14 @@ def load_options(target_path: str, imu_noise_path: str | None):
 def record_file(calibration_path: str, target_path: str, out_dir: str, scene_blend: str | None = None,
                 length: float = 10.0, fps: float = 10.0, imu_rate: float = 500.0, seed: int = 0,
                 imu_noise: str | None = None, time_offset: float = 0.0, frames: str | None = None,
-                samples: int = DEFAULT_SAMPLES, supersample: float = DEFAULT_SUPERSAMPLE,
-                progress: Progress | None = None) -> batch.FileResult:
+                samples: int | None = None, supersample: float = DEFAULT_SUPERSAMPLE,
+                progress: Progress | None = None, formation: imaging.ImageFormation | None = None,
+                room: bool = True, quick: bool = False) -> batch.FileResult:
     """``record CALIB --target TARGET.yaml -o DIR``: open SCENE.blend (or an empty scene with a
-    grey world), use its rig imported from CALIB or import CALIB, and record. Bad options fail
-    before any scene is opened. Nothing is saved into the .blend."""
+    grey world and, unless ``room`` is false, a room around the target and the path), use its
+    rig imported from CALIB or import CALIB, and record. ``formation`` defaults to
+    ``DEFAULT_FORMATION`` (``QUICK``'s with ``quick``), ``samples`` to ``DEFAULT_SAMPLES``
+    (``QUICK``'s). Bad options fail before any scene is opened. Nothing is saved into the .blend."""
     name = os.path.basename(calibration_path)
     try:
         files.check_output_folder(out_dir)
@@ -246,6 +288,12 @@ def record_file(calibration_path: str, target_path: str, out_dir: str, scene_ble
         timing = trajectory.check_timing(length, fps, imu_rate, time_offset)
         trajectory.parse_frames(frames, timing.frame_count)
         target, noise = load_options(target_path, imu_noise)
+        if samples is None:
+            samples = QUICK["samples"] if quick else DEFAULT_SAMPLES
+        if formation is None:
+            formation = formation_options(quick=quick)
+        imaging.check(formation.exposure, formation.readout, formation.read_noise, formation.gain,
+                      formation.subframes, timing.fps)
         core.make_plan(calibration, target, timing, seed, noise)  # the trajectory can be made
         if scene_blend:
             scene = binding.open_blend(scene_blend)
@@ -264,7 +312,7 @@ def record_file(calibration_path: str, target_path: str, out_dir: str, scene_ble
                                     os.path.abspath(calibration_path))
         bpy.context.view_layer.update()
         details = record(scene, imu, target, out_dir, timing, seed, noise, frames, samples, supersample,
-                         os.path.basename(target_path), progress)
+                         os.path.basename(target_path), progress, formation, room=room and not scene_blend)
         return batch.FileResult(calibration_path, True, "recording", outputs=[out_dir], details=details)
     except CalibrationError as err:
         return batch.FileResult(calibration_path, False, error=err if err.file else err.with_file(name))
