@@ -195,6 +195,27 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
     }
 
 
+def render_formed(scene, imu, cameras, place: Callable[[np.ndarray], list], formation: imaging.ImageFormation,
+                  stamp: float, count: int, samples: int, supersample: float) -> list[np.ndarray]:
+    """One frame of every camera, 8-bit grey, before the noise: the rig placed by ``place(times)``
+    (the IMU's matrix in the scene at each sub-frame time) and rendered at each of the ``count``
+    sub-frame times of ``formation`` around ``stamp``, the rows composed (``imaging.compose``)."""
+    times = imaging.subframe_times(formation, stamp, count)
+    renders = [[] for _ in cameras]
+    for matrix in place(times):
+        imu.matrix_world = binding.to_blender(matrix)
+        bpy.context.view_layer.update()
+        for camera_index, camera_obj in enumerate(cameras):
+            result = preview_render.render_preview(scene, camera_obj, None, samples=samples,
+                                                   supersample=supersample, fill=(0.0, 0.0, 0.0, 1.0))
+            renders[camera_index].append(result.pixels)
+    out = []
+    for subframes in renders:
+        weights = imaging.row_weights(formation, times, stamp, subframes[0].shape[0])
+        out.append(core.to_gray8(imaging.compose(subframes, weights)))
+    return out
+
+
 def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: list[int], samples: int,
                    supersample: float, report: Progress, formation: imaging.ImageFormation,
                    room: room_core.Room | None) -> list[float]:
@@ -217,19 +238,14 @@ def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: lis
         _set_linear_view(scene)
         for done, number in enumerate(todo):
             frame_started = time.perf_counter()
-            times = imaging.subframe_times(formation, float(frame_times[number]), count)
-            poses = plan.trajectory.motion(times).imu_to_world
-            renders = [[] for _ in cameras]
-            for pose in poses:
-                imu.matrix_world = binding.to_blender(_scene_matrix(world_to_scene, pose, unit) @ scale)
-                bpy.context.view_layer.update()
-                for camera_index, camera_obj in enumerate(cameras):
-                    result = preview_render.render_preview(scene, camera_obj, None, samples=samples,
-                                                           supersample=supersample, fill=(0.0, 0.0, 0.0, 1.0))
-                    renders[camera_index].append(result.pixels)
-            for camera_index, subframes in enumerate(renders):
-                weights = imaging.row_weights(formation, times, float(frame_times[number]), subframes[0].shape[0])
-                gray = core.to_gray8(imaging.compose(subframes, weights))
+
+            def place(times):
+                return [_scene_matrix(world_to_scene, pose, unit) @ scale
+                        for pose in plan.trajectory.motion(times).imu_to_world]
+
+            images = render_formed(scene, imu, cameras, place, formation, float(frame_times[number]), count,
+                                   samples, supersample)
+            for camera_index, gray in enumerate(images):
                 gray = imaging.add_noise(gray, formation, plan.seed, number, camera_index)
                 core.write_frame(core.frame_path(out_dir, camera_index, stamps[number]), gray)
             seconds.append(time.perf_counter() - frame_started)

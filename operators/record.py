@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 
 from ..blender import binding
 from ..addon.errors import CalibrationError
@@ -34,6 +34,18 @@ class CALIBRATION_OT_record(bpy.types.Operator):
     samples: IntProperty(name="Samples", description="Cycles samples per pixel", default=4, min=1, soft_max=256)
     supersample: FloatProperty(name="Supersample", description="Ideal-render pixels per frame pixel", default=1.0,
                                min=0.25, soft_max=4.0)
+    room: BoolProperty(name="Room", description="Build a textured room with furniture around the target and the path "
+                       "for the renders (the command line's default without --scene)", default=False)
+    exposure: FloatProperty(name="Exposure", description="Exposure time in seconds: motion blur over it",
+                            default=0.005, min=0.0, max=1.0, precision=4)
+    readout: FloatProperty(name="Readout", description="Rolling shutter readout in seconds, first row to last "
+                           "(0: global shutter)", default=0.0, min=0.0, max=1.0, precision=4)
+    read_noise: FloatProperty(name="Read Noise", description="Standard deviation in 8-bit levels", default=1.0,
+                              min=0.0, max=64.0)
+    gain: FloatProperty(name="Gain", description="8-bit levels per electron: shot noise of variance gain x level",
+                        default=0.1, min=0.0, max=16.0)
+    subframes: IntProperty(name="Sub-frames", description="Renders per frame over the exposure and readout "
+                           "(0: about one per 4 ms)", default=0, min=0, max=64)
 
     @classmethod
     def poll(cls, context):
@@ -61,6 +73,8 @@ class CALIBRATION_OT_record(bpy.types.Operator):
             target, noise = recording.load_options(bpy.path.abspath(self.target),
                                                    bpy.path.abspath(self.imu_noise) if self.imu_noise else None)
             timing = trajectory.check_timing(self.length, self.fps, self.imu_rate, self.time_offset)
+            formation = recording.formation_options(self.exposure, self.readout, self.read_noise, self.gain,
+                                                    self.subframes)
 
             def progress(fraction, text):
                 wm.progress_update(fraction)
@@ -68,7 +82,8 @@ class CALIBRATION_OT_record(bpy.types.Operator):
 
             report = recording.record(scene, imu, target, bpy.path.abspath(self.directory), timing, self.seed, noise,
                                       self.frames or None, self.samples, self.supersample,
-                                      target_name=bpy.path.basename(self.target), progress=progress)
+                                      target_name=bpy.path.basename(self.target), progress=progress,
+                                      formation=formation, room=self.room)
         except CalibrationError as err:
             self.report({"ERROR"}, f"no recording: {err}")
             return {"CANCELLED"}

@@ -93,7 +93,7 @@ def kb4(extension, tmp_path_factory):
     (folder / "aprilgrid.yaml").write_text(APRILGRID)
     out = folder / "recording"
     args = ["record", folder / "calibration.json", "--target", folder / "aprilgrid.yaml", "-o", out, "--length", LENGTH,
-            "--fps", FPS, "--seed", 3, "--samples", SAMPLES]
+            "--fps", FPS, "--seed", 3, "--samples", SAMPLES, "--quick", "--no-room"]  # the target alone, sharp
     reports = []
     for frames in (["--frames", "0:8"], ["--frames", "8:"], []):
         code, report = _handler_json(extension.blender.cli.cli_handler, args + frames)
@@ -110,7 +110,7 @@ def stereo(extension, tmp_path_factory):
     out = folder / "recording"
     code, report = _handler_json(extension.blender.cli.cli_handler, [
         "record", folder / "calibration.json", "--target", folder / "checkerboard.yaml", "-o", out, "--length", LENGTH,
-        "--fps", FPS, "--seed", 1, "--samples", STEREO_SAMPLES, "--time-offset", TIME_OFFSET])
+        "--fps", FPS, "--seed", 1, "--samples", STEREO_SAMPLES, "--time-offset", TIME_OFFSET, "--quick", "--no-room"])
     assert code == 0, report
     return out, report["files"][0]
 
@@ -535,7 +535,8 @@ def test_operator_records_the_rig_in_its_scene_with_cad_parts_occluding(bpy_scen
     before = data_snapshot(bpy)
     out = tmp_path / "recording"
     assert bpy.ops.calibration.record(directory=str(out), target=str(tmp_path / "aprilgrid.yaml"), length=1.0, fps=2.0,
-                                      samples=1, supersample=1.0) == {"FINISHED"}
+                                      samples=1, supersample=1.0, exposure=0.0, read_noise=0.0,
+                                      gain=0.0) == {"FINISHED"}
     assert data_snapshot(bpy) == before
     assert np.array_equal(np.array(imu.matrix_world), before_pose)
     frames = _frames(out, 0)
@@ -569,7 +570,7 @@ def test_a_millimetre_scene_records_the_same_frames(bpy_scene, tmp_path):
         bpy.context.view_layer.objects.active = bpy.data.objects["imu"]
         out = tmp_path / f"scale-{scale:g}"
         assert bpy.ops.calibration.record(directory=str(out), target=str(tmp_path / "aprilgrid.yaml"), length=0.5,
-                                          fps=2.0, samples=1, supersample=1.0) == {"FINISHED"}
+                                          fps=2.0, samples=1, supersample=1.0, exposure=0.0) == {"FINISHED"}
         frames[scale] = _frames(out, 0)[0][1]
     assert (frames[1.0] < 60).mean() > 0.05  # the target's black is in view
     assert np.abs(frames[1.0].astype(int) - frames[0.001].astype(int)).mean() < 1.0
