@@ -228,7 +228,9 @@ def recording_arguments(p) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="the recording's folder")
     p.add_argument("--scene", help="a .blend to record in (its rig from CALIB, its CAD parts occluding); default: empty")
     p.add_argument("--length", type=float, default=10.0, help="seconds (default %(default)g)")
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second (default %(default)g)")
+    p.add_argument("--fps", type=_fps, default=None, metavar="F|auto",
+                   help="frames per second (default auto: the lowest of 10, 15, 20, 30, 40, 60 at which the "
+                        "target moves at most 12 px between frames, what the SDK's VIO tracks)")
     p.add_argument("--imu-rate", type=float, default=500.0, help="IMU samples per second (default %(default)g)")
     p.add_argument("--seed", type=int, default=0, help="the trajectory's (and the noise's) seed (default 0)")
     p.add_argument("--imu-noise", metavar="IMU.yaml", help="Kalibr imu.yaml: white noise and bias random walk "
@@ -253,6 +255,15 @@ def recording_arguments(p) -> None:
                    help="renders per frame over the exposure and readout (default 0: about one per 4 ms)")
     p.add_argument("--quick", action="store_true",
                    help="for tries: 1 sample, no motion blur, no noise (explicit options win)")
+
+
+def _fps(text: str) -> float | None:
+    if text == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of frames per second or auto") from None
 
 
 def _colour(text: str) -> tuple[float, ...]:

@@ -168,6 +168,11 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
     core.write_metadata(plan, out_dir, target_name)
     todo = [k for k in wanted if not core.frame_done(plan, out_dir, k)]
     skipped = len(wanted) - len(todo)
+    flow = core.frame_flow(plan)
+    flow = float(flow.max()) if flow.size else 0.0
+    if flow > core.MAX_TRACKED_FLOW:
+        report(0.0, f"warning: the target moves up to {flow:.0f} px between frames (over "
+                    f"{core.MAX_TRACKED_FLOW:g}): a VIO may lose tracking; raise --fps (or --fps auto)")
     report(0.0, f"{len(todo)} of {len(wanted)} frames to render ({skipped} already written), "
                 f"{plan.camera_count} camera(s)")
     cameras = binding.rig_cameras(scene, imu)
@@ -191,7 +196,8 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         "imuSamples": int(len(timing.imu_times())), "secondsPerFrame": per_frame,
         "secondsPerImage": per_frame / plan.camera_count if per_frame else None,
         "seconds": time.perf_counter() - started, "trajectoryScale": plan.trajectory.scale,
-        "subframes": formation.subframe_count(timing.fps), "room": bool(room),
+        "subframes": formation.subframe_count(timing.fps), "room": bool(room), "fps": timing.fps,
+        "maxFlowPx": flow,
     }
 
 
@@ -287,7 +293,7 @@ def load_options(target_path: str, imu_noise_path: str | None):
 
 
 def record_file(calibration_path: str, target_path: str, out_dir: str, scene_blend: str | None = None,
-                length: float = 10.0, fps: float = 10.0, imu_rate: float = 500.0, seed: int = 0,
+                length: float = 10.0, fps: float | None = None, imu_rate: float = 500.0, seed: int = 0,
                 imu_noise: str | None = None, time_offset: float = 0.0, frames: str | None = None,
                 samples: int | None = None, supersample: float = DEFAULT_SUPERSAMPLE,
                 progress: Progress | None = None, formation: imaging.ImageFormation | None = None,
@@ -301,9 +307,12 @@ def record_file(calibration_path: str, target_path: str, out_dir: str, scene_ble
     try:
         files.check_output_folder(out_dir)
         calibration, _found = batch.load_any(calibration_path)
+        target, noise = load_options(target_path, imu_noise)
+        if fps is None:  # auto: the lowest rate whose image motion a VIO follows
+            trajectory.check_timing(length, 10.0, imu_rate, time_offset)
+            fps = core.choose_fps(calibration, target, length, imu_rate, time_offset, seed, noise)
         timing = trajectory.check_timing(length, fps, imu_rate, time_offset)
         trajectory.parse_frames(frames, timing.frame_count)
-        target, noise = load_options(target_path, imu_noise)
         if samples is None:
             samples = QUICK["samples"] if quick else DEFAULT_SAMPLES
         if formation is None:

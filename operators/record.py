@@ -21,7 +21,9 @@ class CALIBRATION_OT_record(bpy.types.Operator):
     target: StringProperty(name="Target", description="Kalibr target YAML (aprilgrid or checkerboard)", default="",
                            subtype="FILE_PATH")
     length: FloatProperty(name="Length", description="Seconds", default=10.0, min=1e-3, soft_max=600.0)
-    fps: FloatProperty(name="Frame Rate", description="Frames per second", default=10.0, min=1e-3, soft_max=120.0)
+    fps: FloatProperty(name="Frame Rate", description="Frames per second; 0: automatic, the lowest of 10, 15, 20, 30, "
+                       "40, 60 at which the target moves at most 12 px between frames (what the SDK's VIO tracks)",
+                       default=0.0, min=0.0, soft_max=120.0)
     imu_rate: FloatProperty(name="IMU Rate", description="IMU samples per second", default=500.0, min=1e-3,
                             soft_max=2000.0)
     seed: IntProperty(name="Seed", description="The trajectory's (and the noise's) seed", default=0, min=0)
@@ -72,7 +74,14 @@ class CALIBRATION_OT_record(bpy.types.Operator):
                 raise CalibrationError("give a Kalibr target YAML", "target")
             target, noise = recording.load_options(bpy.path.abspath(self.target),
                                                    bpy.path.abspath(self.imu_noise) if self.imu_noise else None)
-            timing = trajectory.check_timing(self.length, self.fps, self.imu_rate, self.time_offset)
+            fps = self.fps
+            if fps == 0.0:
+                from ..addon.synthetic import recording as recording_core
+
+                trajectory.check_timing(self.length, 10.0, self.imu_rate, self.time_offset)
+                fps = recording_core.choose_fps(binding.read_rig(imu, scene), target, self.length, self.imu_rate,
+                                                self.time_offset, self.seed, noise)
+            timing = trajectory.check_timing(self.length, fps, self.imu_rate, self.time_offset)
             formation = recording.formation_options(self.exposure, self.readout, self.read_noise, self.gain,
                                                     self.subframes)
 

@@ -70,8 +70,43 @@ def make_plan(calibration: document.Calibration, target, timing: trajectory.Timi
     return Plan(calibration, target, layout, timing, path, noise or trajectory.ImuNoise(), seed)
 
 
-# --------------------------------------------------------------------------------------------
-# where things go
+#: the image motion between frames (pixels) above which the Spectacular AI SDK's VIO was seen
+#: to lose tracking: the manual's rig at 320 x 200 tracks at 10 fps; at 640 x 400 (twice the
+#: motion in pixels) or 320 x 200 at 5 fps it loses tracking (README, recording section)
+MAX_TRACKED_FLOW = 12.0
+#: the frame rates ``--fps auto`` chooses from (the lowest that keeps the flow under the limit)
+AUTO_FPS = (10.0, 15.0, 20.0, 30.0, 40.0, 60.0)
+
+
+def choose_fps(calibration: document.Calibration, target, length: float, imu_rate: float, time_offset: float,
+               seed: int = 0, noise: trajectory.ImuNoise | None = None) -> float:
+    """``--fps auto``: the lowest of ``AUTO_FPS`` at which the target's image motion between
+    frames stays under ``MAX_TRACKED_FLOW`` pixels in every camera (else the highest)."""
+    for fps in AUTO_FPS:
+        timing = trajectory.check_timing(length, fps, imu_rate, time_offset)
+        flow = frame_flow(make_plan(calibration, target, timing, seed, noise))
+        if not flow.size or flow.max() <= MAX_TRACKED_FLOW:
+            return fps
+    return AUTO_FPS[-1]
+
+
+def frame_flow(plan: Plan, times=None) -> np.ndarray:
+    """(frames - 1, cameras): the largest image motion of the target's corners from one frame
+    to the next in each camera, in pixels (what a feature tracker must follow)."""
+    from ..lenses.camera_models import camera_model_from_json
+
+    times = plan.timing.frame_times() if times is None else np.asarray(times, dtype=np.float64)
+    world_to_imu = np.linalg.inv(plan.trajectory.motion(times).imu_to_world)
+    points = plan.layout.points @ plan.trajectory.target_to_world[:3, :3].T + plan.trajectory.target_to_world[:3, 3]
+    out = np.zeros((max(len(times) - 1, 0), plan.camera_count))
+    for index, entry in enumerate(plan.calibration.to_json()["cameras"]):
+        model = camera_model_from_json(entry)
+        world_to_camera = np.asarray(entry["imuToCamera"], dtype=np.float64) @ world_to_imu
+        local = np.einsum("nij,mj->nmi", world_to_camera[:, :3, :3], points) + world_to_camera[:, None, :3, 3]
+        pixels = model.project(local.reshape(-1, 3)).reshape(local.shape[:2] + (2,))
+        step = np.linalg.norm(np.diff(pixels, axis=0), axis=-1)
+        out[:, index] = np.nanmax(np.where(np.isfinite(step), step, np.nan), axis=1) if len(step) else 0.0
+    return out
 
 
 def frame_folder(out_dir: str, camera: int) -> str:

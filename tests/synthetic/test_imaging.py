@@ -219,3 +219,25 @@ def test_the_room_is_textured_and_gone_afterwards(bpy_scene, tmp_path):
         gray = cv2.imread(str(sorted((out / "mav0" / f"cam{camera}" / "data").glob("*.png"))[0]), cv2.IMREAD_GRAYSCALE)
         assert (gray > 250).mean() > 0.05  # the target's white
         assert gray.std() > 40 and len(np.unique(gray)) > 100  # the room's cells, not a flat grey
+
+
+def test_auto_fps_keeps_the_image_motion_a_vio_follows(tmp_path):
+    """The image motion between frames halves when the frame rate doubles; ``--fps auto`` is the
+    lowest rate that keeps it under the limit (the SDK's VIO lost tracking above it)."""
+    (tmp_path / "grid.yaml").write_text("target_type: 'aprilgrid'\ntagCols: 6\ntagRows: 6\ntagSize: 0.04\n"
+                                        "tagSpacing: 0.3\n")
+    target = targets.load(str(tmp_path / "grid.yaml"))
+    calibration = document.load(str(EXAMPLE))
+    plans = {fps: recording.make_plan(calibration, target, trajectory.check_timing(4.0, fps, 500.0), 0)
+             for fps in (10.0, 20.0)}
+    slow, fast = (recording.frame_flow(plans[f]) for f in (10.0, 20.0))
+    assert slow.shape == (39, 2) and fast.shape == (79, 2)
+    if plans[10.0].trajectory.scale == plans[20.0].trajectory.scale:
+        assert fast.max() == pytest.approx(slow.max() / 2.0, rel=0.1)
+    fps = recording.choose_fps(calibration, target, 4.0, 500.0, 0.0)
+    chosen = recording.frame_flow(recording.make_plan(calibration, target, trajectory.check_timing(4.0, fps, 500.0)))
+    assert chosen.max() <= recording.MAX_TRACKED_FLOW or fps == recording.AUTO_FPS[-1]
+    lower = [f for f in recording.AUTO_FPS if f < fps]
+    if lower:
+        plan = recording.make_plan(calibration, target, trajectory.check_timing(4.0, lower[-1], 500.0))
+        assert recording.frame_flow(plan).max() > recording.MAX_TRACKED_FLOW
