@@ -252,7 +252,7 @@ def recording_arguments(p) -> None:
     p.add_argument("--gain", type=float, default=None, metavar="LEVELS",
                    help="8-bit levels per electron: shot noise of variance gain * level (default 0.1; --quick: 0)")
     p.add_argument("--subframes", type=int, default=0, metavar="N",
-                   help="renders per frame over the exposure and readout (default 0: about one per 4 ms)")
+                   help="renders per frame over the exposure and readout (default 0: enough that the image moves at most 2 px between two)")
     p.add_argument("--quick", action="store_true",
                    help="for tries: 1 sample, no motion blur, no noise (explicit options win)")
 

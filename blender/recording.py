@@ -181,7 +181,8 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
     render_seconds = []
     if todo:
         render_seconds = _render_frames(scene, imu, cameras, plan, out_dir, todo, samples, supersample, report,
-                                        formation, room_core.make_room(plan) if room else None)
+                                        formation, room_core.make_room(plan) if room else None,
+                                        formation.subframe_count(timing.fps, flow))
     videos = []
     missing = core.missing_frames(plan, out_dir)
     if not missing:
@@ -196,7 +197,7 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         "imuSamples": int(len(timing.imu_times())), "secondsPerFrame": per_frame,
         "secondsPerImage": per_frame / plan.camera_count if per_frame else None,
         "seconds": time.perf_counter() - started, "trajectoryScale": plan.trajectory.scale,
-        "subframes": formation.subframe_count(timing.fps), "room": bool(room), "fps": timing.fps,
+        "subframes": formation.subframe_count(timing.fps, flow), "room": bool(room), "fps": timing.fps,
         "maxFlowPx": flow,
     }
 
@@ -224,7 +225,7 @@ def render_formed(scene, imu, cameras, place: Callable[[np.ndarray], list], form
 
 def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: list[int], samples: int,
                    supersample: float, report: Progress, formation: imaging.ImageFormation,
-                   room: room_core.Room | None) -> list[float]:
+                   room: room_core.Room | None, count: int) -> list[float]:
     unit = binding.metres_per_unit(scene)
     world_to_scene = _world_to_scene(scene, imu)
     had_previews = {preview_render.preview_image_name(c) for c in cameras
@@ -234,7 +235,6 @@ def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: lis
     scale = np.diag(list(np.asarray(imu.matrix_world.to_scale())) + [1.0])  # the rig root's own scale stays
     stamps = plan.frame_stamps_ns()
     frame_times = plan.timing.frame_times()  # the exposure midpoints (the stamps less the time offset)
-    count = formation.subframe_count(plan.timing.fps)
     seconds = []
     target_obj = _TargetInScene(scene, plan.layout, world_to_scene @ plan.trajectory.target_to_world, unit)
     room_obj = None

@@ -47,7 +47,7 @@ class CALIBRATION_OT_record(bpy.types.Operator):
     gain: FloatProperty(name="Gain", description="8-bit levels per electron: shot noise of variance gain x level",
                         default=0.1, min=0.0, max=16.0)
     subframes: IntProperty(name="Sub-frames", description="Renders per frame over the exposure and readout "
-                           "(0: about one per 4 ms)", default=0, min=0, max=64)
+                           "(0: enough that the image moves at most 2 px between two)", default=0, min=0, max=64)
 
     @classmethod
     def poll(cls, context):

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import CalibrationError
 
 MAX_SUBFRAMES = 64
+SUBFRAME_STEP = 2.0  # pixels of image motion between two sub-frames (they are blended linearly)
 _WINDOW_STEPS = 32  # points per row's exposure window in the average
 
 
@@ -41,14 +42,19 @@ class ImageFormation:
         """Seconds from the first row's exposure start to the last row's end."""
         return self.exposure + self.readout
 
-    def subframe_count(self, fps: float) -> int:
+    def subframe_count(self, fps: float, flow: float | None = None) -> int:
+        """Renders per frame: 1 without exposure or readout, else ``subframes``, else enough that
+        the image moves at most ``SUBFRAME_STEP`` pixels between two (``flow``: the most the
+        target moves from one frame to the next, pixels), else one per 4 ms of the span."""
         if self.span == 0.0:
             return 1
         if self.subframes:
             return self.subframes
-        # about one sub-frame per 4 ms of the span (a fifth of a 50 ms frame period at 20 fps):
-        # at the recordings' speeds that keeps the steps between them under a few pixels
-        return int(min(MAX_SUBFRAMES, max(3, math.ceil(self.span / 0.004) + 1)))
+        if flow is not None:
+            steps = flow * self.span * fps / SUBFRAME_STEP
+        else:
+            steps = self.span / 0.004
+        return int(min(MAX_SUBFRAMES, max(2, math.ceil(steps) + 1)))
 
     @property
     def noisy(self) -> bool:
