@@ -165,7 +165,10 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
     imaging.check(formation.exposure, formation.readout, formation.read_noise, formation.gain, formation.subframes,
                   timing.fps)
     out_dir = os.path.abspath(out_dir)
-    core.write_metadata(plan, out_dir, target_name)
+    core.write_metadata(plan, out_dir, target_name, {
+        "imageFormation": {"exposure": formation.exposure, "readout": formation.readout,
+                           "readNoise": formation.read_noise, "gain": formation.gain},
+        "room": bool(room), "samples": samples, "supersample": supersample})
     todo = [k for k in wanted if not core.frame_done(plan, out_dir, k)]
     skipped = len(wanted) - len(todo)
     flow = core.frame_flow(plan)

@@ -2,10 +2,10 @@
 
 Every surface is emissive (no lights, no bounces): what a pixel shows does not depend on Cycles'
 light sampling, so the features are the same from frame to frame and only the anti-aliasing
-of edges varies with the samples. The texture is procedural and non-repetitive: two scales of
-Voronoi cells, each cell a random grey, multiplied (cells of about 25 cm and 6 cm, corners at
-every junction), offset by the seed. Made and taken away as the target plane is: ``remove()``
-leaves no object, mesh or material behind.
+of edges varies with the samples. The texture is a seeded image (``core.texture``: three scales
+of random grey cells, 4 m a tile, box-projected on the axis-aligned faces): an image lookup
+costs Cycles far less than procedural cells would at every sample. Made and taken away as the
+target plane is: ``remove()`` leaves no object, mesh, material or image behind.
 """
 
 from __future__ import annotations
@@ -17,9 +17,6 @@ from . import binding, compat
 from ..addon.synthetic import room as core
 
 ROOM_NAME = "calibration room (recording)"
-COARSE_CELLS = 4.0  # Voronoi cells per metre
-FINE_CELLS = 16.0
-DARK, LIGHT = 0.04, 0.85  # emission of the darkest and lightest grey (the target's white is 1)
 
 # a box's faces as quads of its corner indices (corner k has bit 0 x, bit 1 y, bit 2 z high),
 # wound outward; the room's are turned inward
@@ -34,38 +31,33 @@ def _box_mesh(name: str, box: core.Box, inward: bool) -> bpy.types.Mesh:
     return mesh
 
 
-def _material(seed: int) -> bpy.types.Material:
+def _material(seed: int, images: list) -> bpy.types.Material:
+    texels = core.texture(seed)
+    size = texels.shape[0]
+    image = bpy.data.images.new(ROOM_NAME, size, size, alpha=False)
+    images.append(image)
+    image.colorspace_settings.name = "Non-Color"  # the greys are linear emission values (set first: it resets the pixels)
+    pixels = np.empty((size, size, 4), dtype=np.float32)
+    pixels[..., :3] = texels[..., None]
+    pixels[..., 3] = 1.0
+    image.pixels.foreach_set(pixels.ravel())
+    image.pack()
     material = bpy.data.materials.new(ROOM_NAME)
     tree = compat.shader_node_tree(material)
     nodes, links = tree.nodes, tree.links
     nodes.clear()
     coords = nodes.new("ShaderNodeTexCoord")
     mapping = nodes.new("ShaderNodeMapping")
-    rng = np.random.default_rng([seed, 0x54455854])  # "TEXT"
-    mapping.inputs["Location"].default_value = tuple(rng.uniform(-100.0, 100.0, 3))
+    mapping.inputs["Scale"].default_value = (1.0 / core.TEXTURE_METRES,) * 3
     links.new(coords.outputs["Object"], mapping.inputs["Vector"])
-    greys = []
-    for cells in (COARSE_CELLS, FINE_CELLS):
-        voronoi = nodes.new("ShaderNodeTexVoronoi")
-        voronoi.inputs["Scale"].default_value = cells
-        links.new(mapping.outputs["Vector"], voronoi.inputs["Vector"])
-        grey = nodes.new("ShaderNodeRGBToBW")
-        links.new(voronoi.outputs["Color"], grey.inputs["Color"])
-        greys.append(grey)
-    product = nodes.new("ShaderNodeMath")
-    product.operation = "MULTIPLY"
-    links.new(greys[0].outputs["Val"], product.inputs[0])
-    links.new(greys[1].outputs["Val"], product.inputs[1])
-    # the product of two uniform greys crowds near 0: spread it back over DARK..LIGHT
-    spread = nodes.new("ShaderNodeMapRange")
-    spread.inputs["From Min"].default_value = 0.0
-    spread.inputs["From Max"].default_value = 0.45
-    spread.inputs["To Min"].default_value = DARK
-    spread.inputs["To Max"].default_value = LIGHT
-    spread.clamp = True
-    links.new(product.outputs["Value"], spread.inputs["Value"])
+    tex = nodes.new("ShaderNodeTexImage")
+    tex.image = image
+    tex.projection = "BOX"  # the faces are axis-aligned: each takes the texture across its plane
+    tex.interpolation = "Linear"
+    tex.extension = "REPEAT"
+    links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
     emission = nodes.new("ShaderNodeEmission")
-    links.new(spread.outputs["Result"], emission.inputs["Color"])
+    links.new(tex.outputs["Color"], emission.inputs["Color"])
     out = nodes.new("ShaderNodeOutputMaterial")
     links.new(emission.outputs["Emission"], out.inputs["Surface"])
     return material
@@ -75,7 +67,7 @@ class RoomInScene:
     """The room's objects, meshes and material in ``scene``; ``remove()`` takes them away."""
 
     def __init__(self, scene: bpy.types.Scene, room: core.Room, world_to_scene: np.ndarray, unit: float):
-        self.objects, self.meshes, self.materials = [], [], []
+        self.objects, self.meshes, self.materials, self.images = [], [], [], []
         try:
             self._make(scene, room, world_to_scene, unit)
         except BaseException:
@@ -83,7 +75,7 @@ class RoomInScene:
             raise
 
     def _make(self, scene, room, world_to_scene, unit):
-        material = _material(room.seed)
+        material = _material(room.seed, self.images)
         self.materials.append(material)
         matrix = world_to_scene.copy()
         matrix[:3, :] = matrix[:3, :] / unit  # the meshes are in metres, the scene in its units
@@ -99,7 +91,7 @@ class RoomInScene:
 
     def remove(self):
         for collection, items in ((bpy.data.objects, self.objects), (bpy.data.meshes, self.meshes),
-                                  (bpy.data.materials, self.materials)):
+                                  (bpy.data.materials, self.materials), (bpy.data.images, self.images)):
             for item in items:
                 try:
                     collection.remove(item)

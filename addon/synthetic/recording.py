@@ -156,8 +156,9 @@ def imu_samples(plan: Plan) -> ImuSamples:
 # writing
 
 
-def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml") -> list[str]:
-    """Every file but the frames and videos (atomically); returns their paths."""
+def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml", rendering: dict | None = None) -> list[str]:
+    """Every file but the frames and videos (atomically); returns their paths. ``rendering``
+    (how the frames are made: image formation, room) goes into ``recording.json``."""
     os.makedirs(out_dir, exist_ok=True)
     samples = imu_samples(plan)
     written = []
@@ -171,7 +172,7 @@ def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml") -
     put("data.jsonl", data_jsonl(plan, samples))
     put("calibration.json", json_text.dumps(plan.calibration))
     put("vio_config.yaml", output_frame.vio_config_text(None, output_frame.output_camera_pose_for(plan.calibration)))
-    put("recording.json", json.dumps(recording_info(plan, target_name), indent=2) + "\n")
+    put("recording.json", json.dumps({**recording_info(plan, target_name), **(rendering or {})}, indent=2) + "\n")
     put("trajectory.csv", trajectory_csv(samples))
     put("target.yaml", kalibr_target.write_kalibr_target(plan.target))
     put("imu.yaml", trajectory.imu_yaml_text(plan.noise, plan.timing.imu_rate))

@@ -134,3 +134,26 @@ def sight_lines_clear(room: Room, plan, times) -> bool:
     starts = np.repeat(centres, len(targets), axis=0)
     ends = np.tile(targets, (len(centres), 1))
     return not any(_segments_hit_box(starts, ends, b.low, b.high) for b in room.furniture)
+
+
+TEXTURE_SIZE = 2048  # texels on a side
+TEXTURE_METRES = 4.0  # the texture's side on the walls (it repeats beyond)
+_CELLS = (8, 32, 128)  # cells on the texture's side: 50, 12.5 and 3 cm
+DARK, LIGHT = 0.04, 0.85  # the darkest and lightest grey (the target's white is 1)
+
+
+def texture(seed: int, size: int = TEXTURE_SIZE) -> np.ndarray:
+    """The room's texture, float32 (size, size) in DARK..LIGHT: three scales of square cells of
+    random grey, each grid shifted by a random offset and multiplied, so every texel has
+    corners near it at every scale and no two places look alike (within the tile)."""
+    rng = np.random.default_rng([seed, 0x54455854])  # "TEXT"
+    out = np.ones((size, size))
+    index = np.arange(size)
+    for cells in _CELLS:
+        grid = rng.uniform(0.25, 1.0, (cells + 1, cells + 1))
+        offset = rng.integers(0, size // cells, 2)
+        rows = ((index + offset[0]) * cells // size) % (cells + 1)
+        cols = ((index + offset[1]) * cells // size) % (cells + 1)
+        out *= grid[rows[:, None], cols[None, :]]
+    low, high = np.percentile(out, [2, 98])
+    return (DARK + (LIGHT - DARK) * np.clip((out - low) / (high - low), 0.0, 1.0)).astype(np.float32)
