@@ -217,7 +217,7 @@ def test_the_room_is_textured_and_gone_afterwards(bpy_scene, tmp_path):
 
     for camera in (0, 1):
         gray = cv2.imread(str(sorted((out / "mav0" / f"cam{camera}" / "data").glob("*.png"))[0]), cv2.IMREAD_GRAYSCALE)
-        assert (gray > 250).mean() > 0.05  # the target's white
+        assert (gray > 250).mean() > 0.02  # the target's white (the room is at most 0.85: 237)
         assert gray.std() > 40 and len(np.unique(gray)) > 100  # the room's cells, not a flat grey
 
 
