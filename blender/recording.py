@@ -2,6 +2,11 @@
 in front of a stationary target, every camera's frame rendered through its exact lens model
 (``blender.preview.render_preview``), the files written (``addon/synthetic/recording.py``).
 
+Each frame is composed from renders at sub-frame times over its exposure and rolling-shutter
+readout (``render_formed``, the maths in ``addon/synthetic/imaging.py``), with sensor noise
+added after; without ``--scene`` a room (``blender/room.py``) stands around the target and the
+path while the frames render.
+
 The target is a temporary plane with an emission shader (its texture drawn with nearest-texel
 lookup, so its edges are exact) placed where the trajectory wants it, relative to where camera
 0 is now. The scene's other objects stay: CAD parts under the rig move with it and occlude as
