@@ -239,7 +239,7 @@ def recording_arguments(p) -> None:
                    help="frame stamps = exposure midpoints + S, in the IMU's clock (default 0)")
     p.add_argument("--frames", metavar="A:B", help="render frames A to B-1 only (a shard); the rest is written too")
     p.add_argument("--samples", type=int, default=None,
-                   help="Cycles samples per pixel of each render (default 4; --quick: 1)")
+                   help="Cycles samples per pixel of each frame, split over its sub-frames (default 4; --quick: 1)")
     p.add_argument("--supersample", type=float, default=1.0, help="ideal-render pixels per frame pixel (default %(default)g)")
     p.add_argument("--no-room", dest="room", action="store_false",
                    help="no room around the target (default: a textured room with furniture, without --scene)")

@@ -205,9 +205,16 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         "imuSamples": int(len(timing.imu_times())), "secondsPerFrame": per_frame,
         "secondsPerImage": per_frame / plan.camera_count if per_frame else None,
         "seconds": time.perf_counter() - started, "trajectoryScale": plan.trajectory.scale,
-        "subframes": formation.subframe_count(timing.fps, flow), "room": bool(room), "fps": timing.fps,
+        "subframes": formation.subframe_count(timing.fps, flow),
+        "samplesPerSubframe": _per_subframe(samples, formation.subframe_count(timing.fps, flow)), "room": bool(room), "fps": timing.fps,
         "maxFlowPx": flow,
     }
+
+
+def _per_subframe(samples: int, count: int) -> int:
+    """A frame's samples split over its sub-frames (their average gathers them all): the cost of
+    a frame stays that of one render at ``samples``."""
+    return max(1, -(-samples // count))
 
 
 def render_formed(scene, imu, cameras, place: Callable[[np.ndarray], list], formation: imaging.ImageFormation,
@@ -258,7 +265,7 @@ def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: lis
                         for pose in plan.trajectory.motion(times).imu_to_world]
 
             images = render_formed(scene, imu, cameras, place, formation, float(frame_times[number]), count,
-                                   samples, supersample)
+                                   _per_subframe(samples, count), supersample)
             for camera_index, gray in enumerate(images):
                 gray = imaging.add_noise(gray, formation, plan.seed, number, camera_index)
                 core.write_frame(core.frame_path(out_dir, camera_index, stamps[number]), gray)

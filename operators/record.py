@@ -33,7 +33,8 @@ class CALIBRATION_OT_record(bpy.types.Operator):
                                "IMU's clock (seconds)", default=0.0, soft_min=-0.1, soft_max=0.1, precision=4)
     frames: StringProperty(name="Frames", description="A:B renders frames A to B-1 only (a shard); empty: all",
                            default="")
-    samples: IntProperty(name="Samples", description="Cycles samples per pixel", default=4, min=1, soft_max=256)
+    samples: IntProperty(name="Samples", description="Cycles samples per pixel of each frame, split over its "
+                         "sub-frames", default=4, min=1, soft_max=256)
     supersample: FloatProperty(name="Supersample", description="Ideal-render pixels per frame pixel", default=1.0,
                                min=0.25, soft_max=4.0)
     room: BoolProperty(name="Room", description="Build a textured room with furniture around the target and the path "
