@@ -106,6 +106,8 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
             layout.label(text="Blender shows the paraxial focal length fx/(1+xi)", icon="INFO")
             if float(camera.distortion_coefficients[2]) != 0.0:
                 layout.label(text="Skew s is not 0: Blender cameras have no skew", icon="ERROR")
+        elif camera.model == "doublesphere":
+            layout.label(text="Blender shows the paraxial focal length fx/(1+xi)", icon="INFO")
         elif camera.distortion_coefficients and any(float(c) != 0.0 for c in camera.distortion_coefficients):
             layout.label(text="The Blender camera shows the pinhole part only", icon="INFO")
         matrix, untouched = binding.current_imu_to_camera(imu, obj, context.scene)

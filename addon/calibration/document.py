@@ -28,6 +28,8 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "kannala-brandt4": (4,),
     "kannala-brandt18": (18,),
     "omnidir": (6,),
+    "doublesphere": (2,),
+    "eucm": (2,),
 }
 
 

@@ -57,15 +57,20 @@ class BlenderCameraSettings:
 def pinhole_part(camera: Camera) -> Pinhole:
     """The pinhole that a Blender camera shows for a calibrated camera.
 
-    For every model but omnidir that is (fx, fy, cx, cy): their distortion leaves the
-    image near the principal point at that focal length. The Mei (omnidir) lens images the
-    axis region with the paraxial focal length ``fx / (1 + xi)`` instead, and has a skew ``s``.
+    For every model but omnidir and doublesphere that is (fx, fy, cx, cy): their distortion
+    leaves the image near the principal point at that focal length (EUCM too: near the axis its
+    denominator is z). The Mei (omnidir) lens images the axis region with the paraxial focal
+    length ``fx / (1 + xi)`` instead, and has a skew ``s``; the Double Sphere lens has the same
+    paraxial focal length ``fx / (1 + xi)``.
     """
     fx, fy = float(camera.focal_length_x), float(camera.focal_length_y)
     skew = 0.0
     if camera.model == "omnidir":
         _, _, skew, xi, _, _ = (float(c) for c in camera.distortion_coefficients)
         fx, fy, skew = fx / (1.0 + xi), fy / (1.0 + xi), skew / (1.0 + xi)
+    elif camera.model == "doublesphere":  # the same near the axis: d1 = z, d2 = (1 + xi) z
+        xi = float(camera.distortion_coefficients[0])
+        fx, fy = fx / (1.0 + xi), fy / (1.0 + xi)
     return Pinhole(
         camera.image_width,
         camera.image_height,
@@ -85,6 +90,9 @@ def check_blender_camera(camera: Camera, path: str) -> BlenderCameraSettings:
     if camera.model == "omnidir" and not float(camera.distortion_coefficients[3]) > -1.0:
         raise CalibrationError("omnidir xi must be above -1 for a Blender camera (fx / (1 + xi))",
                                f"{path}.distortionCoefficients[3]")
+    if camera.model == "doublesphere" and not float(camera.distortion_coefficients[0]) > -1.0:
+        raise CalibrationError("doublesphere xi must be above -1 for a Blender camera (fx / (1 + xi))",
+                               f"{path}.distortionCoefficients[0]")
     translation = max(abs(float(row[3])) for row in camera.imu_to_camera[:3])
     if translation > MAX_TRANSLATION_M:
         raise CalibrationError(f"a translation of {translation:.3g} m is beyond what a Blender scene holds "

@@ -10,6 +10,11 @@ coefficients the new model has a slot of the same meaning for, and zeroes the re
 - ``k4``..``k6``, ``s1``..``s4``, ``tx``, ``ty``: Brown-Conrady's rational, thin-prism and tilt
   terms; no other model has them.
 - ``s`` (skew) and ``xi`` (the mirror parameter): omnidir's own.
+- ``xi`` is also the Double Sphere's first parameter: with ``alpha = 0`` the Double Sphere
+  model is omnidir with that ``xi`` and no distortion.
+- ``alpha``: the unified model's ``alpha`` (denominator ``alpha d + (1 - alpha) z``), shared by
+  the Double Sphere (``[xi, alpha]``, at ``xi = 0``) and EUCM (``[alpha, beta]``, at
+  ``beta = 1``). EUCM's ``beta`` is neutral at 1, not 0: a missing ``beta`` becomes 1.
 - ``kb_k0``..``kb_k3``: the Kannala-Brandt radial polynomial in the ray angle theta,
   ``theta (1 + k0 theta^2 + ... + k3 theta^8)``; Kannala-Brandt-4 and the first four of
   Kannala-Brandt-18. The other 14 of Kannala-Brandt-18 (``l``, ``i``, ``m``, ``j``) are its own.
@@ -21,8 +26,8 @@ neither lens. Carrying by meaning is exact where the models meet: omnidir with `
 is Brown-Conrady ``[k1, k2, p1, p2]``, and Kannala-Brandt-18 with its extra terms zero is
 Kannala-Brandt-4.
 
-The new model gets the smallest coefficient count that holds every carried non-zero value (a
-missing coefficient is zero in every model, so a zero needs no slot).
+The new model gets the smallest coefficient count that holds every carried non-neutral value
+(a missing coefficient is zero, EUCM's beta one, so a neutral value needs no slot).
 """
 
 from __future__ import annotations
@@ -46,7 +51,12 @@ COEFFICIENT_MEANINGS: dict[str, tuple[str, ...]] = {
     "kannala-brandt4": _KANNALA_BRANDT4,
     "kannala-brandt18": _KANNALA_BRANDT18,
     "omnidir": ("k1", "k2", "s", "xi", "p1", "p2"),
+    "doublesphere": ("xi", "alpha"),
+    "eucm": ("alpha", "beta"),
 }
+
+#: the value of a coefficient that leaves the lens as it is without it (0 for all others)
+NEUTRAL_VALUES: dict[str, float] = {"beta": 1.0}
 
 
 def coefficient_names(model: str, count: int) -> tuple[str, ...]:
@@ -70,9 +80,10 @@ def convert_coefficients(from_model: str, coefficients: Sequence[float], to_mode
         return tuple(coefficients)
     target = COEFFICIENT_MEANINGS[to_model]
     carried = {name: value for name, value in zip(names, coefficients) if name in target}
-    needed = max((target.index(name) + 1 for name, value in carried.items() if value != 0), default=0)
+    needed = max((target.index(name) + 1 for name, value in carried.items()
+                  if value != NEUTRAL_VALUES.get(name, 0.0)), default=0)
     count = min(n for n in MODEL_COEFFICIENT_COUNTS[to_model] if n >= needed)
-    return tuple(carried.get(name, 0.0) for name in target[:count])
+    return tuple(carried.get(name, NEUTRAL_VALUES.get(name, 0.0)) for name in target[:count])
 
 
 def _counts(model: str) -> tuple[int, ...]:

@@ -19,9 +19,12 @@ Models, by the calibration.json ``model`` field:
 * ``kannala-brandt18``: the manual's full Kannala-Brandt model,
   ``[k0..k3, l1..l3, i1..i4, m1..m3, j1..j4]``;
 * ``omnidir``: Mei's unified model as ``cv2.omnidir``, ``[k1, k2, s, xi, p1, p2]`` where ``s`` is
-  the skew in ``u = fx*x + s*y + cx``.
+  the skew in ``u = fx*x + s*y + cx``;
+* ``doublesphere``: ``[xi, alpha]``, Usenko, Demmel and Cremers' Double Sphere model (2018);
+* ``eucm``: ``[alpha, beta]``, Khomutenko, Garcia and Martinet's Enhanced Unified Camera Model
+  (2016); both closed-form both ways (``unified.py``).
 
-Unprojection inverts the radially symmetric part with a lookup table of the inverse (nearest node
+Unprojection of the polynomial models inverts the radially symmetric part with a lookup table of the inverse (nearest node
 plus its exact slope), then takes Newton steps with the analytic Jacobian, and polishes only the
 few points that have not converged. The invertible region is bounded by the first radius where
 the radial function stops increasing (fold-back); outside it the result is NaN.
@@ -31,6 +34,7 @@ from .base import MODEL_COEFFICIENT_COUNTS, ValidRegion, CameraModel
 from .brown_conrady import BrownConrady, pinhole
 from .kannala_brandt import KannalaBrandt4, KannalaBrandt18
 from .omnidir import Omnidir
+from .unified import DoubleSphere, ExtendedUnified
 from .from_json import camera_model_from_json
 
 __all__ = [
@@ -39,6 +43,8 @@ __all__ = [
     "KannalaBrandt4",
     "KannalaBrandt18",
     "Omnidir",
+    "DoubleSphere",
+    "ExtendedUnified",
     "ValidRegion",
     "MODEL_COEFFICIENT_COUNTS",
     "camera_model_from_json",

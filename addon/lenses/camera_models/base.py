@@ -17,6 +17,8 @@ MODEL_COEFFICIENT_COUNTS = {
     "kannala-brandt4": (4,),
     "kannala-brandt18": (18,),
     "omnidir": (6,),
+    "doublesphere": (2,),
+    "eucm": (2,),
 }
 
 
