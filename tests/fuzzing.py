@@ -23,11 +23,14 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from addon.calibration import document, json_text  # noqa: E402
 from addon.errors import CalibrationError  # noqa: E402
 from addon.calibration.formats import kalibr, kalibr_target, opencv_stereo, ros_camera_info  # noqa: E402
+from addon.lenses.camera_models import camera_model_from_json  # noqa: E402
 
 DATA = ROOT / "tests" / "data" / "formats"
 EXAMPLE = ROOT / "examples" / "calibration.json"
@@ -45,7 +48,7 @@ YAML_READERS = {
 #: values a structural mutation puts somewhere
 HOSTILE_VALUES = [
     None, True, False, 0, -0.0, 1, -1, 2**31, 2**63, 10**400, 1e308, 5e-324, "", "x", "1280", "\ud800",
-    [], {}, [0, 0, 0, 1], [[1, 0, 0, 0]] * 4, {"a": 1}, 1.5, -1e-300, "kannala-brandt4", "omnidir",
+    [], {}, [0, 0, 0, 1], [[1, 0, 0, 0]] * 4, {"a": 1}, 1.5, -1e-300, "kannala-brandt4", "omnidir", "doublesphere", "eucm",
     "pinhole", [0.1] * 18, [0.0] * 14, 65537, 4, 3, 1, "\u0660",
 ]
 
@@ -232,6 +235,21 @@ def _json_round_trip(text: str) -> None:
     again = document.loads(written, file="fuzz-again.json")
     if not document.same_values(calibration.to_json(), again.to_json()):
         raise _Mismatch("written and read again, the values differ")
+    _closed_form_lenses(calibration)
+
+
+def _closed_form_lenses(calibration) -> None:
+    """The Double Sphere and EUCM cameras of an accepted document: their lens refuses bad
+    coefficients with a CalibrationError, or projects and unprojects (NaN outside its region)."""
+    for index, camera in enumerate(calibration.cameras):
+        if camera.model not in ("doublesphere", "eucm"):
+            continue
+        try:
+            lens = camera_model_from_json(camera.to_json(), f"cameras[{index}]")
+        except CalibrationError:
+            continue
+        pixels = lens.project(np.array([[0.0, 0.0, 1.0], [1.0, -2.0, 0.5], [0.3, 0.1, -1.0], [0.0, 0.0, 0.0]]))
+        lens.unproject(np.nan_to_num(pixels, nan=0.0))
 
 
 def _yaml_round_trip(reader, writer):
@@ -255,17 +273,25 @@ def _yaml_round_trip(reader, writer):
     return attempt
 
 
+def unified_example() -> dict:
+    """The manual's example with its cameras as the calibrator's Double Sphere and EUCM."""
+    doc = json.loads(EXAMPLE.read_text())
+    doc["cameras"][0].update(model="doublesphere", distortionCoefficients=[-0.2114829, 0.5923458])
+    doc["cameras"][1].update(model="eucm", distortionCoefficients=[0.6248751, 1.0431256])
+    return doc
+
+
 def inputs(json_count: int, yaml_count: int, seed: int):
     """The inputs of a seeded run, in order: ``(kind, label, text, reader, writer)`` with kind
     ``json`` or a YAML mutation's (``yaml-combined``, ``yaml-text-flow``, ...); reader and writer
     are None for JSON."""
     rng = random.Random(seed)
-    base = json.loads(EXAMPLE.read_text())
-    texts = [EXAMPLE.read_text()]
+    bases = [json.loads(EXAMPLE.read_text()), unified_example()]
+    texts = [EXAMPLE.read_text(), json.dumps(bases[1], indent=2)]
     for i in range(json_count):
         if rng.random() < 0.5:
             try:
-                text = json.dumps(mutate_structure(base, rng), ensure_ascii=rng.random() < 0.5)
+                text = json.dumps(mutate_structure(bases[i % 2], rng), ensure_ascii=rng.random() < 0.5)
             except (ValueError, RecursionError):
                 continue
         else:

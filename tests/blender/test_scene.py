@@ -79,6 +79,9 @@ def test_blender_camera_matches_pinhole_part(bpy_scene, tmp_path, model, count):
     if model == "omnidir":
         xi = camera["distortionCoefficients"][3]
         pinhole = (camera["focalLengthX"] / (1 + xi), camera["focalLengthY"] / (1 + xi), camera["principalPointX"], camera["principalPointY"])
+    if model == "doublesphere":  # the same paraxial focal length, xi first
+        xi = camera["distortionCoefficients"][0]
+        pinhole = (camera["focalLengthX"] / (1 + xi), camera["focalLengthY"] / (1 + xi), camera["principalPointX"], camera["principalPointY"])
     errors = pixel_errors(bpy, objects["cam0"], objects["imu"], camera, pinhole=pinhole)
     assert errors.max() < 1e-3, errors.max()
 
@@ -218,6 +221,8 @@ def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
     ("kannala-brandt4", 4, [("kannala-brandt18", lambda c: c + [0.0] * 14), ("kannala-brandt4", lambda c: c)]),
     ("kannala-brandt18", 18, [("kannala-brandt4", lambda c: c[:4])]),
     ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2]])]),
+    ("doublesphere", 2, [("eucm", lambda c: [c[1], 1.0]), ("omnidir", lambda c: [0.0] * 6),
+                         ("doublesphere", lambda c: [0.0, 0.0])]),
 ])
 def test_changing_the_model_in_the_sidebar_keeps_coefficients_by_meaning(bpy_scene, tmp_path, start, count, steps):
     bpy = bpy_scene

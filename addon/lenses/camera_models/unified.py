@@ -31,11 +31,14 @@ class _ClosedFormModel(CameraModel):
     """What EUCM and Double Sphere share: the valid cone ``cos(angle) > cos_max`` and its image,
     the disc ``r < r_max`` of the normalised plane ``((u-cx)/fx, (v-cy)/fy)``."""
 
-    def _set_region(self, cos_max: float, limit: str, r2_bound: float = math.inf):
+    def _set_region(self, cos_max: float, limit: str, r2_bound: float = math.inf, edge_at_infinity: bool = False):
+        """``edge_at_infinity``: the cone ends where the denominator reaches 0 (an alpha of at
+        most 0.5), so its image is the whole plane (rounding would make it a huge radius)."""
         cos_max = min(1.0, max(-1.0, cos_max))
         theta = math.acos(cos_max)
         # the image of the cone's edge; beyond the paper's r^2 bound the inverse is not defined
-        edge = self._m_radius(math.sin(theta), cos_max) if theta < math.pi else math.inf
+        infinite = edge_at_infinity or theta >= math.pi
+        edge = math.inf if infinite else self._m_radius(math.sin(theta), cos_max)
         r_max = min(edge, math.sqrt(r2_bound))
         self.cos_max = cos_max
         self.r2_max = r_max * r_max
@@ -88,7 +91,7 @@ class ExtendedUnified(_ClosedFormModel):
         cos_max = -w * math.sqrt(beta) / math.sqrt(w * w * beta + 1.0 - w * w)
         r2_bound = 1.0 / (beta * (2.0 * alpha - 1.0)) if alpha > 0.5 else math.inf
         limit = "the unified model's cone (z > -w d)"
-        self._set_region(cos_max, limit, r2_bound)
+        self._set_region(cos_max, limit, r2_bound, edge_at_infinity=alpha <= 0.5)
 
     def _m_radius(self, rho, z):
         den = self.alpha * math.sqrt(self.beta * rho * rho + z * z) + (1.0 - self.alpha) * z
@@ -143,7 +146,8 @@ class DoubleSphere(_ClosedFormModel):
         xi, alpha = self.xi, self.alpha
         w1 = _w1(alpha)
         w2 = (w1 + xi) / math.sqrt(2.0 * w1 * xi + xi * xi + 1.0)
-        bounds = [(-w2, "the double sphere cone (z > -w2 d1)")]
+        paper = (-w2, "the double sphere cone (z > -w2 d1)")
+        bounds = [paper]
         # exact: the second step's cone z' > -w1 d2 with z' = xi + z on the unit sphere, solved
         # for z (the root with z' < 0), and the first sphere's fold-back 1 + xi z > 0
         disc = 1.0 - xi * xi * (1.0 - w1 * w1)
@@ -154,7 +158,8 @@ class DoubleSphere(_ClosedFormModel):
             bounds.append((-1.0 / xi, "the first sphere's fold-back (1 + xi z > 0)"))
         cos_max, limit = max(bounds)
         r2_bound = 1.0 / (2.0 * alpha - 1.0) if alpha > 0.5 else math.inf
-        self._set_region(cos_max, limit, r2_bound)
+        second_sphere = len(bounds) > 1 and (cos_max, limit) == bounds[1] and cos_max > paper[0]
+        self._set_region(cos_max, limit, r2_bound, edge_at_infinity=second_sphere and alpha <= 0.5)
 
     def _m_radius(self, rho, z):
         zs = self.xi * math.hypot(rho, z) + z
