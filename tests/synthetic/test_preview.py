@@ -33,6 +33,10 @@ KANNALA_BRANDT18 = dict(model="kannala-brandt18", imageWidth=160, imageHeight=10
                                                 0.1, 0.003, -0.0005, 0.0001, 0.4, 0.2, -0.3, 0.1])
 OMNIDIR = dict(model="omnidir", imageWidth=160, imageHeight=100, focalLengthX=95.0, focalLengthY=96.0,
                principalPointX=78.6, principalPointY=51.4, distortionCoefficients=[-0.1, 0.02, 0.0, 0.9, 0.0003, -0.0002])
+DOUBLE_SPHERE = dict(model="doublesphere", imageWidth=160, imageHeight=100, focalLengthX=52.0, focalLengthY=52.2,
+                     principalPointX=80.6, principalPointY=49.3, distortionCoefficients=[-0.2114829, 0.5923458])
+EUCM = dict(model="eucm", imageWidth=160, imageHeight=100, focalLengthX=60.0, focalLengthY=60.3,
+            principalPointX=79.2, principalPointY=50.8, distortionCoefficients=[0.6248751, 1.0431256])
 
 #: blob centroid vs model.project, in preview pixels. Measured: below 0.1 px (see docs/preview.md);
 #: the bound leaves room for Monte Carlo noise at 16 samples and the image of a sphere not being
@@ -290,6 +294,8 @@ CASES = [
     ("kannala-brandt4 190 deg", FISHEYE_190, 1.0, None),
     ("kannala-brandt4 190 deg, equidistant fisheye ideal", FISHEYE_190, 1.0, (core.FISHEYE,)),
     ("omnidir xi=0.9", OMNIDIR, 1.0, None),
+    ("doublesphere xi=-0.21 alpha=0.59", DOUBLE_SPHERE, 1.0, None),
+    ("eucm alpha=0.62 beta=1.04", EUCM, 1.0, None),
     ("brown-conrady k1=-0.3, polynomial fisheye ideal", BROWN_CONRADY, 0.5, (core.POLYNOMIAL,)),
 ]
 
