@@ -388,8 +388,8 @@ BASE_CAM = {"camera_model": "pinhole", "intrinsics": [458.654, 457.296, 367.215,
 
 
 @pytest.mark.parametrize("change, path, words", [
-    ({"camera_model": "ds", "intrinsics": [0.1, 0.6, 1.0, 1.0, 1.0, 1.0]}, "cam0.camera_model", "double sphere"),
-    ({"camera_model": "eucm", "intrinsics": [0.6, 1.0, 1.0, 1.0, 1.0, 1.0]}, "cam0.camera_model", "no equivalent"),
+    ({"camera_model": "ds", "intrinsics": [0.1, 0.6, 1.0, 1.0, 1.0, 1.0]}, "cam0.distortion_model", "takes distortion_model none"),
+    ({"camera_model": "eucm", "intrinsics": [0.6, 1.0, 1.0, 1.0, 1.0], "distortion_model": "none"}, "cam0.intrinsics", "expected 6"),
     ({"camera_model": "mei"}, "cam0.camera_model", "unknown"),
     ({"distortion_model": "fov", "distortion_coeffs": [0.9]}, "cam0.distortion_model", "no equivalent"),
     ({"distortion_model": "radtan8"}, "cam0.distortion_model", "unknown"),

@@ -308,3 +308,25 @@ def test_formats_without_these_models_refuse_them(tmp_path, model, coefficients)
     with pytest.raises(CalibrationError, match=f"'{model}'") as caught:
         opencv_stereo.dump(doc, tmp_path / "stereo.yaml")
     assert caught.value.path == "cameras[1].model"
+
+
+def test_kalibr_ds_and_eucm_round_trip_bit_for_bit():
+    """Kalibr's camchain holds both: ``camera_model: ds`` with intrinsics [xi, alpha, fu, fv,
+    pu, pv], ``eucm`` with [alpha, beta, fu, fv, pu, pv], ``distortion_model: none``."""
+    from addon.calibration.formats import kalibr
+
+    doc = example()
+    del doc["imuToOutput"]  # Kalibr has no field for it
+    doc["cameras"][0].update(model="doublesphere", distortionCoefficients=[-0.21148290000000001, 0.5923458])
+    doc["cameras"][1].update(model="eucm", distortionCoefficients=[0.6248751, 1.0431256])
+    text = kalibr.write_kalibr(doc)
+    assert "camera_model: ds" in text and "camera_model: eucm" in text and text.count("distortion_model: none") == 2
+    cam0 = doc["cameras"][0]
+    intrinsics = f"intrinsics: [{-0.21148290000000001!r}, 0.5923458, {cam0['focalLengthX']!r}"
+    assert intrinsics in text
+    back = kalibr.read_kalibr(text)
+    for ours, theirs in zip(back["cameras"], doc["cameras"]):
+        for key in ("model", "distortionCoefficients", "focalLengthX", "focalLengthY", "principalPointX",
+                    "principalPointY", "imageWidth", "imageHeight"):
+            assert document.same_values(ours[key], theirs[key]), key
+    assert kalibr.write_kalibr(back) == text

@@ -11,7 +11,9 @@ pinhole / equidistant [k1..k4]  kannala-brandt4 [k1..k4] (= k0..k3)
 pinhole / none                  pinhole []
 omni [xi fu fv pu pv] / radtan  omnidir [k1, k2, s=0, xi, p1, p2]
 omni / none                     omnidir [0, 0, 0, xi, 0, 0]
-ds, eucm, fov, omni/equidistant  no equivalent: CalibrationError
+ds [xi alpha fu fv pu pv]/none  doublesphere [xi, alpha]
+eucm [alpha beta fu ..] / none  eucm [alpha, beta]
+fov, omni/equidistant           no equivalent: CalibrationError
 ==============================  =====================================================
 
 Extrinsics: ``T_cam_imu`` (IMU -> camera) is ``imuToCamera``. A camera without one is
@@ -37,10 +39,8 @@ _CAMERA_KEY = re.compile(r"^cam(0|[1-9][0-9]*)$", re.ASCII)
 #: what looks like a camera key but is not one (``cam01``, ``cam\u0661`` in Arabic-Indic digits)
 _LIKE_A_CAMERA_KEY = re.compile(r"^cam\s*\d+\s*$")
 
-_NO_EQUIVALENT_CAMERA = {
-    "ds": "double sphere",
-    "eucm": "extended unified (EUCM)",
-}
+#: Kalibr's closed-form camera models: their two parameters lead the intrinsics, no distortion
+_UNIFIED = {"ds": "doublesphere", "eucm": "eucm"}
 _RADTAN_ZEROS = [0.0, 0.0, 0.0, 0.0]
 
 
@@ -97,16 +97,21 @@ def _intrinsics(fields: Fields, node: dict, path: str, camera_model: str):
     if camera_model == "omni":
         xi, fx, fy, cx, cy = fields.numbers(fields.get(node, "intrinsics", path), key_path, (5,))
         return fx, fy, cx, cy, xi
+    if camera_model in _UNIFIED:
+        first, second, fx, fy, cx, cy = fields.numbers(fields.get(node, "intrinsics", path), key_path, (6,))
+        return fx, fy, cx, cy, [first, second]
     model_path = join_path(path, "camera_model")
-    if camera_model in _NO_EQUIVALENT_CAMERA:
-        raise fields.error(f"Kalibr camera model {camera_model!r} ({_NO_EQUIVALENT_CAMERA[camera_model]}) "
-                           "has no equivalent in calibration.json", model_path)
-    raise fields.error(f"unknown Kalibr camera model {camera_model!r}; expected pinhole or omni", model_path)
+    raise fields.error(f"unknown Kalibr camera model {camera_model!r}; expected pinhole, omni, ds or eucm", model_path)
 
 
 def _distortion(fields: Fields, node: dict, path: str, camera_model: str, distortion_model: str, xi):
     model_path = join_path(path, "distortion_model")
     coeff_path = join_path(path, "distortion_coeffs")
+    if camera_model in _UNIFIED and distortion_model != "none":
+        raise fields.error(f"Kalibr {camera_model} takes distortion_model none, not {distortion_model!r}", model_path)
+    if camera_model in _UNIFIED:
+        fields.numbers(node.get("distortion_coeffs") or [], coeff_path, (0,))
+        return _UNIFIED[camera_model], xi
     if distortion_model == "none":
         fields.numbers(node.get("distortion_coeffs") or [], coeff_path, (0,))
         if camera_model == "omni":
@@ -218,6 +223,8 @@ def _kalibr_camera(camera):
             raise CalibrationError(f"Kalibr omni has no skew; s = {skew!r} cannot be written to Kalibr",
                                    camera.coefficient_path(2))
         return "omni", [xi] + pinhole, "radtan", [k1, k2, p1, p2]
+    if camera.model in ("doublesphere", "eucm"):
+        return {"doublesphere": "ds", "eucm": "eucm"}[camera.model], list(c) + pinhole, "none", []
     raise CalibrationError(f"model {camera.model!r} cannot be written to Kalibr", f"{camera.path}.model")
 
 
