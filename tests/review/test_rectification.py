@@ -245,6 +245,9 @@ def model_pairs():
         "kannala-brandt4": document.load(EXAMPLE),
         "kannala-brandt18": stereo("kannala-brandt18", KB18),
         "omnidir": stereo("omnidir", OMNIDIR, intrinsics=[dict(EUROC, focalLengthX=800.0, focalLengthY=800.0)] * 2),
+        "doublesphere": stereo("doublesphere", [-0.2114829, 0.5923458],
+                               intrinsics=[dict(EUROC, focalLengthX=370.0, focalLengthY=370.0)] * 2),
+        "eucm": stereo("eucm", [0.6248751, 1.0431256], intrinsics=[dict(EUROC, focalLengthX=460.0, focalLengthY=460.0)] * 2),
         "different-sizes": stereo(intrinsics=(EUROC, dict(EUROC, imageWidth=640, imageHeight=400,
                                                             principalPointX=318.2, principalPointY=201.7))),
     }
