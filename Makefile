@@ -5,6 +5,7 @@
 #   make test                  the suite on the current LTS (BLENDER=5.2, venv .venv)
 #   make test BLENDER=4.2      the suite on another release (venv .venv-4.2)
 #   make test-all              the suite on every supported release, one after the other
+#   make test-sdk              the Spectacular AI SDK's checks of synthetic recordings (sdk_tests/)
 BLENDERS := 4.2 4.5 5.2 5.3
 BLENDER ?= 5.2
 ifeq ($(filter $(BLENDER),$(BLENDERS)),)
@@ -15,7 +16,7 @@ VENV := $(if $(filter 5.2,$(BLENDER)),.venv,.venv-$(BLENDER))
 PY := $(VENV)/bin/python
 REQUIREMENTS := requirements/blender-$(BLENDER).txt
 
-.PHONY: venv browser demo test test-all build bench clean
+.PHONY: venv browser ffmpeg sdk-venv demo test test-all test-sdk build bench clean
 
 venv: $(VENV)/.installed
 
@@ -36,6 +37,43 @@ browser:
 		echo "installing Debian's chromium (the report's browser test)"; \
 		sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
 		$$sudo apt-get install -y chromium || { $$sudo apt-get update && $$sudo apt-get install -y chromium; }; }
+
+# The Spectacular AI SDK (free for non-commercial use) is a test oracle only: it has its own venv,
+# for the Python its wheel and the checks need, and the extension never imports it.
+SDK_VENV := .venv-sdk
+SDK_PY := $(SDK_VENV)/bin/python
+SDK_RECORDINGS ?= out/sdk
+
+sdk-venv: $(SDK_VENV)/.installed
+
+$(SDK_VENV)/.installed: requirements/sdk.txt
+	@python=$$(tools/find_python 3.11) || exit 1; \
+	if [ -e $(SDK_PY) ] && ! $(SDK_PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then \
+		echo "$(SDK_VENV) was made by another Python: making it anew"; rm -rf $(SDK_VENV); fi; \
+	[ -e $(SDK_PY) ] || { echo "making $(SDK_VENV) for the Spectacular AI SDK with $$python"; $$python -m venv $(SDK_VENV); }
+	$(SDK_PY) -m pip install --quiet --disable-pip-version-check --upgrade pip
+	$(SDK_PY) -m pip install --quiet --disable-pip-version-check -r requirements/sdk.txt
+	touch $@
+
+# The SDK's Replay decodes the recordings' videos with the ffmpeg command: Debian's package,
+# installed here when it is missing (as root, else with sudo).
+ffmpeg:
+	@command -v ffmpeg >/dev/null 2>&1 || { \
+		echo "installing Debian's ffmpeg (the SDK's Replay reads the recordings' videos with it)"; \
+		sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+		$$sudo apt-get install -y ffmpeg || { $$sudo apt-get update && $$sudo apt-get install -y ffmpeg; }; }
+
+# Renders the recordings of sdk_tests/recordings.py with Blender 5.2's bpy (kept when already
+# there with the same options), then runs the SDK's checks of them in the SDK's venv.
+test-sdk: sdk-venv ffmpeg
+	@$(MAKE) --no-print-directory venv BLENDER=5.2
+	@started=$$(date +%s); \
+	echo "== rendering the recordings into $(SDK_RECORDINGS)"; \
+	.venv/bin/python sdk_tests/recordings.py $(SDK_RECORDINGS) || exit 1; \
+	rendered=$$(date +%s); \
+	echo "== the Spectacular AI SDK's checks ($$($(SDK_PY) -c 'import importlib.metadata as m; print(m.version("spectacularAI"))'))"; \
+	SDK_RECORDINGS=$(abspath $(SDK_RECORDINGS)) $(SDK_PY) -m pytest -q -s --tb=short sdk_tests; status=$$?; \
+	echo "test-sdk: rendering $$((rendered - started)) s, checks $$(($$(date +%s) - rendered)) s"; exit $$status
 
 demo: venv
 	$(PY) tools/demo.py

@@ -159,3 +159,18 @@ def test_an_import_cycle_is_caught(tmp_path):
     (tmp_path / "b.py").write_text("def f():\n    from .a import g\n")
     found = cycles({"addon.calibration.a": tmp_path / "a.py", "addon.calibration.b": tmp_path / "b.py"})
     assert found == [["addon.calibration.a", "addon.calibration.b", "addon.calibration.a"]]
+
+
+def test_the_sdk_is_an_oracle_from_outside():
+    """The Spectacular AI SDK (free for non-commercial use) is never part of the extension: no
+    module of it imports the SDK, and the SDK's checks (sdk_tests/, in the SDK's venv) use the
+    bpy-free core only."""
+    sdk = ("spectacularAI", "spectacularAI_native")
+    found = [f"{path.relative_to(ROOT)}:{line}: imports {imported}" for name, path in MODULES.items()
+             for line, imported in imports_of(name, path) if imported.split(".")[0] in sdk]
+    for path in sorted((ROOT / "sdk_tests").rglob("*.py")):
+        for line, imported in imports_of("sdk_tests." + path.stem, path):
+            top = imported.split(".")[0]
+            if top in BLENDER_MODULES or top in ("blender", "operators", "panels", "tests"):
+                found.append(f"{path.relative_to(ROOT)}:{line}: imports {imported} (the SDK's venv has no bpy)")
+    assert found == []

@@ -56,7 +56,7 @@ def test_zip_holds_the_extension_and_its_wheels_only(package):
     assert [w.split("-")[0] for w in wheels] == ["wheels/opencv_python_headless", "wheels/pyyaml", "wheels/pyyaml"]
     assert all("manylinux" in w for w in wheels)
     assert {w.split("-")[2] for w in wheels} == {"cp37", "cp311", "cp313"}
-    development = ("tests/", "tools/", "benchmarks/", "requirements/", "docs/", "examples/", "bin/", ".venv", ".ci/", "Makefile", "README.md", ".gitignore")
+    development = ("tests/", "sdk_tests/", "tools/", "benchmarks/", "requirements/", "docs/", "examples/", "bin/", ".venv", ".ci/", "Makefile", "README.md", ".gitignore")
     assert not [n for n in names if n.startswith(development) or n.endswith((".pyc", ".txt", ".zip"))]
     top = {n.split("/")[0] for n in names}
     assert top <= {"blender_manifest.toml", "LICENSE", "wheels", "addon", "blender", "operators", "panels"} | {p.name for p in ROOT.glob("*.py")}

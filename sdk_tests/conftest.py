@@ -1,0 +1,49 @@
+"""The SDK checks' set-up: the repo root on sys.path (the bpy-free core, ``addon/``, for the
+camera models) and the recordings' folder, rendered before by ``sdk_tests/recordings.py``.
+
+``SDK_RECORDINGS`` names that folder (``make test-sdk`` sets it); default ``out/sdk``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import oracle  # noqa: E402
+from recordings import RECORDINGS  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def recordings_folder() -> Path:
+    return Path(os.environ.get("SDK_RECORDINGS", ROOT / "out" / "sdk")).resolve()
+
+
+def _folder(recordings_folder: Path, recording) -> Path:
+    folder = recordings_folder / recording.name
+    assert (folder / "data.jsonl").is_file() and (folder / "data.mkv").is_file(), (
+        f"{folder} holds no recording: render it first (.venv/bin/python sdk_tests/recordings.py {recordings_folder})")
+    return folder
+
+
+@pytest.fixture(scope="session", params=RECORDINGS, ids=lambda r: r.name)
+def recording(request):
+    return request.param
+
+
+@pytest.fixture(scope="session")
+def replay(recording, recordings_folder) -> oracle.ReplayRun:
+    """The SDK's VIO over the recording, run once per recording."""
+    return oracle.replay(_folder(recordings_folder, recording))
+
+
+@pytest.fixture(scope="session")
+def calibration(recording, recordings_folder) -> oracle.CalibrationRun:
+    """``sai-cli calibrate`` of the recording, run once per recording."""
+    return oracle.calibrate(_folder(recordings_folder, recording), recording)

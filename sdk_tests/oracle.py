@@ -1,0 +1,183 @@
+"""The Spectacular AI SDK as an oracle of a synthetic recording: its VIO (``spectacularAI.Replay``)
+and its calibration (``sai-cli calibrate``) run on the folder from outside, and what they find is
+compared with the truth the folder holds (``calibration.json``, ``trajectory.csv``,
+``recording.json``).
+
+Runs in the SDK's venv only (``make test-sdk``); the extension never imports the SDK. The
+comparisons use the extension's bpy-free camera models (``addon.lenses.camera_models``).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from addon.lenses.camera_models import camera_model_from_json
+
+from recordings import PATTERN, Recording, tag_size
+
+
+# --------------------------------------------------------------------------------------------
+# the truth
+
+
+def truth_calibration(folder: Path) -> dict:
+    return json.loads((folder / "calibration.json").read_text())
+
+
+def recording_options(folder: Path) -> dict:
+    return json.loads((folder / "recording.json").read_text())
+
+
+def frame_times(folder: Path) -> np.ndarray:
+    """The stamps of the ``frames`` lines of data.jsonl (s, the IMU's clock)."""
+    times = []
+    with open(folder / "data.jsonl", encoding="utf-8") as handle:
+        for line in handle:
+            if '"frames"' in line:
+                times.append(json.loads(line)["time"])
+    return np.array(times)
+
+
+def imu_positions(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """trajectory.csv: times (s) and the IMU's position in the world (N x 3, m)."""
+    table = np.loadtxt(folder / "trajectory.csv", delimiter=",", comments="#", ndmin=2)
+    return table[:, 0] * 1e-9, table[:, 1:4]
+
+
+# --------------------------------------------------------------------------------------------
+# the VIO
+
+
+def rigid_alignment(estimate: np.ndarray, truth: np.ndarray, with_scale: bool = False):
+    """The similarity s R x + t that takes ``estimate`` (N x 3) closest to ``truth`` in the least
+    squares (Umeyama 1991; s = 1 without ``with_scale``): returns (aligned estimate, s)."""
+    mean_e, mean_t = estimate.mean(axis=0), truth.mean(axis=0)
+    e, t = estimate - mean_e, truth - mean_t
+    u, sigma, vt = np.linalg.svd(t.T @ e / len(e))
+    flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    rotation = u @ flip @ vt
+    scale = float(np.trace(np.diag(sigma) @ flip) / (e ** 2).sum(axis=1).mean()) if with_scale else 1.0
+    return scale * e @ rotation.T + mean_t, scale
+
+
+@dataclass(repr=False)
+class ReplayRun:
+    folder: Path
+    frame_times: np.ndarray  # every frame of data.jsonl
+    times: np.ndarray  # every output of the VIO
+    statuses: list[str]  # INIT, TRACKING, LOST_TRACKING
+    positions: np.ndarray  # the IMU's position in the VIO's world at each output
+    seconds: float
+
+    def __repr__(self) -> str:
+        return f"ReplayRun({self.folder.name}: {len(self.times)} outputs, {len(self.frame_times)} frames)"
+
+    def truth_at(self, times: np.ndarray) -> np.ndarray:
+        truth_times, truth = imu_positions(self.folder)
+        return np.stack([np.interp(times, truth_times, truth[:, k]) for k in range(3)], axis=1)
+
+
+def replay(folder: Path) -> ReplayRun:
+    """Runs the SDK's VIO over ``folder`` (its own calibration.json and vio_config.yaml), as fast
+    as it goes."""
+    import spectacularAI
+
+    calibration = truth_calibration(folder)
+    # the SDK's pose is of its output frame (imuToOutput; the recording's vio_config.yaml says
+    # outputCameraPose: false): the IMU's origin in that frame, carried into the world
+    imu_in_output = np.asarray(calibration.get("imuToOutput", np.eye(4)), dtype=float)[:, 3]
+    times, statuses, positions = [], [], []
+
+    def on_output(output):
+        times.append(output.pose.time)
+        statuses.append(output.status.name)
+        positions.append((np.asarray(output.pose.asMatrix()) @ imu_in_output)[:3])
+
+    started = time.perf_counter()
+    session = spectacularAI.Replay(str(folder))
+    session.setOutputCallback(on_output)
+    session.runReplay()
+    session.close()
+    return ReplayRun(folder, frame_times(folder), np.array(times), statuses,
+                     np.array(positions).reshape(-1, 3), time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
+# the calibration
+
+
+@dataclass(repr=False)
+class CalibrationRun:
+    folder: Path
+    output: dict  # the calibration.json sai-cli wrote
+    report: dict  # its report's checks (--output_json): coverage, reprojection, passed
+    seconds: float
+
+    def __repr__(self) -> str:
+        return f"CalibrationRun({self.folder.name}: report passed {self.report.get('passed')})"
+
+
+def calibrate(folder: Path, recording: Recording) -> CalibrationRun:
+    """``sai-cli calibrate`` of ``folder`` into ``folder/sdk-calibration/`` (a run already there
+    for the same command is kept: the checks of one recording share it)."""
+    out = folder / "sdk-calibration"
+    out.mkdir(exist_ok=True)
+    command = [str(Path(sys.executable).parent / "sai-cli"), "calibrate", str(folder),
+               "--cam_model", recording.cam_model, "--pattern_type", PATTERN, "--tag_size", f"{tag_size():g}",
+               "--opt_cam_time_offset", "--report_path", str(out / "report-data.json"),
+               "--output_json", str(out / "report.json"), "--output", str(out / "calibration.json")]
+    stamp = out / "command.json"
+    done = out / "seconds.txt"
+    if not (stamp.exists() and json.loads(stamp.read_text()) == command and done.exists()):
+        for stale in (stamp, done, out / "calibration.json", out / "report.json"):
+            stale.unlink(missing_ok=True)
+        started = time.perf_counter()
+        with open(out / "sai-cli.log", "w", encoding="utf-8") as log:
+            run = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT)
+        assert run.returncode == 0, f"sai-cli calibrate failed (exit {run.returncode}): see {out / 'sai-cli.log'}"
+        stamp.write_text(json.dumps(command))
+        done.write_text(f"{time.perf_counter() - started:.1f}\n")
+    return CalibrationRun(folder, json.loads((out / "calibration.json").read_text()),
+                          json.loads((out / "report.json").read_text()), float(done.read_text()))
+
+
+# --------------------------------------------------------------------------------------------
+# comparisons
+
+
+def rotation_degrees(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle of the rotation between the 3x3 parts of ``a`` and ``b``."""
+    r = np.asarray(a)[:3, :3] @ np.asarray(b)[:3, :3].T
+    return float(np.degrees(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def cam0_to_cam1(calibration: dict) -> np.ndarray:
+    """T_0->1 = imuToCamera_1 . imuToCamera_0^-1 (the manual's identity)."""
+    imu_to_cam0, imu_to_cam1 = (np.asarray(c["imuToCamera"], dtype=float) for c in calibration["cameras"][:2])
+    return imu_to_cam1 @ np.linalg.inv(imu_to_cam0)
+
+
+def lens_error_px(truth: dict, calibrated: dict, step: float = 4.0) -> tuple[float, tuple[float, float], float]:
+    """The largest distance (px) between a pixel and where the calibrated model projects the
+    truth's ray through it, over a grid covering the whole image (every ``step`` px, the edge
+    pixel centres included): (that distance, the pixel where it is, the fraction of the grid
+    within 1 px). A ray the calibrated model cannot
+    project counts as infinitely far."""
+    true_model, model = camera_model_from_json(truth), camera_model_from_json(calibrated)
+    width, height = int(truth["imageWidth"]), int(truth["imageHeight"])
+    u = np.unique(np.append(np.arange(0.0, width, step), width - 1.0))
+    v = np.unique(np.append(np.arange(0.0, height, step), height - 1.0))
+    pixels = np.stack(np.meshgrid(u, v), axis=-1).reshape(-1, 2)
+    rays = true_model.unproject(pixels)
+    assert np.isfinite(rays).all(), "the truth's lens has no ray for some pixel of its image"
+    error = np.linalg.norm(model.project(rays) - pixels, axis=1)
+    error[~np.isfinite(error)] = np.inf
+    worst = int(np.argmax(error))
+    return float(error[worst]), (float(pixels[worst, 0]), float(pixels[worst, 1])), float((error < 1.0).mean())
