@@ -54,7 +54,7 @@ class Recording:
 RECORDINGS = (
     # the manual's stereo rig at half its resolution (640 x 400)
     Recording("kb4", ROOT / "examples" / "recording-rig.json", "kb4", "kannala-brandt4", seed=0),
-    # a Brown-Conrady stereo rig (k1, k2, p1, p2, k3; 640 x 400, 104 degrees across), the manual's extrinsics
+    # a Brown-Conrady stereo rig (k1, k2, p1, p2, k3; 640 x 400, 97 degrees across, a ray for every pixel), the manual's extrinsics
     Recording("brown-conrady", RIGS / "brown-conrady.json", "pinhole-radtan8", "brown-conrady", seed=1),
 )
 
