@@ -6,13 +6,15 @@ main venv, through ``bin/calibration record`` (Blender as a module):
 
     .venv/bin/python sdk_tests/recordings.py out/sdk
 
-A folder already recorded with the same options is kept (``record`` skips the frames on disk);
-one recorded with other options is made anew.
+A folder already recorded with the same options and input files is kept (``record`` skips the
+frames on disk); one recorded otherwise is made anew. A change of the renderer is not seen:
+remove the folder (CI starts from none).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import shutil
 import subprocess
@@ -73,10 +75,12 @@ def render(recording: Recording, folder: Path) -> dict:
     ``record --json``'s entry for it."""
     stamp = folder / "sdk-test-options.json"
     options = recording.record_arguments(folder)
-    if folder.exists() and (not stamp.exists() or json.loads(stamp.read_text()) != options):
+    inputs = {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in (recording.rig, TARGET, IMU_NOISE)}
+    made = {"options": options, "inputs": inputs}
+    if folder.exists() and (not stamp.exists() or json.loads(stamp.read_text()) != made):
         shutil.rmtree(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    stamp.write_text(json.dumps(options))
+    stamp.write_text(json.dumps(made))
     started = time.perf_counter()
     log = folder / "record.log"  # Blender's render lines and record's progress
     with open(log, "w", encoding="utf-8") as stderr:
