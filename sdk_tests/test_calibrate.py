@@ -4,6 +4,7 @@ report passes, and the intrinsics, lens, extrinsics and time shift it finds are 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import oracle
 
@@ -13,8 +14,9 @@ def test_the_report_passes_coverage(calibration):
     print(f"\n{calibration.folder.name}: sai-cli calibrate {calibration.seconds:.0f} s; coverage "
           + ", ".join(f"{e['cameraInds']} {e['bucketsCoverage']:.3f}/{e['threshold']:g}" for e in entries))
     failed = [e for e in entries if not e["passed"]]
-    assert not failed, "coverage under the SDK's threshold: " + ", ".join(
-        f"cameras {e['cameraInds']} {e['bucketsCoverage']:.3f} < {e['threshold']:g}" for e in failed)
+    if failed:  # the entries hold the report's figures as base64 PNGs: say the numbers only
+        pytest.fail("coverage under the SDK's threshold: " + ", ".join(
+            f"cameras {e['cameraInds']} {e['bucketsCoverage']:.3f} < {e['threshold']:g}" for e in failed))
 
 
 def test_the_report_passes_reprojection(calibration):
@@ -24,7 +26,8 @@ def test_the_report_passes_reprojection(calibration):
         return f"cameras {e['cameraInds']} {e['errorCam']:.3f}/{e['thresholdCam']:g} px, with IMU {imu}/{e['thresholdCamImu']:g} px"
     print(f"\n{calibration.folder.name}: reprojection " + "; ".join(text(e) for e in entries))
     failed = [e for e in entries if not e["passed"]]
-    assert not failed, "reprojection over the SDK's threshold: " + "; ".join(text(e) for e in failed)
+    if failed:
+        pytest.fail("reprojection over the SDK's threshold: " + "; ".join(text(e) for e in failed))
 
 
 def test_the_model_is_the_one_asked_for(calibration, recording):
