@@ -42,7 +42,12 @@ CAMERA_FIELDS = (
     "model",
     "distortionCoefficients",
     "imuToCamera",
+    "imuToCameraShiftSeconds",
 )
+
+
+#: the optional camera fields (a camera without them is complete)
+OPTIONAL_CAMERA_FIELDS = ("imuToCameraShiftSeconds",)
 
 
 TOP_LEVEL_FIELDS = ("cameras", "imuToOutput")
@@ -81,6 +86,9 @@ class Camera:
     key_order: tuple[str, ...] = ()
     #: ``False`` when the source had no ``distortionCoefficients`` field (a bare pinhole)
     has_coefficient_field: bool = True
+    #: ``imuToCameraShiftSeconds`` (optional; None when absent): the SDK's camera-IMU time
+    #: offset, t_imu = t_camera - shift (a frame stamped t shows the scene at IMU time t - shift)
+    imu_to_camera_shift_seconds: float | None = None
 
     @property
     def imu_to_camera_matrix(self) -> np.ndarray:
@@ -99,6 +107,8 @@ class Camera:
         }
         if self.has_coefficient_field or self.distortion_coefficients:
             values["distortionCoefficients"] = list(self.distortion_coefficients)
+        if self.imu_to_camera_shift_seconds is not None:
+            values["imuToCameraShiftSeconds"] = self.imu_to_camera_shift_seconds
         return _ordered(values, self.extra, self.key_order, CAMERA_FIELDS)
 
     def with_changes(self, **changes) -> "Camera":
@@ -463,9 +473,12 @@ def parse_camera(data: Any, path: str) -> Camera:
                                path=coefficients_path)
     coefficients = _number_list(listed, coefficients_path)
     imu_to_camera = parse_rigid_matrix(need("imuToCamera"), join_path(path, "imuToCamera"))
+    shift = None
+    if "imuToCameraShiftSeconds" in data:
+        shift = _number(data["imuToCameraShiftSeconds"], join_path(path, "imuToCameraShiftSeconds"))
     extra = {k: v for k, v in data.items() if k not in CAMERA_FIELDS}
     return Camera(
-        width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera, extra, tuple(data), has_field
+        width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera, extra, tuple(data), has_field, shift
     )
 
 

@@ -65,7 +65,7 @@ def test_new_fields_are_added_in_canonical_order():
     first = calibration.cameras[0]
     bare = document.parse_camera({k: v for k, v in first.to_json().items() if k != "distortionCoefficients"} | {"model": "pinhole"}, "c")
     changed = bare.with_changes(distortion_coefficients=[0.1, 0.0, 0.0])
-    assert list(changed.to_json()) == list(document.CAMERA_FIELDS)
+    assert list(changed.to_json()) == [f for f in document.CAMERA_FIELDS if f not in document.OPTIONAL_CAMERA_FIELDS]
 
 
 def test_write_failure_keeps_existing_file(tmp_path):
