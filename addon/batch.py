@@ -168,13 +168,16 @@ def output_format(path: str | os.PathLike, to: str | None) -> str:
                            f"{OUTPUT_NAME_RULE}; or give --to ({', '.join(FORMATS)})")
 
 
-def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:
-    """Read and validate a calibration in any supported format."""
-    calibration, fmt, _text = load_any_with_text(path, fmt)
+def load_any(path: str | os.PathLike, fmt: str | None = None,
+             warnings: list[str] | None = None) -> tuple[Calibration, str]:
+    """Read and validate a calibration in any supported format. ``warnings``: a list to append
+    what calibration.json cannot hold of another format's file to (one line per field)."""
+    calibration, fmt, _text = load_any_with_text(path, fmt, warnings)
     return calibration, fmt
 
 
-def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str, str | None]:
+def load_any_with_text(path: str | os.PathLike, fmt: str | None = None,
+                       warnings: list[str] | None = None) -> tuple[Calibration, str, str | None]:
     """``load_any``, and the file's text when it is a calibration.json (for an export that keeps
     the spelling of unchanged values, ``document.dump(..., keep_text=)``)."""
     name = os.path.basename(os.fspath(path))
@@ -188,26 +191,29 @@ def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple
     if fmt == "kalibr-imu":
         raise CalibrationError("a Kalibr IMU noise model, not a camera calibration", file=name)
     reader = _readers()[fmt]
-    data = reader(data, file=name)
+    data = reader(data, file=name, warnings=warnings)
     try:
         return document.parse_calibration(data), fmt, None
     except CalibrationError as err:
         raise err.with_file(name) from None
 
 
-def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0) -> None:
-    """Write atomically in ``fmt``; an existing file is only replaced by a complete new one."""
+def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0,
+             warnings: list[str] | None = None) -> None:
+    """Write atomically in ``fmt``; an existing file is only replaced by a complete new one.
+    ``warnings``: a list to append what ``fmt`` cannot hold to (one line per field; calibration.json
+    holds everything)."""
     from .calibration.formats import kalibr, opencv_stereo, ros_camera_info
 
     data = calibration.to_json()
     if fmt == "json":
         json_text.dump(calibration, path)
     elif fmt == "kalibr":
-        kalibr.dump(data, path)
+        kalibr.dump(data, path, warnings=warnings)
     elif fmt == "ros":
-        ros_camera_info.dump(data, path, camera)
+        ros_camera_info.dump(data, path, camera, warnings=warnings)
     elif fmt == "opencv":
-        opencv_stereo.dump(data, path)
+        opencv_stereo.dump(data, path, warnings=warnings)
     else:
         raise CalibrationError(f"unknown output format {fmt!r}")
 
@@ -533,7 +539,8 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
     root = common_folder(inputs)
 
     def plan(path):
-        calibration, found = load_any(path, fmt)
+        warnings: list[str] = []  # what the input has that calibration.json cannot hold
+        calibration, found = load_any(path, fmt, warnings)
         target_format = to if into_folder else output_format(output, to)
         base = output_path_for(path, output, target_format, root=root) if into_folder else output
         if target_format == "ros" and camera is None and len(calibration.cameras) > 1:
@@ -542,16 +549,24 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
             writes = [(f"{stem}_cam{index}{ext or '.yaml'}", index) for index in range(len(calibration.cameras))]
         else:
             writes = [(base, camera or 0)]
+        if target_format == "ros" and camera is not None:
+            warnings += [f"cameras[{index}]: ROS camera_info holds one camera (--camera {camera} written); dropped"
+                         for index in range(len(calibration.cameras)) if index != camera]
 
         def finish():
             for target, index in writes:
-                save_any(calibration, target, target_format, index)
+                save_any(calibration, target, target_format, index, warnings)
             return FileResult(path, True, found, outputs=[t for t, _ in writes],
-                              details={"summary": f"{found} -> {target_format}"})
+                              details={"summary": f"{found} -> {target_format}"}, warnings=_once(warnings))
 
         return Planned([t for t, _ in writes], finish)
 
     return run_planned(inputs, plan, into_folder)
+
+
+def _once(lines: list[str]) -> list[str]:
+    """``lines`` in order, each once (one ROS file per camera repeats ``imuToOutput``'s line)."""
+    return list(dict.fromkeys(lines))
 
 
 def compose(stereo_path: str, designed_path: str, output: str, reference: int = 0, to: str | None = None) -> FileResult:

@@ -23,4 +23,4 @@ access to the cameras of a document. It imports none of the format modules.
 from .common import (BROWN_CONRADY_NAMES, IDENTITY_4, ROTATION_TOLERANCE, OpenCVMatrix, read_source, parse_yaml,
                      MAX_EXPANDED_VALUES, load_mapping, describe, Fields, check_rigid, is_identity, rigid_inverse,
                      relative_transform, compose, identity, Camera, make_camera, document_cameras, first_nonzero,
-                     equidistant_coefficients, yaml_float, yaml_floats, yaml_string)
+                     equidistant_coefficients, yaml_float, yaml_floats, yaml_string, dropped, unheld_fields, INTRINSIC_FIELDS)

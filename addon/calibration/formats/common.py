@@ -494,6 +494,8 @@ class Camera:
     model: str
     coefficients: list[float]
     imu_to_camera: list[list[float]] | None
+    #: ``imuToCameraShiftSeconds``, None when the document has none
+    imu_to_camera_shift: float | None = None
 
     @property
     def path(self) -> str:
@@ -549,8 +551,35 @@ def document_cameras(document) -> list[Camera]:
         imu_to_camera = None
         if camera.get("imuToCamera") is not None:
             imu_to_camera = fields.rigid(camera["imuToCamera"], join_path(path, "imuToCamera"))
-        result.append(Camera(index, width, height, *numbers, model, coefficients, imu_to_camera))
+        shift = None
+        if "imuToCameraShiftSeconds" in camera:
+            shift = fields.number(camera["imuToCameraShiftSeconds"], join_path(path, "imuToCameraShiftSeconds"))
+        result.append(Camera(index, width, height, *numbers, model, coefficients, imu_to_camera, shift))
     return result
+
+
+def dropped(what: str, path: str, why: str = "") -> str:
+    """The warning for a value a conversion cannot carry: ``cameras[0].imuToOutput: Kalibr
+    camchain cannot hold it; dropped``."""
+    return f"{path}: {what} cannot hold it{f' ({why})' if why else ''}; dropped"
+
+
+def unheld_fields(document, what: str, camera_fields: Sequence[str], top_fields: Sequence[str] = ("cameras",),
+                  cameras: Iterable[int] | None = None) -> list[str]:
+    """A ``dropped`` warning for every field of a calibration document that a format ``what``
+    does not write: the top-level fields not in ``top_fields``, and the fields not in
+    ``camera_fields`` of the cameras ``cameras`` (default: all). Unknown fields count too."""
+    warnings = [dropped(what, key) for key in document if key not in top_fields]
+    entries = document.get("cameras") or []
+    for index in range(len(entries)) if cameras is None else cameras:
+        path = join_path("cameras", index)
+        warnings += [dropped(what, join_path(path, key)) for key in entries[index] if key not in camera_fields]
+    return warnings
+
+
+#: the camera fields every format here writes (the intrinsics)
+INTRINSIC_FIELDS = ("imageWidth", "imageHeight", "focalLengthX", "focalLengthY", "principalPointX", "principalPointY",
+                    "model", "distortionCoefficients")
 
 
 def first_nonzero(values: Sequence[float], start: int) -> int | None:

@@ -22,6 +22,13 @@ the identity, i.e. the cam0 frame stands in for the IMU frame. ``T_imu_cam`` (th
 as in OpenVINS' copies of Kalibr files) is accepted when ``T_cam_imu`` is absent, and the
 flat 16-number matrices of msckf_vio's copies are accepted too. ``T_cam_imu`` wins over
 ``T_cn_cnm1`` when a camera has both.
+
+Time offset: Kalibr's ``timeshift_cam_imu`` (t_imu = t_cam + timeshift_cam_imu) is the SDK's
+``imuToCameraShiftSeconds`` negated (t_imu = t_cam - imuToCameraShiftSeconds). A zero keeps its
+sign both ways (0.0 stays 0.0, -0.0 stays -0.0), so every double converts back bit for bit.
+
+Nothing is dropped silently: a reader or writer given a ``warnings`` list appends one line per
+value the other side cannot hold (``common.dropped``), naming the field.
 """
 
 from __future__ import annotations
@@ -29,8 +36,9 @@ from __future__ import annotations
 import re
 
 from ...errors import CalibrationError, join_path
-from .common import (Fields, compose, document_cameras, first_nonzero, equidistant_coefficients, identity, load_mapping,
-                     make_camera, relative_transform, rigid_inverse, yaml_floats, yaml_string, BROWN_CONRADY_NAMES)
+from .common import (Fields, compose, is_identity, document_cameras, dropped, first_nonzero, equidistant_coefficients, identity,
+                     load_mapping, make_camera, relative_transform, rigid_inverse, unheld_fields, yaml_float, yaml_floats,
+                     yaml_string, BROWN_CONRADY_NAMES, INTRINSIC_FIELDS)
 from ..files import write_text_atomic
 
 _CAMERA_KEY = re.compile(r"^cam(0|[1-9][0-9]*)$", re.ASCII)
@@ -43,9 +51,23 @@ _NO_EQUIVALENT_CAMERA = {
 }
 _RADTAN_ZEROS = [0.0, 0.0, 0.0, 0.0]
 
+#: what the reader takes from a camera's mapping (rostopic and cam_overlaps are looked at apart)
+_READ_CAMERA_KEYS = ("camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution", "T_cam_imu",
+                     "T_imu_cam", "T_cn_cnm1", "timeshift_cam_imu")
 
-def read_kalibr(source, *, file: str | None = None) -> dict:
-    """A calibration document from Kalibr camchain YAML (text or path)."""
+#: what the writer writes from a calibration.json camera
+_WRITTEN_CAMERA_FIELDS = INTRINSIC_FIELDS + ("imuToCamera", "imuToCameraShiftSeconds")
+
+
+def negated_shift(value: float) -> float:
+    """``timeshift_cam_imu`` <-> ``imuToCameraShiftSeconds``: the value negated, a zero kept as
+    it is (so 0.0 does not become -0.0). Its own inverse, bit for bit."""
+    return -value if value != 0.0 else value
+
+
+def read_kalibr(source, *, file: str | None = None, warnings: list[str] | None = None) -> dict:
+    """A calibration document from Kalibr camchain YAML (text or path). ``warnings``: a list to
+    append what calibration.json cannot hold to (a field of the file that is not read)."""
     data, fields = load_mapping(source, file)
     for key in data:
         if isinstance(key, str) and _LIKE_A_CAMERA_KEY.match(key) and not _CAMERA_KEY.match(key):
@@ -85,8 +107,44 @@ def read_kalibr(source, *, file: str | None = None) -> dict:
                                    join_path(path, "T_cn_cnm1"))
             previous_to_this = fields.rigid(node["T_cn_cnm1"], join_path(path, "T_cn_cnm1"), allow_flat=True)
             imu_to_camera = compose(previous_to_this, cameras[-1]["imuToCamera"])
-        cameras.append(make_camera(width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera))
+        camera = make_camera(width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera)
+        if node.get("timeshift_cam_imu") is not None:
+            shift = fields.number(node["timeshift_cam_imu"], join_path(path, "timeshift_cam_imu"))
+            camera["imuToCameraShiftSeconds"] = negated_shift(shift)
+        cameras.append(camera)
+    if warnings is not None:
+        warnings += _unread(data, indices)
     return {"cameras": cameras}
+
+
+def _unread(data: dict, indices: list[int]) -> list[str]:
+    """A warning for each field of a Kalibr file that calibration.json cannot hold: anything but
+    the cameras at the top, and per camera what is not read; ``rostopic`` and ``cam_overlaps``
+    only when they are not what ``write_kalibr`` writes back (its placeholders)."""
+    what = "calibration.json"
+    names = {f"cam{n}" for n in indices}
+    warnings = [dropped(what, str(key)) for key in data if key not in names]
+    for n in indices:
+        path = f"cam{n}"
+        node = data[path]
+        for key in node:
+            if key in _READ_CAMERA_KEYS:
+                continue
+            if key == "rostopic" and node[key] == _topic(n):
+                continue
+            if key == "cam_overlaps" and node[key] == _overlaps(n, len(indices)):
+                continue
+            warnings.append(dropped(what, join_path(path, str(key))))
+    return warnings
+
+
+def _topic(n: int) -> str:
+    return f"/cam{n}/image_raw"
+
+
+def _overlaps(n: int, count: int) -> list[int]:
+    """What is known to overlap: the stereo pair, the first two cameras (as the SDK assumes)."""
+    return [1 - n] if n < 2 and count > 1 else []
 
 
 def _intrinsics(fields: Fields, node: dict, path: str, camera_model: str):
@@ -149,7 +207,7 @@ def _imu_to_camera(fields: Fields, node: dict, path: str):
 # --------------------------------------------------------------------------- writing
 
 
-def write_kalibr(document, *, imu: bool = True) -> str:
+def write_kalibr(document, *, imu: bool = True, warnings: list[str] | None = None) -> str:
     """Kalibr camchain YAML text for a calibration document.
 
     ``imu=True`` writes ``camchain-imucam.yaml`` (``T_cam_imu`` on every camera);
@@ -157,10 +215,20 @@ def write_kalibr(document, *, imu: bool = True) -> str:
     n > 0 gets ``T_cn_cnm1 = imuToCamera[n] @ inv(imuToCamera[n-1])``. ``cam_overlaps``
     pairs cam0 and cam1 (the stereo pair: nothing else is known to overlap) and ``rostopic``
     is ``/camN/image_raw``: placeholders to edit.
-    ``imuToOutput`` has no Kalibr field and is not written. Raises CalibrationError for
-    what Kalibr cannot express (see ``_kalibr_camera``).
+    ``imuToCameraShiftSeconds`` is written as ``timeshift_cam_imu`` (negated). ``imuToOutput``
+    has no Kalibr field and is not written, nor are unknown fields: each is a line appended to
+    ``warnings`` (a list, when given). Raises CalibrationError for what Kalibr cannot express
+    (see ``_kalibr_camera``).
     """
     cameras = document_cameras(document)
+    if warnings is not None:
+        warnings += unheld_fields(document, "Kalibr camchain", _WRITTEN_CAMERA_FIELDS if imu else INTRINSIC_FIELDS
+                                  + ("imuToCamera",))
+        if not imu:
+            if not is_identity(cameras[0].require_imu_to_camera()):
+                warnings.append(dropped("Kalibr camchain.yaml", "cameras[0].imuToCamera", "it chains camera to camera"))
+            warnings += [dropped("Kalibr camchain.yaml", f"{c.path}.imuToCameraShiftSeconds", "it has no IMU")
+                         for c in cameras if c.imu_to_camera_shift is not None]
     lines = ["# Kalibr camera chain written from calibration.json by Camera-IMU Calibration.",
              "# cam_overlaps and rostopic are placeholders."]
     for camera in cameras:
@@ -180,10 +248,11 @@ def write_kalibr(document, *, imu: bool = True) -> str:
             previous = cameras[n - 1].require_imu_to_camera()
             lines.append("  T_cn_cnm1:")
             lines.extend(_matrix_lines(relative_transform(imu_to_camera, previous), f"{camera.path}.imuToCamera"))
-        # what is known to overlap: the stereo pair, the first two cameras (as the SDK assumes)
-        overlaps = str(1 - n) if n < 2 and len(cameras) > 1 else ""
-        lines.append(f"  cam_overlaps: [{overlaps}]")
-        lines.append(f"  rostopic: {yaml_string(f'/cam{n}/image_raw')}")
+        lines.append(f"  cam_overlaps: [{', '.join(map(str, _overlaps(n, len(cameras))))}]")
+        lines.append(f"  rostopic: {yaml_string(_topic(n))}")
+        if imu and camera.imu_to_camera_shift is not None:
+            shift = negated_shift(camera.imu_to_camera_shift)
+            lines.append(f"  timeshift_cam_imu: {yaml_float(shift, f'{camera.path}.imuToCameraShiftSeconds')}")
     return "\n".join(lines) + "\n"
 
 
@@ -226,10 +295,10 @@ def load(path) -> dict:
     return read_kalibr(path)
 
 
-def dump(document, path, *, imu: bool = True) -> None:
+def dump(document, path, *, imu: bool = True, warnings: list[str] | None = None) -> None:
     """Write a Kalibr camchain file atomically (nothing is touched if conversion fails)."""
-    text = write_kalibr(document, imu=imu)
+    text = write_kalibr(document, imu=imu, warnings=warnings)
     write_text_atomic(path, text)
 
 
-__all__ = ["read_kalibr", "write_kalibr", "load", "dump"]
+__all__ = ["read_kalibr", "write_kalibr", "negated_shift", "load", "dump"]

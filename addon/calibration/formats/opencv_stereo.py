@@ -16,7 +16,7 @@ The layout ``cv::stereoCalibrate`` results are usually saved in (``cv::FileStora
     width: 752                     # or image_width/image_height, or image_size: [w, h]
     height: 480
 
-Other keys (E, F, R1, R2, P1, P2, Q, ...) are ignored. The ``!!opencv-matrix`` nodes are
+Other keys (E, F, R1, R2, P1, P2, Q, ...) are not read: each is a warning (see below). The ``!!opencv-matrix`` nodes are
 read by our own YAML constructor and written by hand, no OpenCV needed.
 
 The file has no IMU: reading gives cam0 ``imuToCamera`` = identity (cam0 stands in for the
@@ -27,13 +27,19 @@ Distortion: ``D`` is OpenCV's (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[, tx, t
 ``brown-conrady``. ``cv::fisheye::stereoCalibrate`` files have 4 coefficients that mean
 k1..k4 of the fisheye model: pass ``model="kannala-brandt4"``. Files we write carry a
 ``model`` key so they read back with the right model.
+
+Nothing is dropped silently: given a ``warnings`` list, the reader appends a line for each key
+it does not read (E, F, the rectification), the writer one for each value of the document the
+file cannot hold (cam0's IMU extrinsics, a third camera, ``imuToCameraShiftSeconds``,
+``imuToOutput``, unknown fields).
 """
 
 from __future__ import annotations
 
 from ...errors import CalibrationError, join_path
-from .common import (Fields, OpenCVMatrix, check_rigid, describe, document_cameras, equidistant_coefficients, identity,
-                     load_mapping, make_camera, relative_transform, yaml_floats, yaml_string)
+from .common import (Fields, OpenCVMatrix, check_rigid, describe, document_cameras, dropped, equidistant_coefficients,
+                     identity, is_identity, load_mapping, make_camera, relative_transform, unheld_fields, yaml_floats,
+                     yaml_string, INTRINSIC_FIELDS)
 from ..files import write_text_atomic
 
 _COUNTS = {
@@ -43,15 +49,24 @@ _COUNTS = {
 }
 
 
+#: the top-level keys the reader may take (the rest are warnings)
+_READ_KEYS = ("model", "width", "height", "image_width", "image_height", "image_size", "imageSize",
+              "K1", "M1", "D1", "K2", "M2", "D2", "R", "T")
+
+_WHAT = "OpenCV stereo YAML"
+
+
 def read_opencv_stereo(source, *, file: str | None = None, model: str | None = None,
-                       image_size: tuple[int, int] | None = None) -> dict:
+                       image_size: tuple[int, int] | None = None, warnings: list[str] | None = None) -> dict:
     """A two-camera calibration document from OpenCV stereo YAML (text or path).
 
     ``model``: how to read D1/D2 (``brown-conrady``, ``kannala-brandt4`` or ``pinhole``);
     default: the file's ``model`` key, else ``brown-conrady``. ``image_size=(w, h)`` is used
-    when the file has no image size.
+    when the file has no image size. ``warnings``: a list to append each key not read to.
     """
     data, fields = load_mapping(source, file)
+    if warnings is not None:
+        warnings += [dropped("calibration.json", str(key)) for key in data if key not in _READ_KEYS]
     if model is None:
         model = fields.string(data["model"], "model") if data.get("model") is not None else "brown-conrady"
     if model not in _COUNTS:
@@ -164,11 +179,12 @@ def _image_size(fields: Fields, data: dict, image_size):
 # --------------------------------------------------------------------------- writing
 
 
-def write_opencv_stereo(document, *, cameras: tuple[int, int] = (0, 1)) -> str:
+def write_opencv_stereo(document, *, cameras: tuple[int, int] = (0, 1), warnings: list[str] | None = None) -> str:
     """OpenCV FileStorage stereo YAML for two cameras of a document.
 
     Both cameras must share model and image size (one ``model``/``width``/``height`` per
-    file). ``imuToOutput``, other cameras and cam0's own IMU extrinsics are not written.
+    file). ``imuToOutput``, other cameras, cam0's own IMU extrinsics and the time offsets are
+    not written: each is a line appended to ``warnings`` (a list, when given).
     """
     all_cameras = document_cameras(document)
     first, second = cameras
@@ -190,6 +206,12 @@ def write_opencv_stereo(document, *, cameras: tuple[int, int] = (0, 1)) -> str:
         raise CalibrationError(f"OpenCV stereo YAML holds one model; cameras are {cam0.model!r} and "
                                f"{cam1.model!r}", f"{cam1.path}.model")
     cam0_to_cam1 = relative_transform(cam1.require_imu_to_camera(), cam0.require_imu_to_camera())
+    if warnings is not None:
+        warnings += unheld_fields(document, _WHAT, INTRINSIC_FIELDS + ("imuToCamera",), cameras=cameras)
+        if not is_identity(cam0.require_imu_to_camera()):
+            warnings.append(dropped(_WHAT, f"{cam0.path}.imuToCamera", "it holds cam0 -> cam1 alone, R and T"))
+        warnings += [dropped(_WHAT, camera.path, "it holds two cameras") for camera in all_cameras
+                     if camera.index not in cameras]
 
     lines = ["%YAML:1.0", "---",
              f"model: {yaml_string(model0)}",
@@ -227,9 +249,9 @@ def load(path, *, model: str | None = None, image_size=None) -> dict:
     return read_opencv_stereo(path, model=model, image_size=image_size)
 
 
-def dump(document, path, *, cameras: tuple[int, int] = (0, 1)) -> None:
+def dump(document, path, *, cameras: tuple[int, int] = (0, 1), warnings: list[str] | None = None) -> None:
     """Write two cameras of a document as OpenCV stereo YAML, atomically."""
-    text = write_opencv_stereo(document, cameras=cameras)
+    text = write_opencv_stereo(document, cameras=cameras, warnings=warnings)
     write_text_atomic(path, text)
 
 

@@ -23,13 +23,19 @@ ROS has no IMU extrinsics: reading gives ``imuToCamera`` = identity, writing ign
 ``rectification_matrix`` and ``projection_matrix`` describe stereo rectification, which a
 calibration.json camera does not hold: reading checks their shape and ignores them,
 writing gives the unrectified identity and ``[K | 0]``.
+
+Nothing is dropped silently: given a ``warnings`` list, the reader appends a line for each value
+calibration.json cannot hold (a rectification that is not the identity, a projection that is
+not ``[K | 0]``, a camera name that is not ``cam0``, any other key), the writer one for each
+value of the document the file cannot hold (``imuToCamera`` unless the identity,
+``imuToCameraShiftSeconds``, ``imuToOutput``, unknown fields).
 """
 
 from __future__ import annotations
 
 from ...errors import CalibrationError, join_path
-from .common import (Fields, document_cameras, equidistant_coefficients, identity, load_mapping, make_camera,
-                     yaml_floats, yaml_string)
+from .common import (Fields, document_cameras, dropped, equidistant_coefficients, identity, is_identity, load_mapping,
+                     make_camera, unheld_fields, yaml_floats, yaml_string, INTRINSIC_FIELDS)
 from ..files import write_text_atomic
 
 _DISTORTION_COUNTS = {
@@ -39,8 +45,15 @@ _DISTORTION_COUNTS = {
 }
 
 
-def read_ros_camera_info(source, *, file: str | None = None) -> dict:
-    """A one-camera calibration document from ROS camera_info YAML (text or path)."""
+_READ_KEYS = ("image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+              "distortion_coefficients", "rectification_matrix", "projection_matrix")
+
+_WHAT = "ROS camera_info"
+
+
+def read_ros_camera_info(source, *, file: str | None = None, warnings: list[str] | None = None) -> dict:
+    """A one-camera calibration document from ROS camera_info YAML (text or path). ``warnings``:
+    a list to append what calibration.json cannot hold to."""
     data, fields = load_mapping(source, file)
     width = fields.image_size(fields.get(data, "image_width", ""), "image_width")
     height = fields.image_size(fields.get(data, "image_height", ""), "image_height")
@@ -66,9 +79,16 @@ def read_ros_camera_info(source, *, file: str | None = None) -> dict:
     if len(coefficients) not in counts:
         raise fields.error(f"{distortion_model} needs {' or '.join(map(str, counts))} coefficients, "
                            f"got {len(coefficients)}", "distortion_coefficients.data")
+    written = {"rectification_matrix": _IDENTITY_3, "projection_matrix": _projection(k[0][0], k[1][1], k[0][2], k[1][2])}
     for key, rows, cols in (("rectification_matrix", 3, 3), ("projection_matrix", 3, 4)):
         if data.get(key) is not None:
-            _matrix(fields, data, key, rows, cols)
+            matrix = _matrix(fields, data, key, rows, cols)
+            if warnings is not None and [x for row in matrix for x in row] != written[key]:
+                warnings.append(dropped("calibration.json", key, "a rectified view"))
+    if warnings is not None:
+        warnings += [dropped("calibration.json", str(key)) for key in data if key not in _READ_KEYS]
+        if data.get("camera_name") not in (None, "cam0"):
+            warnings.append(dropped("calibration.json", "camera_name"))
 
     model = "kannala-brandt4" if distortion_model == "equidistant" else "brown-conrady"
     camera = make_camera(width, height, k[0][0], k[1][1], k[0][2], k[1][2], model, coefficients, identity())
@@ -95,17 +115,32 @@ def _matrix(fields: Fields, data: dict, key: str, rows: int, cols: int) -> list[
 # --------------------------------------------------------------------------- writing
 
 
-def write_ros_camera_info(document, camera: int = 0, *, camera_name: str | None = None) -> str:
-    """ROS camera_info YAML for camera ``camera`` of a document (``imuToCamera`` is ignored)."""
+_IDENTITY_3 = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+
+
+def _projection(fx, fy, cx, cy) -> list[float]:
+    """``[K | 0]``, row by row: the unrectified camera's projection."""
+    return [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
+
+
+def write_ros_camera_info(document, camera: int = 0, *, camera_name: str | None = None,
+                          warnings: list[str] | None = None) -> str:
+    """ROS camera_info YAML for camera ``camera`` of a document. What the file cannot hold (its
+    ``imuToCamera`` unless the identity, its time offset, ``imuToOutput``, unknown fields; not the
+    other cameras: each is a file of its own) is a line appended to ``warnings`` (when given)."""
     cameras = document_cameras(document)
     if not 0 <= camera < len(cameras):
         raise CalibrationError(f"no camera {camera}: the document has {len(cameras)}", "cameras")
     cam = cameras[camera]
+    if warnings is not None:
+        warnings += unheld_fields(document, _WHAT, INTRINSIC_FIELDS + ("imuToCamera",), cameras=[camera])
+        if cam.imu_to_camera is not None and not is_identity(cam.imu_to_camera):
+            warnings.append(dropped(_WHAT, f"{cam.path}.imuToCamera", "it has no IMU"))
     distortion_model, coefficients = _ros_distortion(cam)
     name = camera_name if camera_name is not None else f"cam{camera}"
     k = [cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0]
-    p = [cam.fx, 0.0, cam.cx, 0.0, 0.0, cam.fy, cam.cy, 0.0, 0.0, 0.0, 1.0, 0.0]
-    r = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    p = _projection(cam.fx, cam.fy, cam.cx, cam.cy)
+    r = _IDENTITY_3
     lines = [
         f"image_width: {cam.width}",
         f"image_height: {cam.height}",
@@ -145,9 +180,10 @@ def load(path) -> dict:
     return read_ros_camera_info(path)
 
 
-def dump(document, path, camera: int = 0, *, camera_name: str | None = None) -> None:
+def dump(document, path, camera: int = 0, *, camera_name: str | None = None,
+         warnings: list[str] | None = None) -> None:
     """Write camera ``camera`` as a ROS camera_info YAML file, atomically."""
-    text = write_ros_camera_info(document, camera, camera_name=camera_name)
+    text = write_ros_camera_info(document, camera, camera_name=camera_name, warnings=warnings)
     write_text_atomic(path, text)
 
 
