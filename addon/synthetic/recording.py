@@ -134,7 +134,7 @@ def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml") -
         written.append(path)
 
     put("data.jsonl", data_jsonl(plan, samples))
-    put("calibration.json", json_text.dumps(plan.calibration))
+    put("calibration.json", json_text.dumps(truth_calibration(plan)))
     put("vio_config.yaml", output_frame.vio_config_text(None, output_frame.output_camera_pose_for(plan.calibration)))
     put("recording.json", json.dumps(recording_info(plan, target_name), indent=2) + "\n")
     put("trajectory.csv", trajectory_csv(samples))
@@ -239,20 +239,25 @@ def imu_sensor_yaml(plan: Plan) -> str:
     return "\n".join(lines) + "\n"
 
 
+def truth_calibration(plan: Plan, always: bool = False) -> document.Calibration:
+    """The recording's calibration: the input's, with every camera's ``imuToCameraShiftSeconds``
+    the recording's time offset (frames are stamped late by it: t_imu = t_cam - shift). Set only
+    when the offset is not zero or the input has the field (or ``always``), so that a zero-offset
+    recording of a file without one has the input's calibration."""
+    offset = _number(plan.timing.time_offset)
+    cameras = plan.calibration.cameras
+    if not (always or offset != 0.0 or any(c.imu_to_camera_shift_seconds is not None for c in cameras)):
+        return plan.calibration
+    return plan.calibration.with_changes(cameras=[c.with_changes(imu_to_camera_shift_seconds=offset) for c in cameras])
+
+
 def camchain_text(plan: Plan) -> str | None:
-    """Kalibr's camchain-imucam with ``timeshift_cam_imu`` (``t_imu = t_cam + shift``); None when
-    a camera's model has no Kalibr equivalent."""
+    """Kalibr's camchain-imucam, ``timeshift_cam_imu`` included (``t_imu = t_cam + timeshift``,
+    zero too, as Kalibr writes it); None when a camera's model has no Kalibr equivalent."""
     try:
-        text = kalibr.write_kalibr(plan.calibration.to_json())
+        return kalibr.write_kalibr(truth_calibration(plan, always=True).to_json())
     except CalibrationError:
         return None
-    shift = yaml_float(_number(-plan.timing.time_offset))
-    lines = []
-    for line in text.splitlines():
-        lines.append(line)
-        if line.startswith("  rostopic:"):  # the last field of each camera
-            lines.append(f"  timeshift_cam_imu: {shift}")
-    return "\n".join(lines) + "\n"
 
 
 def recording_info(plan: Plan, target_name: str) -> dict:

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from samples import EXAMPLE
+from samples import EXAMPLE, same_bits
 
 from addon.synthetic import targets, trajectory
 from addon.lenses.camera_models import camera_model_from_json
@@ -223,7 +223,9 @@ def test_sdk_recording_is_well_formed(kb4):
     for (_ns, png), frame in zip(_frames(out, 0), decoded):
         assert np.array_equal(png, frame)
     calibration = json.loads((out / "calibration.json").read_text())
-    assert calibration == _kb4_calibration()
+    assert calibration == _kb4_calibration()  # no time offset: the input's calibration, no shift added
+    chain = yaml.safe_load((out / "camchain.yaml").read_text())
+    assert same_bits(chain["cam0"]["timeshift_cam_imu"], 0.0)  # Kalibr writes its zero
     assert yaml.safe_load((out / "vio_config.yaml").read_text()) == {"outputCameraPose": True}
     # two shards rendered everything once; the re-run found every frame on disk
     assert [r["rendered"] for r in reports] == [8, count - 8, 0] and reports[2]["skipped"] == count
@@ -233,7 +235,10 @@ def test_sdk_recording_is_well_formed(kb4):
 def test_euroc_layout_and_kalibr_files(stereo):
     out, report = stereo
     calibration = json.loads((out / "calibration.json").read_text())
-    assert calibration == _stereo_calibration() and report["videos"] == ["data.mkv", "data2.mkv"]
+    truth = _stereo_calibration()
+    for camera in truth["cameras"]:
+        camera["imuToCameraShiftSeconds"] = TIME_OFFSET  # the SDK's field: frames stamped late by the offset
+    assert same_bits(calibration, truth) and report["videos"] == ["data.mkv", "data2.mkv"]
     count = int(LENGTH * FPS)
     stamps = [round(((k + 0.5) / FPS + TIME_OFFSET) * 1e9) for k in range(count)]
     for camera in (0, 1):
@@ -253,7 +258,10 @@ def test_euroc_layout_and_kalibr_files(stereo):
     for got, want in zip(camchain["cameras"], calibration["cameras"]):
         assert np.allclose(got["imuToCamera"], want["imuToCamera"], atol=1e-15)
     chain = yaml.safe_load((out / "camchain.yaml").read_text())
-    assert chain["cam0"]["timeshift_cam_imu"] == -TIME_OFFSET  # Kalibr: t_imu = t_cam + shift
+    for camera in (0, 1):  # Kalibr: t_imu = t_cam + timeshift_cam_imu; the SDK: t_imu = t_cam - shift
+        assert same_bits(chain[f"cam{camera}"]["timeshift_cam_imu"], -TIME_OFFSET)
+        assert same_bits(camchain["cameras"][camera]["imuToCameraShiftSeconds"],
+                         calibration["cameras"][camera]["imuToCameraShiftSeconds"])
     assert kalibr_target.load(str(out / "target.yaml")) == kalibr_target.read_kalibr_target(CHECKERBOARD)
     assert yaml.safe_load((out / "imu.yaml").read_text())["update_rate"] == IMU_RATE
 
