@@ -93,6 +93,23 @@ def _set_coefficients(self, text):
     _edit(self, distortion_coefficients=values)
 
 
+def _get_shift(self):
+    if self.role != "CAMERA" or not self.data_json:
+        return ""
+    shift = binding.camera_entry(_owner(self)).imu_to_camera_shift_seconds
+    return "" if shift is None else repr(shift)
+
+
+def _set_shift(self, text):
+    text = text.strip()
+    try:
+        value = float(text) if text else None  # empty: the file has no time offset
+    except ValueError:
+        self.edit_error = f"imuToCameraShiftSeconds: {text!r} is not a number"
+        return
+    _edit(self, imu_to_camera_shift_seconds=value)
+
+
 _MODEL_ITEMS = tuple(
     (name, name, f"{name}: " + " or ".join(str(n) for n in counts) + " distortion coefficients")
     for name, counts in MODEL_COEFFICIENT_COUNTS.items()
@@ -170,6 +187,13 @@ class CalibrationObjectProperties(bpy.types.PropertyGroup):
         description="Distortion coefficients, exact, separated by commas",
         get=_get_coefficients,
         set=_set_coefficients,
+    )
+    imu_to_camera_shift_seconds: StringProperty(
+        name="imuToCameraShiftSeconds",
+        description="The camera-IMU time offset in seconds, exact (float64): t_imu = t_camera - shift (Kalibr's "
+                    "timeshift_cam_imu negated); empty when the file has none",
+        get=_get_shift,
+        set=_set_shift,
     )
 
 

@@ -74,10 +74,13 @@ as an IMU, its cameras and the output frame"""
             return {"CANCELLED"}
         # parse everything and find the rigs to update first: a bad file leaves the scene as it was
         work = []
+        dropped = []  # what a Kalibr, ROS or OpenCV file has that calibration.json cannot hold
         for path in paths:
             name = os.path.splitext(os.path.basename(path))[0]
             try:
-                calibration, found, text = batch.load_any_with_text(path)
+                warnings = []
+                calibration, found, text = batch.load_any_with_text(path, warnings=warnings)
+                dropped += [f"{os.path.basename(path)}: {w}" for w in warnings]
                 intrinsics.check_blender_rig(calibration)  # what a Blender rig cannot hold
                 existing = binding.rig_to_update(context.scene, name) if self.update_existing else None
             except CalibrationError as err:
@@ -109,6 +112,8 @@ as an IMU, its cameras and the output frame"""
                 what += f", updating rig {imus[0].name!r} in place"
         else:
             what = f"{len(paths)} files" + (f" ({updated} rig(s) updated in place)" if updated else "")
+        for warning in dropped:
+            self.report({"WARNING"}, warning)
         self.report({"INFO"}, f"Imported {what}: {cameras} camera(s)")
         return {"FINISHED"}
 

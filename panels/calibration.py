@@ -94,6 +94,7 @@ class CALIBRATION_PT_sidebar(bpy.types.Panel):
         column.prop(props, "principal_point_x", text="cx")
         column.prop(props, "principal_point_y", text="cy")
         layout.prop(props, "distortion_coefficients", text="Coefficients")
+        layout.prop(props, "imu_to_camera_shift_seconds", text="Time shift (s)")
         if props.edit_error:
             layout.label(text=props.edit_error, icon="ERROR")
         camera = binding.camera_entry(obj)

@@ -996,3 +996,32 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
                if line[:1] in "+-" and not line.startswith(("+++", "---"))]
     assert 2 <= len(changed) <= 6 and all("," in line and line.strip("+- ").startswith("[") for line in changed), changed
     assert same_bits(json.loads(out.read_text())["cameras"][0], example()["cameras"][0])
+
+
+def test_the_time_shift_survives_import_and_export_and_is_edited_in_the_panel(bpy_scene, tmp_path):
+    """``imuToCameraShiftSeconds`` is kept per camera bit for bit (a long double, -0.0), drawn in
+    the camera's panel, edited there as text (empty removes it); a Kalibr file's
+    ``timeshift_cam_imu`` imports as it negated."""
+    bpy = bpy_scene
+    source = example()
+    source["cameras"][0]["imuToCameraShiftSeconds"] = 0.009991234567891234
+    source["cameras"][1]["imuToCameraShiftSeconds"] = -0.0
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), source)
+    props = objects["cam0"].calibration
+    assert props.imu_to_camera_shift_seconds == "0.009991234567891234"
+    assert ("prop", "imu_to_camera_shift_seconds", "0.009991234567891234") in _draw(bpy, objects["cam0"])
+    props.imu_to_camera_shift_seconds = "soon"
+    assert "imuToCameraShiftSeconds: 'soon' is not a number" in props.edit_error
+    props.imu_to_camera_shift_seconds = "-0.0125"
+    objects["cam1"].calibration.imu_to_camera_shift_seconds = ""
+    assert props.edit_error == ""
+    source["cameras"][0]["imuToCameraShiftSeconds"] = -0.0125
+    del source["cameras"][1]["imuToCameraShiftSeconds"]
+    assert same_bits(export_file(bpy, tmp_path / "edited.json"), source)
+    kalibr_file = FORMATS_DATA / "kalibr_wiki_chain.yaml"
+    import_file(bpy, kalibr_file)
+    cameras = sorted((o for o in bpy.data.collections[kalibr_file.stem].objects if o.calibration.role == "CAMERA"),
+                     key=lambda o: o.calibration.index)
+    assert [json.loads(o.calibration.data_json)["imuToCameraShiftSeconds"] for o in cameras] == [8.121e-05, 8.681e-05]
