@@ -847,3 +847,104 @@ def test_ros_misspelled_field_is_named_with_did_you_mean():
     text = ROS_EUROC.read_text().replace("image_width:", "image_widht:", 1)
     with pytest.raises(CalibrationError, match=r"did you mean 'image_width'\?\)$"):
         ros_camera_info.read_ros_camera_info(text, file="c.yaml")
+
+
+# --------------------------------------------------------------------------- the time shift
+
+
+def _shifted(shifts) -> dict:
+    from samples import example
+
+    doc = example()
+    for camera, shift in zip(doc["cameras"], shifts):
+        camera["imuToCameraShiftSeconds"] = shift
+    return doc
+
+
+@pytest.mark.parametrize("shift", [0.01, -0.0099912345678912, 0.0, -0.0, 1e-05, 5e-324, 3.0000000000000004e-07])
+def test_the_time_shift_round_trips_through_kalibr_bit_for_bit(shift):
+    """calibration.json -> Kalibr -> calibration.json and Kalibr -> calibration.json -> Kalibr:
+    the same double (sign of a zero included), timeshift_cam_imu the shift negated."""
+    from addon.calibration import document
+
+    doc = _shifted([shift, shift])
+    text = kalibr.write_kalibr(doc)
+    chain = yaml.safe_load(text)
+    for n in (0, 1):
+        timeshift = chain[f"cam{n}"]["timeshift_cam_imu"]
+        assert isinstance(timeshift, float) and math.copysign(1.0, timeshift) == (math.copysign(1.0, -shift) if shift else math.copysign(1.0, shift))
+        assert timeshift == -shift
+    back = kalibr.read_kalibr(text)
+    assert all(document.same_values(c["imuToCameraShiftSeconds"], float(shift)) for c in back["cameras"])
+    assert kalibr.write_kalibr(back) == text  # and the Kalibr text again, character for character
+    assert document.same_values(document.parse_calibration(back).to_json()["cameras"][0]["imuToCameraShiftSeconds"],
+                                float(shift))
+
+
+def test_a_kalibr_timeshift_is_read_negated_and_a_bad_one_named():
+    wiki = kalibr.read_kalibr(DATA / "kalibr_wiki_chain.yaml")
+    assert [c["imuToCameraShiftSeconds"] for c in wiki["cameras"]] == [8.121e-05, 8.681e-05]
+    assert "imuToCameraShiftSeconds" not in kalibr.read_kalibr(EUROC_OPENVINS)["cameras"][0]  # none in the file: none
+    bad = (DATA / "kalibr_wiki_chain.yaml").read_text().replace("timeshift_cam_imu: -8.681e-05", "timeshift_cam_imu: soon")
+    with pytest.raises(CalibrationError, match=r"x.yaml: cam1.timeshift_cam_imu: expected a number"):
+        kalibr.read_kalibr(bad, file="x.yaml")
+
+
+def test_each_format_warns_of_what_it_cannot_hold():
+    doc = _shifted([0.01, 0.02])
+    doc["cameras"].append(json.loads(json.dumps(doc["cameras"][1])))
+    doc["cameras"][0]["serialNumber"] = "SN-1"
+    doc["deviceModel"] = "rig"
+    kalibr_warnings, stereo_warnings, ros_warnings = [], [], []
+    kalibr.write_kalibr(doc, warnings=kalibr_warnings)
+    assert kalibr_warnings == ["imuToOutput: Kalibr camchain cannot hold it; dropped",
+                               "deviceModel: Kalibr camchain cannot hold it; dropped",
+                               "cameras[0].serialNumber: Kalibr camchain cannot hold it; dropped"]
+    opencv_stereo.write_opencv_stereo(doc, warnings=stereo_warnings)
+    assert stereo_warnings == [
+        "imuToOutput: OpenCV stereo YAML cannot hold it; dropped", "deviceModel: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[0].imuToCameraShiftSeconds: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[0].serialNumber: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[1].imuToCameraShiftSeconds: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[0].imuToCamera: OpenCV stereo YAML cannot hold it (it holds cam0 -> cam1 alone, R and T); dropped",
+        "cameras[2]: OpenCV stereo YAML cannot hold it (it holds two cameras); dropped"]
+    ros_camera_info.write_ros_camera_info(doc, 1, warnings=ros_warnings)
+    assert ros_warnings == ["imuToOutput: ROS camera_info cannot hold it; dropped",
+                            "deviceModel: ROS camera_info cannot hold it; dropped",
+                            "cameras[1].imuToCameraShiftSeconds: ROS camera_info cannot hold it; dropped",
+                            "cameras[1].imuToCamera: ROS camera_info cannot hold it (it has no IMU); dropped"]
+    camera_only = []
+    kalibr.write_kalibr(doc, imu=False, warnings=camera_only)
+    assert camera_only[-4:] == ["cameras[0].imuToCamera: Kalibr camchain.yaml cannot hold it (it chains camera to camera); dropped"] + [
+        f"cameras[{n}].imuToCameraShiftSeconds: Kalibr camchain.yaml cannot hold it (it has no IMU); dropped" for n in range(3)]
+    # a camera-referenced pair (cam0 the identity, no IMU values): OpenCV and ROS hold all of it
+    pair = opencv_stereo.read_opencv_stereo(DATA / "euroc_stereo_opencv.yaml")
+    quiet = []
+    opencv_stereo.write_opencv_stereo(pair, warnings=quiet)
+    ros_camera_info.write_ros_camera_info(pair, 0, warnings=quiet)
+    assert quiet == []
+
+
+def test_each_reader_warns_of_what_calibration_json_cannot_hold():
+    def read(reader, source):
+        warnings = []
+        reader(source, warnings=warnings)
+        return warnings
+
+    assert read(kalibr.read_kalibr, EUROC_MSCKF) == ["T_imu_body: calibration.json cannot hold it; dropped"]
+    assert read(kalibr.read_kalibr, EUROC_OPENVINS) == []  # rostopic and cam_overlaps as written back
+    text = (DATA / "kalibr_wiki_chain.yaml").read_text().replace("/cam1/image_raw", "/right/image_raw")
+    assert read(kalibr.read_kalibr, text + "  line_delay: 3.1e-05\n") == [
+        "cam1.rostopic: calibration.json cannot hold it; dropped", "cam1.line_delay: calibration.json cannot hold it; dropped"]
+    stereo = (DATA / "euroc_stereo_opencv.yaml").read_text()
+    assert read(opencv_stereo.read_opencv_stereo, stereo) == []
+    extra = stereo + "E: !!opencv-matrix\n   rows: 1\n   cols: 1\n   dt: d\n   data: [1.0]\nQ: 3\n"
+    assert read(opencv_stereo.read_opencv_stereo, extra) == ["E: calibration.json cannot hold it; dropped",
+                                                             "Q: calibration.json cannot hold it; dropped"]
+    ros = (DATA / "euroc_cam0_camera_info.yaml").read_text()
+    assert read(ros_camera_info.read_ros_camera_info, ros) == ["camera_name: calibration.json cannot hold it; dropped"]
+    written = ros_camera_info.write_ros_camera_info(ros_camera_info.read_ros_camera_info(ros))
+    assert read(ros_camera_info.read_ros_camera_info, written) == []  # what the writer writes, it reads quietly
+    rectified = written.replace("data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]", "data: [1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]")
+    assert read(ros_camera_info.read_ros_camera_info, rectified) == [
+        "rectification_matrix: calibration.json cannot hold it (a rectified view); dropped"]

@@ -554,3 +554,48 @@ def test_usage_lines_name_the_command_as_it_was_typed(extension, capfd):
     assert handler(["convert", "--help"]) == 0
     text = " ".join(capfd.readouterr().out.split())
     assert "the inputs' tree is mirrored under it" in text and "141 stdout closed early" in text
+
+
+def test_convert_warns_of_every_value_the_target_cannot_hold(extension, tmp_path, capfd):
+    """No silent drop: each value a conversion cannot carry is a WARN line (a ``warnings`` entry
+    with --json) naming the field; the conversion passes (exit 0). The time shift goes through
+    Kalibr and back exactly."""
+    handler = extension.blender.cli.cli_handler
+    source = example()
+    source["cameras"][0]["imuToCameraShiftSeconds"] = 0.0099912345678912
+    source["cameras"][1]["imuToCameraShiftSeconds"] = -0.0
+    (tmp_path / "in.json").write_text(json.dumps(source))
+    assert handler(["convert", str(tmp_path / "in.json"), str(tmp_path / "rig-stereo.yaml")]) == 0
+    lines = capfd.readouterr()[0].splitlines()
+    assert lines[0].startswith("OK   ") and lines[1:] == [f"WARN {tmp_path / 'in.json'}: {w}" for w in (
+        "imuToOutput: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[0].imuToCameraShiftSeconds: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[1].imuToCameraShiftSeconds: OpenCV stereo YAML cannot hold it; dropped",
+        "cameras[0].imuToCamera: OpenCV stereo YAML cannot hold it (it holds cam0 -> cam1 alone, R and T); dropped")]
+    code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "in.json", tmp_path / "rig_camera_info.yaml")
+    assert code == 0 and report["passed"] is True
+    assert report["files"][0]["warnings"] == [  # one file per camera, imuToOutput said once
+        "imuToOutput: ROS camera_info cannot hold it; dropped",
+        "cameras[0].imuToCameraShiftSeconds: ROS camera_info cannot hold it; dropped",
+        "cameras[0].imuToCamera: ROS camera_info cannot hold it (it has no IMU); dropped",
+        "cameras[1].imuToCameraShiftSeconds: ROS camera_info cannot hold it; dropped",
+        "cameras[1].imuToCamera: ROS camera_info cannot hold it (it has no IMU); dropped"]
+    code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "in.json", tmp_path / "one_camera_info.yaml",
+                                   "--camera", "1")
+    assert code == 0 and report["files"][0]["warnings"][0] == (
+        "cameras[0]: ROS camera_info holds one camera (--camera 1 written); dropped")
+    code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "in.json", tmp_path / "rig-camchain.yaml")
+    assert code == 0 and report["files"][0]["warnings"] == ["imuToOutput: Kalibr camchain cannot hold it; dropped"]
+    code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "rig-camchain.yaml", tmp_path / "back.json")
+    assert code == 0 and report["files"][0]["warnings"] == []
+    del source["imuToOutput"]
+    assert same_bits(json.loads((tmp_path / "back.json").read_text()), source)  # the shifts' bits, -0.0 too
+    # the other way: what a Kalibr file has that calibration.json cannot hold
+    msckf = ROOT / "tests" / "data" / "formats" / "euroc_camchain-imucam_msckf_vio.yaml"
+    assert handler(["convert", str(msckf), str(tmp_path / "euroc.json")]) == 0
+    assert capfd.readouterr()[0].splitlines()[1:] == [f"WARN {msckf}: T_imu_body: calibration.json cannot hold it; dropped"]
+    code, report, _err = _json_run(handler, capfd, "convert", msckf, tmp_path / "euroc2.json")
+    assert code == 0 and report["files"][0]["warnings"] == ["T_imu_body: calibration.json cannot hold it; dropped"]
+    # calibration.json to calibration.json holds everything
+    code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "in.json", tmp_path / "copy.json")
+    assert code == 0 and report["files"][0]["warnings"] == []
