@@ -44,8 +44,10 @@ def test_launcher_batch_reports_each_bad_file_and_converts_the_good(tmp_path):
     out = tmp_path / "kalibr"
     job = run_launcher("convert", str(folder), "-o", str(out), "--to", "kalibr")
     assert job.returncode == 1, job.stdout + job.stderr
-    lines = job.stdout.splitlines()
+    lines = [l for l in job.stdout.splitlines() if not l.startswith("WARN")]
     assert len(lines) == len(list(folder.iterdir()))
+    # what Kalibr cannot hold of the good files, said: their output frame, the rig's and the cameras' labels
+    assert sum("imuToOutput: Kalibr camchain cannot hold it; dropped" in l for l in job.stdout.splitlines()) == 4
     fails = sorted(l for l in lines if l.startswith("FAIL"))
     assert len(fails) == 4
     assert "rational.json: cameras[0].distortionCoefficients" in fails[0]  # no Kalibr equivalent: refused, not dropped
@@ -297,7 +299,7 @@ def test_a_batch_of_hostile_files_converts_the_good_ones(extension, tmp_path, ca
     handler = extension.blender.cli.cli_handler
     assert handler(["convert", str(folder), "-o", str(out), "--to", "kalibr", "--max-size", "2"]) == 1
     stdout, _ = capfd.readouterr()
-    lines = stdout.splitlines()
+    lines = [line for line in stdout.splitlines() if not line.startswith("WARN")]  # good.json's imuToOutput
     assert len(lines) == 9, lines  # one line per file, the newline in a name escaped
     by_start = sorted(line.split(" ", 1)[0] for line in lines)
     assert by_start == ["FAIL"] * 7 + ["OK"] * 2
@@ -334,10 +336,10 @@ def test_an_internal_error_is_one_files_error_and_the_batch_goes_on(extension, t
     batch = importlib.import_module(extension.__name__ + ".addon.batch")
     real = batch.load_any
 
-    def flaky(path, fmt=None):
+    def flaky(path, fmt=None, warnings=None):
         if "bad" in os.path.basename(path):
             raise TypeError("simulated bug")
-        return real(path, fmt)
+        return real(path, fmt, warnings)
 
     monkeypatch.setattr(batch, "load_any", flaky)
     for name in ("a.json", "bad.json", "c.json"):
