@@ -32,6 +32,26 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "eucm": (2,),
 }
 
+#: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the
+#: model has no meaning (Mei's xi < 0; the unified papers' alpha outside [0, 1], beta <= 0, and a
+#: Double Sphere xi <= -1, where the paraxial focal length fx / (1 + xi) is infinite).
+MODEL_COEFFICIENT_RANGES: dict[str, tuple[tuple[int, str, str, Any], ...]] = {
+    "omnidir": ((3, "xi", "must be >= 0", lambda v: v >= 0.0),),
+    "doublesphere": ((0, "xi", "must be above -1", lambda v: v > -1.0),
+                     (1, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0)),
+    "eucm": ((0, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0),
+             (1, "beta", "must be positive", lambda v: v > 0.0)),
+}
+
+
+def check_coefficient_ranges(model: str, coefficients, path: str) -> None:
+    """CalibrationError at ``path[i]`` for a coefficient outside the range its model allows."""
+    for index, name, rule, test in MODEL_COEFFICIENT_RANGES.get(model, ()):
+        value = coefficients[index]
+        if not test(value):
+            raise CalibrationError(f"{model} {name} (coefficient {index}) {rule}, got {value!r}",
+                                   path=join_path(path, index))
+
 
 #: the camera fields of the manual, in the order a new file writes them
 CAMERA_FIELDS = (
@@ -474,6 +494,7 @@ def parse_camera(data: Any, path: str) -> Camera:
         raise CalibrationError(f"model {model!r} takes {allowed} coefficients, not {len(listed)}",
                                path=coefficients_path)
     coefficients = _number_list(listed, coefficients_path)
+    check_coefficient_ranges(model, coefficients, coefficients_path)
     imu_to_camera = parse_rigid_matrix(need("imuToCamera"), join_path(path, "imuToCamera"))
     shift = None
     if "imuToCameraShiftSeconds" in data:

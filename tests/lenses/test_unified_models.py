@@ -267,6 +267,22 @@ def test_bad_coefficients_are_refused_naming_the_coefficient(model, coefficients
     assert message in caught.value.message
 
 
+@pytest.mark.parametrize("model, coefficients, index, message", [
+    ("doublesphere", [0.1, 1.5], 1, "doublesphere alpha (coefficient 1) must be in [0, 1], got 1.5"),
+    ("eucm", [0.5, 0.0], 1, "eucm beta (coefficient 1) must be positive, got 0.0"),
+    ("omnidir", [0.0, 0.0, 0.0, -0.5, 0.0, 0.0], 3, "omnidir xi (coefficient 3) must be >= 0, got -0.5"),
+])
+def test_the_document_refuses_what_the_model_refuses(model, coefficients, index, message):
+    """``validate`` and import read only the document: a file it accepts must make a lens."""
+    import json
+    doc = example()
+    doc["cameras"][0].update(model=model, distortionCoefficients=coefficients)
+    with pytest.raises(CalibrationError) as caught:
+        document.loads(json.dumps(doc))
+    assert caught.value.path == f"cameras[0].distortionCoefficients[{index}]"
+    assert message in caught.value.message
+
+
 @pytest.mark.parametrize("model, coefficients", [("doublesphere", [0.1]), ("eucm", [0.5, 1.0, 0.0])])
 def test_a_wrong_coefficient_count_is_refused(model, coefficients):
     with pytest.raises(CalibrationError, match="takes 2 coefficients") as caught:

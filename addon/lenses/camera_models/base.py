@@ -9,17 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from ...calibration.document import MODEL_COEFFICIENT_COUNTS  # noqa: F401  (re-exported: one table)
 
-#: Accepted ``distortionCoefficients`` lengths per model name.
-MODEL_COEFFICIENT_COUNTS = {
-    "pinhole": (0, 3),
-    "brown-conrady": (4, 5, 8, 12, 14),
-    "kannala-brandt4": (4,),
-    "kannala-brandt18": (18,),
-    "omnidir": (6,),
-    "doublesphere": (2,),
-    "eucm": (2,),
-}
+
 
 
 # Points per block: the block's temporaries stay in the CPU cache, which is worth ~2x over

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from ...calibration.document import check_coefficient_ranges
 from ...errors import CalibrationError, join_path
 from .brown_conrady import BrownConrady
 from .base import CameraModel, MODEL_COEFFICIENT_COUNTS
@@ -36,23 +37,6 @@ def _number(camera, key, path, positive=False):
     if positive and not v > 0:
         raise CalibrationError(f"must be positive, got {v!r}", join_path(path, key))
     return float(v)
-
-
-def _check_unified(model, coeffs, cpath):
-    """The papers' ranges: alpha in [0, 1] for both; beta > 0 (EUCM); xi > -1 (Double Sphere:
-    at -1 the paraxial focal length fx / (1 + xi) is infinite)."""
-    if model == "doublesphere":
-        checks = ((0, "xi", coeffs[0] > -1.0, "must be above -1"),
-                  (1, "alpha", 0.0 <= coeffs[1] <= 1.0, "must be in [0, 1]"))
-    elif model == "eucm":
-        checks = ((0, "alpha", 0.0 <= coeffs[0] <= 1.0, "must be in [0, 1]"),
-                  (1, "beta", coeffs[1] > 0.0, "must be positive"))
-    else:
-        return
-    for index, name, ok, rule in checks:
-        if not ok:
-            raise CalibrationError(f"{model} {name} (coefficient {index}) {rule}, got {coeffs[index]!r}",
-                                   join_path(cpath, index))
 
 
 def camera_model_from_json(camera: dict, path: str = "") -> CameraModel:
@@ -90,9 +74,7 @@ def camera_model_from_json(camera: dict, path: str = "") -> CameraModel:
     if len(coeffs) not in counts:
         allowed = " or ".join(str(c) for c in counts)
         raise CalibrationError(f"model {model!r} takes {allowed} coefficients, got {len(coeffs)}", cpath)
-    if model == "omnidir" and not coeffs[3] >= 0:
-        raise CalibrationError(f"omnidir xi (coefficient 3) must be >= 0, got {coeffs[3]!r}", join_path(cpath, 3))
-    _check_unified(model, coeffs, cpath)
+    check_coefficient_ranges(model, coeffs, cpath)
     cls = _CLASSES[model]
     if cls is BrownConrady:
         return BrownConrady(int(width), int(height), fx, fy, cx, cy, coeffs, model=model)
