@@ -629,3 +629,88 @@ def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:
         return result
 
     return run_each([path], work)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# FRD from a recording (sai-cli calibrate-frd's frame, without its window)
+
+
+@dataclass(frozen=True)
+class GravityFrd:
+    """The FRD output frame of a recording: ``imu_to_output`` (origin at the IMU), the forward
+    ray it was made from and the rest window's figures."""
+
+    calibration: Calibration  # the recording's, with imuToOutput and imuForward set
+    imu_to_output: Any  # (4, 4)
+    ray_imu: Any  # (3,) the pixel's ray in IMU coordinates
+    rest: Any  # geometry.gravity.Rest
+    camera: int
+    pixel: tuple[float, float]
+
+    def figures(self) -> dict[str, Any]:
+        from .geometry import output_frame
+
+        rows = self.imu_to_output[:3, :3]
+        return {"camera": self.camera, "pixel": list(self.pixel),
+                "imu_to_output": self.imu_to_output.tolist(),
+                "imu_forward": rows[0].tolist(), "down_imu": rows[2].tolist(), "ray_imu": self.ray_imu.tolist(),
+                "ray_to_forward_deg": output_frame.angle_between(self.ray_imu, rows[0]),
+                **output_frame.frd_to_camera_axes(self.imu_to_output,
+                                                  self.calibration.cameras[self.camera].imu_to_camera_matrix),
+                "rest": self.rest.to_json()}
+
+
+def gravity_frd(recording: str, camera: int, pixel: Sequence[float], rest_seconds: float | None = None) -> GravityFrd:
+    """``sai-cli calibrate-frd``'s frame from a recording folder (``data.jsonl`` and
+    ``calibration.json``): down from the mean accelerometer of the device at rest at the start
+    (``geometry.gravity``), forward from the ray of ``pixel`` (x, y; pixel centres at whole
+    numbers) of camera ``camera`` through its exact model, made level; the origin at the IMU."""
+    import numpy as np
+
+    from .geometry import gravity, output_frame
+    from .lenses.camera_models import camera_model_from_json
+
+    folder = os.fspath(recording)
+    if not os.path.isdir(folder):
+        raise CalibrationError("is not a folder (give the recording's folder, with data.jsonl and calibration.json)",
+                               file=folder)
+    calibration = document.load(os.path.join(folder, "calibration.json"))
+    if isinstance(camera, bool) or not isinstance(camera, int) or not 0 <= camera < len(calibration.cameras):
+        raise CalibrationError(f"has no camera {camera!r} (cameras 0 to {len(calibration.cameras) - 1})",
+                               "--camera", "calibration.json")
+    x, y = (float(v) for v in pixel)
+    entry = calibration.cameras[camera]
+    model = camera_model_from_json(entry.to_json(), f"cameras[{camera}]")
+    if not (np.isfinite([x, y]).all() and -0.5 <= x <= model.width - 0.5 and -0.5 <= y <= model.height - 0.5):
+        raise CalibrationError(f"({x:g}, {y:g}) is outside camera {camera}'s {model.width}x{model.height} image",
+                               "--pixel")
+    ray = model.unproject(np.array([[x, y]]))[0]
+    if not np.isfinite(ray).all():
+        raise CalibrationError(f"({x:g}, {y:g}) is outside camera {camera}'s valid region "
+                               f"({model.describe_valid_region()}): it has no ray", "--pixel")
+    rest = gravity.rest_down(os.path.join(folder, "data.jsonl"),
+                             gravity.DEFAULT_REST_SECONDS if rest_seconds is None else rest_seconds)
+    ray_imu = entry.imu_to_camera_matrix[:3, :3].T @ ray
+    imu_to_output = output_frame.frd_from_down_forward(rest.down, ray_imu, path="--pixel")
+    extra = dict(calibration.extra, imuForward=imu_to_output[0, :3].tolist())  # as calibrate-frd writes it
+    calibration = calibration.with_changes(imu_to_output=imu_to_output, extra=extra)
+    return GravityFrd(calibration, imu_to_output, ray_imu, rest, camera, (x, y))
+
+
+def frd(recording: str, camera: int, pixel: Sequence[float], output: str, rest_seconds: float | None = None) -> FileResult:
+    """``calibration frd``: the recording's calibration.json with the FRD ``imuToOutput`` of
+    ``gravity_frd`` (and ``imuForward``), written to ``output``; every other value as the
+    recording's file spelled it."""
+    def work(_):
+        files.check_output(output, (".json",))
+        result = gravity_frd(recording, camera, pixel, rest_seconds)
+        source = os.path.join(os.fspath(recording), "calibration.json")
+        json_text.dump(result.calibration, output, keep_text=read_input(source).decode("utf-8-sig"))
+        figures = result.figures()
+        summary = (f"FRD from gravity and camera {camera}'s pixel ({pixel[0]:g}, {pixel[1]:g}): forward "
+                   f"{figures['forward_to_camera_z_deg']:.3f} deg from the camera's Z, down "
+                   f"{figures['down_to_camera_y_deg']:.3f} deg from its Y; origin at the IMU")
+        return FileResult(os.fspath(recording), True, "recording", outputs=[output],
+                          details={"summary": summary, **figures})
+
+    return run_each([recording], work)[0]

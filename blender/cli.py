@@ -185,6 +185,20 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("--orientation-only", action="store_true",
                    help="R_Out->NED = R_ENU->NED . R_Out->ENU, positions kept (default: the whole pose)")
 
+    p = add("frd", "the FRD output frame from a recording, as sai-cli calibrate-frd makes it: down from the mean "
+            "accelerometer while the device is at rest at the start, forward from the ray of a pixel that looks "
+            "forward (made level), the origin at the IMU; writes the recording's calibration.json with imuToOutput "
+            "(and imuForward) and says how far forward and down are from the camera's Z and Y")
+    p.add_argument("recording", metavar="RECORDING", help="the recording's folder (data.jsonl and calibration.json, "
+                   "the SDK's layout)")
+    p.add_argument("--camera", type=int, default=0, help="the camera whose pixel looks forward (default 0)")
+    p.add_argument("--pixel", type=float, nargs=2, required=True, metavar=("X", "Y"),
+                   help="the pixel that looks forward (pixel centres at whole numbers, 0,0 the top left one)")
+    p.add_argument("--rest", type=float, default=1.0, metavar="SECONDS",
+                   help="the device is at rest for the first SECONDS of the IMU data (default %(default)g); "
+                   "refused when the gyroscope or accelerometer says it moved")
+    p.add_argument("-o", "--output", required=True, help="the calibration.json to write (.json)")
+
     p = add("report", "one self-contained HTML page reviewing a calibration: per camera the model, field of view and "
             "distortion plots; the rig's picture, extrinsics, baseline and vergence; changes against --base with the "
             "verdict (exit 1 when it fails)")
@@ -411,6 +425,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
+    if args.command == "frd":
+        return [batch.frd(args.recording, args.camera, args.pixel, args.output, args.rest)]
     if args.command == "report":
         from . import report as report_render
 

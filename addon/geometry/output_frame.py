@@ -77,6 +77,53 @@ def imu_to_output_preset(preset: str, imu_to_camera=None, forward: float = 0.0, 
     raise CalibrationError(f"unknown preset {preset!r} (one of {', '.join(PRESETS)})", path="preset")
 
 
+def frd_from_down_forward(down, forward, origin=(0.0, 0.0, 0.0), path: str = "forward") -> np.ndarray:
+    """``imuToOutput`` of the FRD frame whose Z is ``down`` and whose X is ``forward`` made
+    level (orthogonalised against down), Y = Z x X (right), at ``origin``; every vector in IMU
+    coordinates, the origin in metres. What ``sai-cli calibrate-frd`` computes (its origin is
+    the IMU's), here for any origin: ``p_out = R (p_imu - origin)``. ``forward`` within 1 degree
+    of down (or of up) gives no heading and is refused, naming ``path``."""
+    down = np.asarray(down, dtype=np.float64).reshape(3)
+    forward = np.asarray(forward, dtype=np.float64).reshape(3)
+    origin = np.asarray(origin, dtype=np.float64).reshape(3)
+    for name, vector in (("down", down), (path, forward), ("origin", origin)):
+        if not np.isfinite(vector).all():
+            raise CalibrationError(f"must be finite, not {vector.tolist()}", path=name)
+    for name, vector in (("down", down), (path, forward)):
+        if not np.linalg.norm(vector) > 0.0:
+            raise CalibrationError("is the zero vector: it has no direction", path=name)
+    down = down / np.linalg.norm(down)
+    forward = forward / np.linalg.norm(forward)
+    if angle_between(down, forward) < 1.0 or angle_between(-down, forward) < 1.0:
+        raise CalibrationError(f"is {angle_between(down, forward):.3g} degrees from down: a vertical direction "
+                               "gives no heading", path=path)
+    right = np.cross(down, forward)
+    right /= np.linalg.norm(right)
+    level = np.cross(right, down)
+    out = np.eye(4)
+    out[:3, :3] = np.stack([level / np.linalg.norm(level), right, down])
+    out[:3, 3] = -out[:3, :3] @ origin
+    return out
+
+
+def angle_between(a, b) -> float:
+    """The angle between two vectors in degrees (atan2 of the cross and dot products: exact near
+    0 and 180 degrees too)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b))))
+
+
+def frd_to_camera_axes(imu_to_output, imu_to_camera) -> dict:
+    """How far an output frame's forward (X) and down (Z) are from a camera's optical axis (Z)
+    and image down (Y), in degrees: both 0 for the tape-measure FRD preset, the camera's tilt
+    for an FRD from gravity."""
+    output_rows = np.asarray(imu_to_output, dtype=np.float64)[:3, :3]
+    camera_rows = np.asarray(imu_to_camera, dtype=np.float64)[:3, :3]
+    return {"forward_to_camera_z_deg": angle_between(output_rows[0], camera_rows[2]),
+            "down_to_camera_y_deg": angle_between(output_rows[2], camera_rows[1])}
+
+
 # --------------------------------------------------------------------------------------------
 # vio_config.yaml
 
