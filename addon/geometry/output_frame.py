@@ -56,7 +56,7 @@ def imu_to_output_preset(preset: str, imu_to_camera=None, forward: float = 0.0, 
     - ``FRD``: ``T_Cam->Out . T_IMU->Cam`` with the manual's PX4 ``T_Cam->Out`` (d, l, h offsets);
     - ``FLU``: the same frame turned 180 degrees about its X axis, ``diag(1,-1,-1,1) . FRD``;
     - ``CAMERA``: the camera's own OpenCV frame, ``imuToCamera`` (what ``outputCameraPose: true`` gives);
-    - ``IMU``: identity (the SDK's default output frame).
+    - ``IMU``: identity (what Replay outputs with no ``imuToOutput`` and no ``outputCameraPose: true``).
 
     The offsets only apply to FRD and FLU."""
     if preset == "IMU":
@@ -133,10 +133,16 @@ _KEY = "outputCameraPose"
 
 
 def output_camera_pose_for(calibration: document.Calibration) -> bool:
-    """What ``outputCameraPose`` must say for the SDK to output in the calibration's frame:
-    ``true`` (the primary camera's frame) when there is no ``imuToOutput`` or it is camera 0's
-    ``imuToCamera``; ``false`` for any other ``imuToOutput`` (the manual: else the SDK wrappers'
-    default ``true`` would override it)."""
+    """What this project writes as ``outputCameraPose``: ``true`` (the primary camera's frame)
+    when there is no ``imuToOutput`` or it is camera 0's ``imuToCamera``; ``false`` for any other
+    ``imuToOutput``, as the manual's FRD example asks.
+
+    Checked with SDK 1.54.0's ``spectacularAI.Replay`` (``benchmarks/vio_config_check.py``, run
+    in the SDK's venv): ``true`` in the folder's ``vio_config.yaml`` gives camera 0's pose and
+    overrides ``imuToOutput``; ``false``, or no key, or no file, gives the ``imuToOutput`` frame
+    (the IMU's without one); ``ignoreFolderConfiguration=True`` ignores the file. So with no
+    ``imuToOutput`` the ``true`` written here turns Replay's output from the IMU's pose to the
+    camera's. The device wrappers' default (the manual says ``true``) was not checked."""
     if calibration.imu_to_output is None:
         return True
     return np.array_equal(calibration.imu_to_output_matrix, calibration.cameras[0].imu_to_camera_matrix)

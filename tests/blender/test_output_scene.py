@@ -103,7 +103,7 @@ def test_export_writes_a_new_vio_config(bpy_scene, tmp_path):
     assert bpy.ops.calibration.output_preset(preset="CAMERA") == {"FINISHED"}
     export_file(bpy, tmp_path / "out.json", write_vio_config=True)
     assert (tmp_path / "vio_config.yaml").read_text() == "outputCameraPose: true\n"
-    # no output frame: the SDK wrappers' default, the camera's frame
+    # no output frame: true, the camera's frame (Replay without the key: the IMU's; benchmarks/vio_config_check.py)
     bpy.data.objects.remove(_objects(bpy)["output"])
     (tmp_path / "vio_config.yaml").unlink()
     out = export_file(bpy, tmp_path / "out.json", write_vio_config=True)
