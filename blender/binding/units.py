@@ -63,6 +63,18 @@ def relative_pose(imu: bpy.types.Object, obj: bpy.types.Object) -> np.ndarray:
     return invert_rigid(rigid_part(to_numpy(imu.matrix_world))) @ rigid_part(to_numpy(obj.matrix_world))
 
 
+def world_point_in_imu(imu: bpy.types.Object, point, scene: bpy.types.Scene) -> np.ndarray:
+    """A world point (Blender units) in the IMU frame, in metres (the IMU's rigid part: its scale
+    is display, not geometry)."""
+    world_to_imu = invert_rigid(rigid_part(to_numpy(imu.matrix_world)))
+    return (world_to_imu[:3, :3] @ np.asarray(point, dtype=np.float64) + world_to_imu[:3, 3]) * metres_per_unit(scene)
+
+
+def world_direction_in_imu(imu: bpy.types.Object, direction) -> np.ndarray:
+    """A world direction in the IMU frame (no unit: a direction has none)."""
+    return rigid_part(to_numpy(imu.matrix_world))[:3, :3].T @ np.asarray(direction, dtype=np.float64)
+
+
 def imu_to_sensor_from_scene(imu: bpy.types.Object, obj: bpy.types.Object, scene, flip: bool) -> np.ndarray:
     """``imuToCamera`` (or ``imuToOutput``) from the world matrices as they are now, in metres."""
     return _imu_to_sensor(relative_pose(imu, obj), scene, flip)

@@ -146,6 +146,8 @@ class _Recorder:
                 props = type("Props", (), {})()
                 self.buttons.append((args[0], kwargs.get("text"), props))
                 return props
+            if name == "label":
+                self.buttons.append(("label", kwargs.get("text"), None))
             return _Recorder(self.buttons)
 
         return call
@@ -163,4 +165,16 @@ def test_output_panel_is_a_sub_panel_with_a_button_per_preset(bpy_scene, tmp_pat
     assert panel.poll(context)
     buttons = []
     panel.draw(SimpleNamespace(layout=_Recorder(buttons)), context)
-    assert [(b[0], b[2].preset) for b in buttons] == [("calibration.output_preset", p) for p in ("FRD", "FLU", "CAMERA", "IMU")]
+    operators = [b for b in buttons if b[0] != "label"]
+    assert [(b[0], b[2].preset) for b in operators[:4]] == [("calibration.output_preset", p) for p in ("FRD", "FLU", "CAMERA", "IMU")]
+    assert [b[0] for b in operators[4:]] == ["calibration.output_frd_scene", "calibration.output_frd_recording"]
+    # the example's imuToOutput against camera 0's axes, in degrees
+    imu_to_output = np.array(example()["imuToOutput"])
+    imu_to_camera = np.array(example()["cameras"][0]["imuToCamera"])
+
+    def degrees(a, b):
+        return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b)), np.dot(a, b)))
+
+    labels = [b[1] for b in buttons if b[0] == "label"]
+    assert f"Forward: {degrees(imu_to_output[0, :3], imu_to_camera[2, :3]):.3f}\u00b0 from cam0 Z" in labels
+    assert f"Down: {degrees(imu_to_output[2, :3], imu_to_camera[1, :3]):.3f}\u00b0 from cam0 Y" in labels

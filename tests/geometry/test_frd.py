@@ -201,3 +201,72 @@ def test_frd_command_writes_the_frame_and_says_its_angles(extension, moving, tmp
     # usage errors: exit 2
     code, report = _handler_json(handler, ["frd", folder, "--pixel", 80, "-o", out])
     assert code == 2 and "usage_error" in report
+
+
+# --------------------------------------------------------------------------------------------
+# the scene: the operators through the bpy module
+
+
+def test_scene_frd_is_the_hand_computed_frame_in_a_millimetre_scene(bpy_scene, tmp_path):
+    from blender_helpers import export_file, import_file
+
+    bpy = bpy_scene
+    scene = bpy.context.scene
+    scene.unit_settings.scale_length = 0.001
+    import_file(bpy, EXAMPLE)
+    imu = scene.objects["imu"]
+    imu.location = (1000.0, 0.0, 0.0)  # 1 m along world X
+    imu.rotation_euler = (0.0, 0.0, math.pi / 2)  # IMU X = world Y, IMU Y = world -X, IMU Z = world Z
+    cg = bpy.data.objects.new("cg", None)
+    scene.collection.objects.link(cg)
+    cg.location = (1000.0, 500.0, -200.0)  # in the IMU: (0.5, 0, -0.2) m
+    scene.cursor.location = (1000.0, 5000.0, 800.0)  # ahead along world Y, and up: forward is made level
+    bpy.context.view_layer.update()
+    bpy.context.view_layer.objects.active = imu
+    assert bpy.ops.calibration.output_frd_scene(toward="CURSOR", origin_object="cg", camera=1) == {"FINISHED"}
+    # forward = world Y = IMU X, right = world X = IMU -Y, down = world -Z = IMU -Z; the cg maps to 0
+    hand = np.array([[1, 0, 0, -0.5], [0, -1, 0, 0], [0, 0, -1, -0.2], [0, 0, 0, 1]], dtype=np.float64)
+    out = export_file(bpy, tmp_path / "out.json")
+    assert np.abs(np.array(out["imuToOutput"]) - hand).max() < 1e-6
+    # the panel's figures: forward and down against camera 1's axes, as exported
+    package = __import__("sys").modules["bl_ext.user_default.camera_imu_calibration"]
+    angles = package.blender.binding.output_frame_angles(scene, imu)
+    imu_to_camera = np.array(out["cameras"][1]["imuToCamera"])
+    assert angles["camera"] == 1 and angles["method"] == "FRD from the scene"
+    assert abs(angles["forward_to_camera_z_deg"] - _angle(hand[0, :3], imu_to_camera[2, :3])) < 1e-4
+    assert abs(angles["down_to_camera_y_deg"] - _angle(hand[2, :3], imu_to_camera[1, :3])) < 1e-4
+    # toward an object, the origin at the IMU: forward IMU Y, right = down x forward = IMU X
+    target = bpy.data.objects.new("nose", None)
+    scene.collection.objects.link(target)
+    target.location = (0.0, 0.0, -300.0)  # world -X from the IMU: IMU +Y, and below
+    bpy.context.view_layer.update()
+    assert bpy.ops.calibration.output_frd_scene(toward="OBJECT", toward_object="nose") == {"FINISHED"}
+    out = export_file(bpy, tmp_path / "nose.json")
+    hand_nose = np.array([[0, 1, 0, 0], [1, 0, 0, 0], [0, 0, -1, 0], [0, 0, 0, 1]], dtype=np.float64)
+    assert np.abs(np.array(out["imuToOutput"]) - hand_nose).max() < 1e-6
+    # refusals name the option and change nothing
+    before = out["imuToOutput"]
+    with pytest.raises(RuntimeError, match="Forward Object: no object 'tail'"):
+        bpy.ops.calibration.output_frd_scene(toward="OBJECT", toward_object="tail")
+    scene.cursor.location = (1000.0, 0.0, 5000.0)  # straight above the IMU: no heading
+    with pytest.raises(RuntimeError, match="toward: is .* from down"):
+        bpy.ops.calibration.output_frd_scene(toward="CURSOR")
+    assert export_file(bpy, tmp_path / "same.json")["imuToOutput"] == before
+
+
+def test_recording_operator_places_the_recordings_frd(bpy_scene, moving, tmp_path):
+    from blender_helpers import export_file, import_file
+
+    bpy = bpy_scene
+    folder = _with_rest(moving[0], tmp_path / "rest")
+    import_file(bpy, folder / "calibration.json")
+    pixel, down_truth, _ray, _imu_to_camera = _truth(folder)
+    bpy.context.view_layer.objects.active = bpy.context.scene.objects["imu"]
+    assert bpy.ops.calibration.output_frd_recording(directory=str(folder), camera=0, pixel=pixel.tolist()) == {"FINISHED"}
+    out = export_file(bpy, tmp_path / "out.json")
+    # the operator's float32 pixel moves the ray by at most ~1e-5 px
+    assert _angle(np.array(out["imuToOutput"])[2, :3], down_truth) < 0.01
+    core = batch.gravity_frd(str(folder), 0, pixel.tolist())
+    assert np.abs(np.array(out["imuToOutput"]) - core.imu_to_output).max() < 1e-6
+    with pytest.raises(RuntimeError, match="gyroscope: .*not at rest"):
+        bpy.ops.calibration.output_frd_recording(directory=str(moving[0]), pixel=(80.0, 50.0))
