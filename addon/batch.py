@@ -713,4 +713,7 @@ def frd(recording: str, camera: int, pixel: Sequence[float], output: str, rest_s
         return FileResult(os.fspath(recording), True, "recording", outputs=[output],
                           details={"summary": summary, **figures})
 
-    return run_each([recording], work)[0]
+    result = run_each([recording], work)[0]
+    if not result.ok and result.error and result.error.file in ("data.jsonl", "calibration.json"):
+        result.path = os.path.join(os.fspath(recording), result.error.file)  # the line names the file that failed
+    return result

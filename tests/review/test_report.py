@@ -343,3 +343,21 @@ def test_checkerboard_corners_from_a_kalibr_target(tmp_path):
     assert len(xs) == 7 and len(ys) == 5
     # without the target file, a checkerboard holds no AprilTag
     assert report.image_numbers(calibration, images)["images"][0]["corners"] == 0
+
+
+def test_the_output_frame_says_how_far_its_forward_and_down_are_from_cam0():
+    doc = example()
+    frd_on_cam0 = np.array([[0, 0, 1, 0.1], [1, 0, 0, 0], [0, 1, 0, 0.02], [0, 0, 0, 1]]) @ np.array(
+        doc["cameras"][0]["imuToCamera"])
+    tilt = np.eye(4)
+    tilt[:3, :3] = rotation(0.0, math.radians(4.6), 0.0)  # about the output's Y (right): forward and down tilt
+    for imu_to_output, expected in ((frd_on_cam0, 0.0), (tilt @ frd_on_cam0, 4.6)):
+        doc["imuToOutput"] = imu_to_output.tolist()
+        numbers, page = report_page.make(_calibration(doc), source="frd.json", command="calibration report frd.json")
+        axes = numbers["rig"]["output_axes"]
+        assert axes["forward_to_camera_z_deg"] == pytest.approx(expected, abs=1e-6)
+        assert axes["down_to_camera_y_deg"] == pytest.approx(expected, abs=1e-6)
+        assert 'data-key="rig.output_axes.forward_to_camera_z_deg"' in page
+    del doc["imuToOutput"]
+    numbers, _page = report_page.make(_calibration(doc), source="none.json", command="calibration report none.json")
+    assert numbers["rig"]["output_axes"] is None

@@ -223,9 +223,16 @@ def _rig(report: dict, figures: Sequence[Figure], made_by: str) -> str:
                               "camera centre in IMU"))
     if rig["imu_to_output"] is not None:
         out.append(_transform("rig.imu_to_output", "imuToOutput", rig["imu_to_output"], "output origin in IMU"))
+        axes = rig.get("output_axes")
+        if axes is not None:
+            out.append("<table><tr><th>output X (forward) from cam0 Z</th>"
+                       f"{number('rig.output_axes.forward_to_camera_z_deg', axes['forward_to_camera_z_deg'], 3, 'deg')}"
+                       "</tr><tr><th>output Z (down) from cam0 Y</th>"
+                       f"{number('rig.output_axes.down_to_camera_y_deg', axes['down_to_camera_y_deg'], 3, 'deg')}"
+                       "</tr></table>")
     else:
         out.append("<div class='transform'><h3>imuToOutput</h3><p class='note'>none: the SDK reports IMU poses "
-                   "(or the primary camera's, with <code>outputCameraPose: true</code>)</p></div>")
+                   "(or the primary camera's, with <code>outputCameraPose: true</code> in vio_config.yaml)</p></div>")
     out.append("</div></section>")
     return "".join(out)
 

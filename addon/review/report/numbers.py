@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ...geometry import extrinsics
+from ...geometry import extrinsics, output_frame
 from ...lenses import field_of_view, stereo_overlap
 from ...lenses.camera_models import CameraModel, camera_model_from_json
 from ...calibration.document import Calibration
@@ -289,6 +289,11 @@ def rig_numbers(calibration: Calibration) -> dict:
     out: dict[str, Any] = {"cameras": len(calibration.cameras)}
     out["imu_to_output"] = (describe_transform(calibration.imu_to_output_matrix)
                             if calibration.imu_to_output is not None else None)
+    # its forward (X) and down (Z) against the primary camera's Z and Y: 0 for the tape-measure
+    # FRD preset, the camera's tilt for an FRD from gravity
+    out["output_axes"] = (output_frame.frd_to_camera_axes(calibration.imu_to_output_matrix,
+                                                          calibration.cameras[0].imu_to_camera_matrix)
+                          if calibration.imu_to_output is not None else None)
     if len(calibration.cameras) >= 2:
         pair = pair_numbers(calibration)
         out["T_0_to_1"] = pair["transform"]
