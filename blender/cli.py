@@ -62,6 +62,20 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message, self.format_usage(), self.prog)
 
 
+#: the SDK calibration report's limits ``report`` takes as ``--sdk-...``, with the SDK's defaults
+#: for the help (the numbers themselves: ``addon/review/report/numbers.py``'s ``SdkThresholds``,
+#: not imported here to keep every command's start light)
+SDK_REPORT_OPTIONS = {
+    "camera_max_rel_position_change": (0.05, "each pair's cam1ToCam0 translation change, a fraction of the base "
+                                       "baseline"),
+    "imu_max_rel_position_change": (0.2, "each camera's position change in the IMU frame, a fraction of its base "
+                                    "distance from the IMU"),
+    "camera_max_angle_change_degrees": (1.0, "each camera's and each pair's angle change, degrees"),
+    "coverage_threshold_monocular": (0.8, "the coverage one camera needs (with --images)"),
+    "coverage_threshold_stereo": (0.7, "the coverage a pair needs (with --images)"),
+}
+
+
 def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     parser = _Parser(
         prog=prog,
@@ -204,6 +218,12 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
                        ("max-pair-rotation-deg", "T_0->1's rotation change, degrees (the manual gives no limit)"),
                        ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
         p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
+    for name, (default, what) in SDK_REPORT_OPTIONS.items():
+        p.add_argument(f"--sdk-{name.replace('_', '-')}", dest=f"sdk_{name}", type=float, metavar="X",
+                       help=f"the SDK report's --{name} (its default {default:g}): {what}")
+    p.add_argument("--require-sdk-report", action="store_true",
+                   help="the SDK report's checks decide the verdict too (default: the manual's limits decide it, "
+                   "the SDK report's verdict is shown beside, sdk_report.passed)")
     p.add_argument("--picture-size", type=_size, default=(640, 400), metavar="WxH",
                    help="the rig picture's size in pixels (default 640x400)")
 

@@ -223,10 +223,13 @@ def report_command(args):
     """The command line's ``report`` (``blender/cli.py`` parses the options)."""
     from ..addon.review.report import numbers as report, page as report_page
 
+    sdk = {name: getattr(args, f"sdk_{name}") for name in report.SdkThresholds.__dataclass_fields__
+           if getattr(args, f"sdk_{name}", None) is not None}
     thresholds = report.Thresholds(indoor=args.indoor, max_rotation_deg=args.max_rotation_deg,
                                    max_translation_mm=args.max_translation_mm,
                                    max_pair_rotation_deg=args.max_pair_rotation_deg,
-                                   max_pair_translation_mm=args.max_pair_translation_mm)
+                                   max_pair_translation_mm=args.max_pair_translation_mm,
+                                   sdk=report.SdkThresholds(**sdk), require_sdk_report=args.require_sdk_report)
     width, height = args.picture_size
     return report_page.report_file(
         args.input, args.output, command=args.command_line, base_path=args.base, image_paths=args.images,

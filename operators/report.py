@@ -5,13 +5,19 @@ from __future__ import annotations
 import os
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, StringProperty
 
 from ..blender import binding
 from ..addon.errors import CalibrationError
 from . import polls
 
 NOT_IN_RIG = "the active object is not part of a calibration rig: make an object of the rig active"
+
+
+def _typed(value: float) -> float:
+    """The number typed into a float property (Blender keeps it as float32: 0.05 reads back as
+    0.0500000007), so the SDK report's limits are its own to the last digit."""
+    return float(f"{value:.7g}")
 
 
 class CALIBRATION_OT_write_report(bpy.types.Operator):
@@ -27,6 +33,20 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
                          description="Check the changes against this calibration (as-designed, last month's); empty: none",
                          default="", subtype="FILE_PATH")
     indoor: BoolProperty(name="Indoor", description="The manual's indoor limit: 3 degrees instead of 1", default=False)
+    # the SDK calibration report's checks, shown beside the manual's (its option names and defaults)
+    sdk_camera_max_rel_position_change: FloatProperty(
+        name="SDK: Pair Position Change", description="The SDK report's camera_max_rel_position_change: each pair's "
+        "cam1ToCam0 translation change, a fraction of the base baseline", default=0.05, min=1e-6, soft_max=1.0)
+    sdk_imu_max_rel_position_change: FloatProperty(
+        name="SDK: Camera Position Change", description="The SDK report's imu_max_rel_position_change: each camera's "
+        "position change in the IMU frame, a fraction of its base distance from the IMU", default=0.2, min=1e-6,
+        soft_max=1.0)
+    sdk_camera_max_angle_change_degrees: FloatProperty(
+        name="SDK: Angle Change", description="The SDK report's camera_max_angle_change_degrees: each camera's and "
+        "each pair's angle change, degrees", default=1.0, min=1e-6, soft_max=10.0)
+    require_sdk_report: BoolProperty(
+        name="Require SDK Report Checks", description="The SDK report's checks decide the verdict too (default: the "
+        "manual's limits decide it, the SDK report's verdict is shown beside)", default=False)
 
     @classmethod
     def poll(cls, context):
@@ -69,7 +89,13 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
                 command="Blender: Sidebar > Calibration > Report > Write Report (calibration.write_report)",
                 blender=bpy.app.version_string, base=base,
                 base_name=os.path.basename(self.base) if self.base else "",
-                thresholds=report.Thresholds(indoor=self.indoor), rig_picture=picture)
+                thresholds=report.Thresholds(
+                    indoor=self.indoor, require_sdk_report=self.require_sdk_report,
+                    sdk=report.SdkThresholds(
+                        camera_max_rel_position_change=_typed(self.sdk_camera_max_rel_position_change),
+                        imu_max_rel_position_change=_typed(self.sdk_imu_max_rel_position_change),
+                        camera_max_angle_change_degrees=_typed(self.sdk_camera_max_angle_change_degrees))),
+                rig_picture=picture)
             files.write_text_atomic(path, page)
         except CalibrationError as err:
             self.report({"ERROR"}, f"no report: {err}")

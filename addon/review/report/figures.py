@@ -85,26 +85,27 @@ def image_figures(calibration: Calibration, images: Sequence[report.CameraImage]
                           f"camera {item.camera}; the target corners found, coloured by the angle of their ray "
                           "from the optical axis."))
     for name, cover in numbers["coverage"].items():
-        index = int(name[3:])
+        # the SDK report's grey picture: each bucket's fill (its count over the full count, at most 1)
+        columns, rows = cover["grid"]
+        width, height = cover["grid_image"]
+        fill = np.minimum(np.asarray(cover["counts"], dtype=np.float64), cover["bucketFullCount"]) / cover["bucketFullCount"]
+        u = np.minimum((np.arange(width) / width * columns).astype(int), columns - 1)
+        v = np.minimum((np.arange(height) / height * rows).astype(int), rows - 1)
+        index = cover["in_image_of"]
         camera = calibration.cameras[index]
-        model = camera_model_from_json(camera.to_json(), f"cameras[{index}]")
-        columns, rows = cover["buckets"]
-        counts = np.asarray(cover["counts"], dtype=np.float64)
-        centres = np.stack(np.meshgrid((np.arange(columns) + 0.5) * cover["bucket_px"] - 0.5,
-                                       (np.arange(rows) + 0.5) * cover["bucket_px"] - 0.5), -1)
-        usable = model.is_valid_pixel(centres.reshape(-1, 2), within_image=True).reshape(rows, columns)
-        counts[~usable] = np.nan
-        # bucket c covers pixels [c * size, (c + 1) * size): resample the blocks onto the pixel grid
-        u = np.minimum((np.arange(camera.image_width) / cover["bucket_px"]).astype(int), columns - 1)
-        v = np.minimum((np.arange(camera.image_height) / cover["bucket_px"]).astype(int), rows - 1)
-        field = counts[v][:, u]
-        outline, _rays = field_of_view.outline(model, 256, f"cameras[{index}]")
-        heat = plots.heat_map(field, title=f"{name}: target corners per bucket ({cover['covered_buckets']} of "
-                              f"{cover['usable_buckets']} buckets covered)", unit="corners", outline=outline)
-        out.append(Figure(f"coverage-{name}", f"{name}: target-corner coverage", plots.png_bytes(heat),
-                          f"Corners found in {cover['frames_with_target']} of {cover['frames']} frames, counted in "
-                          f"{columns} x {rows} buckets of {cover['bucket_px']:.0f} px; grey: a bucket whose centre "
-                          "has no ray."))
+        outline = None
+        if (camera.image_width, camera.image_height) == (width, height):
+            model = camera_model_from_json(camera.to_json(), f"cameras[{index}]")
+            outline, _rays = field_of_view.outline(model, 256, f"cameras[{index}]")
+        what = (f"cam{index}" if len(cover["cameraInds"]) == 1 else
+                f"corners seen by {' and '.join(f'cam{i}' for i in cover['cameraInds'])} in one frame, in cam{index}'s image")
+        heat = plots.heat_map(fill[v][:, u], title=f"{name}: {cover['fullBuckets']} of {cover['buckets']} buckets full "
+                              f"({cover['bucketsCoverage']:.2f}, passes at {cover['threshold']:.2f})",
+                              unit="of full", outline=outline, value_range=(0.0, 1.0))
+        out.append(Figure(f"coverage-{name}", f"{name}: target-corner coverage (SDK report)", plots.png_bytes(heat),
+                          f"The SDK calibration report's measure: {what}, counted in {columns} x {rows} buckets of "
+                          f"camera 0's {width} x {height} image; a bucket is full at {cover['bucketFullCount']} "
+                          "corners."))
     return out
 
 

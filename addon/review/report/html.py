@@ -127,7 +127,9 @@ def _verdict(report: dict) -> str:
     changes = report.get("changes")
     stereo = report.get("stereo_check") or {}
     stereo_passed = stereo.get("passed")
-    if changes is None and stereo_passed is None:
+    sdk = report.get("sdk_report") or {}
+    sdk_passed = sdk.get("passed")
+    if changes is None and stereo_passed is None and sdk_passed is None:
         return ('<div class="verdict none" data-key="passed" data-value="true">No base calibration: nothing to '
                 "check<small>give <code>--base</code> (the as-designed CAD export, last month's calibration) to "
                 "check the changes against the manual's limits</small></div>")
@@ -144,6 +146,17 @@ def _verdict(report: dict) -> str:
         threshold = (stereo.get("numbers") or {}).get("threshold_px")
         if isinstance(rms, (int, float)) and isinstance(threshold, (int, float)):
             details.append(f"vertical disparity RMS {rms:.3f} px, threshold {threshold:g} px")
+    if sdk_passed is not None:
+        if not heads:
+            heads.append("No base calibration")
+        required = (report.get("verdicts") or {}).get("passed_requires") == "manual and sdk_report"
+        heads.append("SDK report checks " + ("PASS" if sdk_passed else "FAIL")
+                     + ("" if required else " (shown beside, not the verdict)"))
+        failed = (sdk.get("extrinsics") or {}).get("failed", []) + [
+            f"{c['name']} coverage {c['bucketsCoverage']:.2f}, not >= {c['threshold']:.2f}"
+            for c in sdk.get("coverage") or () if not c["passed"]]
+        if failed:
+            details.append("SDK report: " + _e("; ".join(failed)))
     passed = bool(report["passed"])
     return (f'<div class="verdict {"pass" if passed else "fail"}" data-key="passed" '
             f'data-value="{"true" if passed else "false"}">{"; ".join(heads)}'
@@ -190,6 +203,41 @@ def _changes(changes: dict) -> str:
            "<th>verdict</th></tr>", *rows, "</table>"]
     if pair_rows:
         out += ["<table><tr><th></th><th>baseline change</th><th>vergence change</th></tr>", pair_rows, "</table>"]
+    out.append("</section>")
+    return "".join(out)
+
+
+def _sdk_report(sdk: dict) -> str:
+    """The SDK calibration report's checks, beside the manual's."""
+    verdict = sdk["passed"]
+    out = ['<section id="sdk-report"><h2>SDK report checks</h2>',
+           f"<p>The checks of the {_e(sdk['source'])}, computed as it computes them: "
+           + (number("sdk_report.passed", verdict) if verdict is not None else "<span class='note'>nothing to check</span>")
+           .replace("<td", "<span").replace("</td>", "</span>") + "</p>",
+           "<p class='note'>Per camera: how far its centre moved in IMU coordinates, against "
+           "<code>imu_max_rel_position_change</code> of its base distance from the IMU, and the angle "
+           "arccos((trace(R R_base^T) - 1) / 2) against <code>camera_max_angle_change_degrees</code>. Per pair i &lt; j: "
+           "the change of the translation of <code>cam1ToCam0 = imuToCamera_i . imuToCamera_j^-1</code> (camera j's centre in "
+           "camera i's frame) against <code>camera_max_rel_position_change</code> of the base baseline, and its angle. "
+           "Limits are strict (&lt;). Not computed: " + _e("; ".join(sdk["not_computed"])) + ".</p>"]
+    extrinsics = sdk["extrinsics"]
+    if extrinsics is not None:
+        out.append("<table><tr><th></th><th>check</th><th>change</th><th>threshold</th><th>verdict</th></tr>")
+        for i, entry in enumerate(extrinsics["pairs"]):
+            key = f"sdk_report.extrinsics.pairs[{i}]"
+            if "distance_mm" in entry:
+                cells = (f"<td>position</td>{number(key + '.distance_mm', entry['distance_mm'], 3, 'mm')}"
+                         f"{number(key + '.threshold_mm', entry['threshold_mm'], 3, 'mm')}")
+            else:
+                cells = (f"<td>angle</td>{number(key + '.angle_degrees', entry['angle_degrees'], 4, 'deg')}"
+                         f"{number(key + '.threshold_degrees', entry['threshold_degrees'], 4, 'deg')}")
+            out.append(f"<tr><th>{_e(entry['name'])} <span class='note'>{_e(entry['what'])}</span></th>{cells}"
+                       f"{number(key + '.passed', entry['passed'])}</tr>")
+        out.append("</table>")
+    if sdk["coverage"]:
+        out.append("<p>Coverage: " + ", ".join(
+            f"{_e(c['name'])} {c['bucketsCoverage']:.2f} ({'pass' if c['passed'] else 'FAIL'} at {c['threshold']:.2f})"
+            for c in sdk["coverage"]) + " (<a href='#images'>images</a>).</p>")
     out.append("</section>")
     return "".join(out)
 
@@ -278,19 +326,25 @@ def _images(report: dict, figures: Sequence[Figure], made_by: str) -> str:
                    f"{number(f'images.images[{i}].corners', item['corners'])}</tr>")
     out.append("</table>")
     if images["coverage"]:
-        out.append("<h3>Target-corner coverage</h3><table><tr><th>camera</th><th>frames with the target</th>"
-                   "<th>corners</th><th>buckets covered</th><th>of usable buckets</th><th>covered</th></tr>")
+        out.append("<h3>Target-corner coverage (SDK report)</h3><table><tr><th>figure</th><th>frames with the "
+                   "target</th><th>corners</th><th>full buckets</th><th>of buckets</th><th>coverage</th>"
+                   "<th>threshold</th><th>verdict</th></tr>")
         for name, cover in images["coverage"].items():
             key = f"images.coverage.{name}"
             out.append(f"<tr><th>{_e(name)}</th>{number(key + '.frames_with_target', cover['frames_with_target'])}"
-                       f"{number(key + '.corners', cover['corners'])}{number(key + '.covered_buckets', cover['covered_buckets'])}"
-                       f"{number(key + '.usable_buckets', cover['usable_buckets'])}"
-                       f"{number(key + '.covered_fraction', cover['covered_fraction'] * 100.0, 1, '%')}</tr>")
-        out.append("</table><p class='note'>The image is cut into square buckets; a bucket is usable when its "
-                   "centre has a ray (inside the lens's valid region). Corners: AprilTag 36h11 corners, or the "
-                   "inner corners of the checkerboard given with <code>--target</code>.</p>")
+                       f"{number(key + '.corners', cover['corners'])}{number(key + '.fullBuckets', cover['fullBuckets'])}"
+                       f"{number(key + '.buckets', cover['buckets'])}"
+                       f"{number(key + '.bucketsCoverage', cover['bucketsCoverage'], 3)}"
+                       f"{number(key + '.threshold', cover['threshold'], 2)}{number(key + '.passed', cover['passed'])}</tr>")
+        out.append("</table><p class='note'>The Spectacular AI SDK calibration report's measure: camera 0's image "
+                   "cut into 10 rows of buckets and round(w / h &times; 10) columns (every camera on that grid, as "
+                   "the report does); a bucket is full at 30 corners for one camera, 20 for a pair; the coverage is "
+                   "the fraction of full buckets, passing at 0.8 (one camera) and 0.7 (a pair). <code>camI-camJ</code>: "
+                   "the corners both cameras saw in one frame (images whose names differ only in "
+                   "<code>camN</code>), where camera J saw them. Corners: AprilTag 36h11 corners, or the inner "
+                   "corners of the checkerboard given with <code>--target</code>.</p>")
     else:
-        out.append("<p class='note'>No calibration target found in the images: no coverage.</p>")
+        out.append("<p class='note'>No images: no coverage.</p>")
     out += [_figure(f, made_by) for f in figures]
     out.append("</section>")
     return "".join(out)
@@ -317,13 +371,18 @@ def render(report: dict, figures: dict[str, Sequence[Figure]]) -> str:
     sections = [f"<header><h1>{_e(title)}</h1>", _verdict(report),
                 f"<div class='made-by'>made by <code>{_e(made_by)}</code>, {_e(report['made_by']['time'])}</div>",
                 "<nav>" + "".join(f"<a href='#{_e(a)}'>{_e(t)}</a>" for a, t in
-                                  ([("changes", "changes")] if report["changes"] else []) + [("rig", "rig")]
+                                  ([("changes", "changes")] if report["changes"] else [])
+                                  + ([("sdk-report", "SDK report checks")]
+                                     if (report.get("sdk_report") or {}).get("passed") is not None else [])
+                                  + [("rig", "rig")]
                                   + [(c["name"], c["name"]) for c in report["cameras"]]
                                   + ([("images", "images")] if report["images"] else [])
                                   + ([("stereo", "stereo check")] if report.get("stereo_check") else [])) + "</nav>",
                 "</header><main>"]
     if report["changes"] is not None:
         sections.append(_changes(report["changes"]))
+    if report.get("sdk_report") and report["sdk_report"]["passed"] is not None:
+        sections.append(_sdk_report(report["sdk_report"]))
     sections.append(_rig(report, figures.get("rig", ()), made_by))
     for i, camera in enumerate(report["cameras"]):
         sections.append(_camera(i, camera, figures.get(camera["name"], ()), made_by))

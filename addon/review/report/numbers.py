@@ -13,6 +13,18 @@ Changes against a base calibration use the manual's "Accuracy requirements" for 
 arm or 3 mm, whichever is greater), tightened by the thresholds given as options. The manual
 gives no number for the stereo extrinsic ``T_0->1``: its change is checked only against
 thresholds given as options, and else reported.
+
+Beside them, the checks of the Spectacular AI SDK's calibration report (``sai-cli calibrate``'s
+``report.py``, 1.54.0), computed as that report computes them (``sdk_change_checks``), so that a
+team sees the verdict its own tool would give: per camera, how far its centre moved in the IMU
+frame against ``imu_max_rel_position_change`` (0.2) of the base camera's distance from the IMU,
+and the angle of ``R . R_base^T`` against ``camera_max_angle_change_degrees`` (1); per pair
+``i < j``, the change of ``cam1ToCam0 = imuToCamera_i . imuToCamera_j^-1``'s translation (camera
+j's centre in camera i's frame) against ``camera_max_rel_position_change`` (0.05) of the base's
+baseline, and its rotation's angle against the same 1 degree. Angles are
+``arccos(clip((trace - 1) / 2, -1, 1))``, limits strict (<). The manual's verdict is the spec and
+makes ``passed``; the SDK's is shown beside (``sdk_report``) and fails ``passed`` only when
+``Thresholds.require_sdk_report``.
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ import numpy as np
 
 from ...geometry import extrinsics
 from ...lenses import field_of_view, stereo_overlap
+from ...synthetic import coverage as sdk_coverage
 from ...lenses.camera_models import CameraModel, camera_model_from_json
 from ...calibration.document import Calibration
 from ...errors import CalibrationError
@@ -41,19 +54,48 @@ FIELD_SAMPLES = 500_000
 ARROWS_ACROSS = 16
 #: rays further than this from the optical axis have no pinhole image worth comparing with
 PINHOLE_LIMIT_DEG = 85.0
-#: target-corner coverage: the image is cut into this many buckets across (rows keep them square)
-COVERAGE_COLUMNS = 8
+#: what the SDK report's checks are called on the page and in the JSON
+SDK_REPORT = "Spectacular AI SDK calibration report (sai-cli calibrate, 1.54.0)"
+
+
+@dataclass(frozen=True)
+class SdkThresholds:
+    """The SDK calibration report's limits, named as its options (``--camera_max_rel_position_change``
+    ...; here ``--sdk-camera-max-rel-position-change`` ...), with its defaults."""
+
+    camera_max_rel_position_change: float = 0.05  # of the base pair's baseline
+    imu_max_rel_position_change: float = 0.2  # of the base camera's distance from the IMU
+    camera_max_angle_change_degrees: float = 1.0  # every camera and every pair
+    coverage_threshold_monocular: float = sdk_coverage.THRESHOLD_CAMERA
+    coverage_threshold_stereo: float = sdk_coverage.THRESHOLD_PAIR
+
+    def __post_init__(self):
+        for name in ("camera_max_rel_position_change", "imu_max_rel_position_change",
+                     "camera_max_angle_change_degrees"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise CalibrationError(f"must be a positive number, not {value!r}", "--sdk-" + name.replace("_", "-"))
+        for name in ("coverage_threshold_monocular", "coverage_threshold_stereo"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
+                raise CalibrationError(f"must be a fraction from 0 to 1, not {value!r}", "--sdk-" + name.replace("_", "-"))
+
+    def to_json(self) -> dict:
+        return {name: float(getattr(self, name)) for name in self.__dataclass_fields__}
 
 
 @dataclass(frozen=True)
 class Thresholds:
-    """Limits given as options, on top of the manual's (None: not given)."""
+    """Limits given as options, on top of the manual's (None: not given); the SDK report's
+    limits (``sdk``); with ``require_sdk_report`` the SDK report's verdict fails ``passed`` too."""
 
     indoor: bool = False
     max_rotation_deg: float | None = None
     max_translation_mm: float | None = None
     max_pair_rotation_deg: float | None = None
     max_pair_translation_mm: float | None = None
+    sdk: SdkThresholds = SdkThresholds()
+    require_sdk_report: bool = False
 
     def __post_init__(self):
         for name in ("max_rotation_deg", "max_translation_mm", "max_pair_rotation_deg", "max_pair_translation_mm"):
@@ -374,17 +416,85 @@ def change_checks(calibration: Calibration, base: Calibration, thresholds: Thres
             "failed": [text for c in checks for text in _failures(c)]}
 
 
+def sdk_angle_degrees(rotation) -> float:
+    """The SDK report's angle of a rotation: ``arccos((trace - 1) / 2)``, clamped to [-1, 1]."""
+    rotation = np.asarray(rotation, dtype=np.float64)[:3, :3]
+    return float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0))))
+
+
+def sdk_change_checks(calibration: Calibration, base: Calibration, limits: SdkThresholds = SdkThresholds(),
+                      base_name: str = "base") -> dict:
+    """The SDK calibration report's extrinsics checks against ``base``, in its order and with
+    its keys (``extrinsics.pairs``: per camera a distance then an angle entry, then per pair
+    ``i < j`` the same), each entry also with a ``name`` and ``what`` for the page."""
+    if len(calibration.cameras) != len(base.cameras):
+        raise CalibrationError(f"has {len(calibration.cameras)} cameras, the calibration {len(base.cameras)}",
+                               "cameras", base_name)
+    now = [c.imu_to_camera_matrix for c in calibration.cameras]
+    before = [c.imu_to_camera_matrix for c in base.cameras]
+    angle_limit = float(limits.camera_max_angle_change_degrees)
+    entries = []
+
+    def add(cameras, name, what, distance_m, threshold_m, rotation):
+        entries.append({"cameraInds": cameras, "name": name, "what": what, "distance_mm": 1000.0 * distance_m,
+                        "threshold_mm": 1000.0 * threshold_m, "passed": bool(distance_m < threshold_m)})
+        angle = sdk_angle_degrees(rotation)
+        entries.append({"cameraInds": cameras, "name": name, "what": what, "angle_degrees": angle,
+                        "threshold_degrees": angle_limit, "passed": bool(angle < angle_limit)})
+
+    for index, (matrix, reference) in enumerate(zip(now, before)):
+        centre, base_centre = invert_rigid(matrix)[:3, 3], invert_rigid(reference)[:3, 3]
+        add([index], f"cam{index}", "camera in IMU coordinates", float(np.linalg.norm(centre - base_centre)),
+            limits.imu_max_rel_position_change * float(np.linalg.norm(base_centre)),
+            matrix[:3, :3] @ reference[:3, :3].T)
+    for j in range(len(now)):
+        for i in range(j):
+            pair, base_pair = (m[i] @ invert_rigid(m[j]) for m in (now, before))  # cam1ToCam0: j's centre in i's frame
+            add([i, j], f"cam{j}ToCam{i}", f"camera {j} in camera {i} coordinates",
+                float(np.linalg.norm(pair[:3, 3] - base_pair[:3, 3])),
+                limits.camera_max_rel_position_change * float(np.linalg.norm(base_pair[:3, 3])),
+                pair[:3, :3] @ base_pair[:3, :3].T)
+    failed = []
+    for e in entries:
+        if not e["passed"]:
+            failed.append(f"{e['name']} ({e['what']}) " + (
+                f"moved {e['distance_mm']:.3f} mm, not < {e['threshold_mm']:.3f} mm" if "distance_mm" in e else
+                f"turned {e['angle_degrees']:.4f} deg, not < {e['threshold_degrees']:.4g} deg"))
+    out: dict[str, Any] = {"base": base_name, "passed": all(e["passed"] for e in entries), "pairs": entries,
+                           "failed": failed}
+    if len(now) == 2:  # the report gives these for a stereo pair only
+        pair, base_pair = pair_numbers(calibration), pair_numbers(base)
+        out.update(baseline_mm=pair["baseline_mm"], vergence_degrees=pair["vergence_degrees"],
+                   base_calibration_baseline_mm=base_pair["baseline_mm"],
+                   base_calibration_vergence_degrees=base_pair["vergence_degrees"])
+    return out
+
+
+def sdk_report(extrinsics_checks: dict | None, coverage_entries: list | None, limits: SdkThresholds) -> dict:
+    """What the SDK report would say of what this report can compute: its extrinsics checks
+    (with a base), its coverage (with images); ``passed`` None when neither was given. Its
+    reprojection checks need the calibration's own residuals, which a calibration.json does not
+    hold."""
+    verdicts = ([extrinsics_checks["passed"]] if extrinsics_checks is not None else []) + \
+               [entry["passed"] for entry in coverage_entries or ()]
+    return {"source": SDK_REPORT, "thresholds": limits.to_json(), "extrinsics": extrinsics_checks,
+            "coverage": coverage_entries, "passed": all(verdicts) if verdicts else None,
+            "not_computed": ["reprojection (needs the calibration's residuals)"]}
+
+
 # --------------------------------------------------------------------------------------------
 # images
 
 
 @dataclass
 class CameraImage:
-    """One image given with ``--images``: which camera it belongs to, and the picture (BGR)."""
+    """One image given with ``--images``: which camera it belongs to, the frame it shows (the
+    images of one instant share it), and the picture (BGR)."""
 
     camera: int
     path: str
     image: np.ndarray = field(repr=False)
+    frame: str = ""
 
 
 _CAMERA_IN_NAME = re.compile(r"cam(\d+)", re.IGNORECASE)
@@ -392,7 +502,9 @@ _CAMERA_IN_NAME = re.compile(r"cam(\d+)", re.IGNORECASE)
 
 def assign_images(calibration: Calibration, paths: Sequence[str]) -> list[CameraImage]:
     """Read the images; each belongs to the camera its name says (``cam1_frame.png``), else to
-    the cameras in turn. An image whose aspect ratio is not its camera's is refused."""
+    the cameras in turn. Its frame is the name without the camera (``cam0_0042.png`` and
+    ``cam1_0042.png`` are one frame), else its turn. An image whose aspect ratio is not its
+    camera's is refused."""
     import cv2
 
     from ...calibration.files import read_input
@@ -402,6 +514,8 @@ def assign_images(calibration: Calibration, paths: Sequence[str]) -> list[Camera
         name = os.path.basename(path)
         match = _CAMERA_IN_NAME.search(name)
         camera = int(match.group(1)) if match else number % len(calibration.cameras)
+        frame = (name[:match.start()] + "cam*" + name[match.end():]) if match else \
+            f"#{number // len(calibration.cameras)}"
         if camera >= len(calibration.cameras):
             raise CalibrationError(f"names camera {camera}, the calibration has {len(calibration.cameras)}",
                                    "--images", name)
@@ -417,85 +531,101 @@ def assign_images(calibration: Calibration, paths: Sequence[str]) -> list[Camera
         if abs(w * cam.image_height - h * cam.image_width) > max(cam.image_width, cam.image_height):
             raise CalibrationError(f"is {w}x{h}, camera {camera} is {cam.image_width}x{cam.image_height} "
                                    "(not the same aspect ratio)", "--images", name)
-        out.append(CameraImage(camera, path, image))
+        out.append(CameraImage(camera, path, image, frame))
     return out
 
 
 def find_target_corners(image: np.ndarray, target=None) -> np.ndarray:
-    """Calibration-target corners in ``image`` as (N, 2) pixels: the chessboard's inner corners
-    for a Kalibr checkerboard target, else the corners of every AprilTag (36h11, Kalibr's
-    AprilGrid family) found. Empty when there is no target in the picture."""
+    """Calibration-target corners in ``image`` as (N, 2) pixels (``target_corners`` without ids)."""
+    return target_corners(image, target)[0]
+
+
+def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarray]:
+    """Calibration-target corners in ``image``: (N, 2) pixels and (N,) ids. A Kalibr
+    checkerboard target: the chessboard's inner corners, in OpenCV's order (the id is the
+    index); else the corners of every AprilTag (36h11, Kalibr's AprilGrid family) found, the id
+    ``4 * tag + corner``. Empty when there is no target in the picture."""
     import cv2
 
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
     from ...calibration.formats.kalibr_target import Checkerboard
 
+    none = (np.zeros((0, 2)), np.zeros(0, np.int64))
     if isinstance(target, Checkerboard):
         found, corners = cv2.findChessboardCorners(gray, (target.target_cols, target.target_rows))
         if not found:
-            return np.zeros((0, 2))
+            return none
         corners = cv2.cornerSubPix(gray, corners, (5, 5), (-1, -1),
                                    (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-        return corners.reshape(-1, 2).astype(np.float64)
+        corners = corners.reshape(-1, 2).astype(np.float64)
+        return corners, np.arange(len(corners), dtype=np.int64)
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
     corners, ids, _rejected = detector.detectMarkers(gray)
     if ids is None or not len(corners):
-        return np.zeros((0, 2))
-    return np.concatenate([c.reshape(-1, 2) for c in corners]).astype(np.float64)
+        return none
+    pixels = np.concatenate([c.reshape(-1, 2) for c in corners]).astype(np.float64)
+    return pixels, (4 * np.asarray(ids, np.int64).reshape(-1, 1) + np.arange(4)).reshape(-1)
 
 
-def coverage(model: CameraModel, corner_sets: Sequence[np.ndarray], columns: int = COVERAGE_COLUMNS) -> dict:
-    """Which parts of the image the target's corners covered, over all frames of one camera:
-    corners counted per bucket (``columns`` across, square buckets), and the fraction of the
-    buckets that hold a valid pixel which hold at least one corner. Corners are in calibrated
-    pixels."""
-    size = model.width / float(columns)
-    rows = max(1, int(math.ceil(model.height / size)))
-    counts = np.zeros((rows, columns), dtype=np.int64)
-    total = 0
-    for corners in corner_sets:
-        corners = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
-        if not len(corners):
-            continue
-        col = np.clip(((corners[:, 0] + 0.5) / size).astype(int), 0, columns - 1)
-        row = np.clip(((corners[:, 1] + 0.5) / size).astype(int), 0, rows - 1)
-        np.add.at(counts, (row, col), 1)
-        total += len(corners)
-    centres = np.stack(np.meshgrid((np.arange(columns) + 0.5) * size - 0.5, (np.arange(rows) + 0.5) * size - 0.5), -1)
-    seeing = model.is_valid_pixel(centres.reshape(-1, 2), within_image=True).reshape(rows, columns)
-    usable = int(seeing.sum())
-    covered = int(((counts > 0) & seeing).sum())
-    return {
-        "buckets": [columns, rows],
-        "bucket_px": size,
-        "counts": counts.tolist(),
-        "corners": total,
-        "frames_with_target": sum(1 for c in corner_sets if len(c)),
-        "frames": len(corner_sets),
-        "covered_buckets": covered,
-        "usable_buckets": usable,
-        "covered_fraction": covered / usable if usable else 0.0,
-    }
+def coverage_name(cameras: Sequence[int]) -> str:
+    """``cam0`` for camera 0 alone, ``cam0-cam1`` for the pair's corners where camera 1 saw them."""
+    return "-".join(f"cam{i}" for i in cameras)
 
 
-def image_numbers(calibration: Calibration, images: Sequence[CameraImage], target=None) -> dict:
-    """Per image its camera and found corners (in calibrated pixels), per camera the coverage."""
-    per_image, per_camera = [], {}
+def coverage(calibration: Calibration, observations: dict[int, "sdk_coverage.Observations"],
+             limits: SdkThresholds = SdkThresholds(), frames: dict[int, tuple[int, int]] | None = None) -> dict:
+    """The SDK calibration report's coverage (``addon/synthetic/coverage.py``) of the cameras
+    given (``observations`` by camera) and of their pairs (the corners both saw in one frame),
+    by name, in the report's order. Every camera is bucketed on camera 0's image size, as the
+    report does. ``frames``: per camera, (frames with the target, frames)."""
+    width, height = calibration.cameras[0].image_width, calibration.cameras[0].image_height
+    given = sorted(observations)
+    entries = sdk_coverage.report_coverage(
+        [observations[i] for i in given], width, height, threshold_camera=limits.coverage_threshold_monocular,
+        threshold_pair=limits.coverage_threshold_stereo)
+    out = {}
+    for entry in entries:
+        cameras = [given[i] for i in entry.cameras]
+        item = entry.to_json()
+        item["cameraInds"] = cameras
+        seen = frames.get(cameras[-1], (0, 0)) if frames else (0, 0)
+        out[coverage_name(cameras)] = {
+            **item, "in_image_of": cameras[-1] if len(cameras) == 1 else cameras[1],
+            "counts": entry.coverage.counts.tolist(), "corners": item["observations"],
+            "grid": [entry.coverage.counts.shape[1], entry.coverage.counts.shape[0]], "grid_image": [width, height],
+            "frames_with_target": seen[0], "frames": seen[1]}
+    return out
+
+
+def image_numbers(calibration: Calibration, images: Sequence[CameraImage], target=None,
+                  limits: SdkThresholds = SdkThresholds()) -> dict:
+    """Per image its camera and found corners (in calibrated pixels), and the SDK report's
+    coverage of each camera given images and of each pair of them."""
+    per_image = []
+    frame_numbers = {key: n for n, key in enumerate(sorted({item.frame for item in images}))}
+    found: dict[int, list] = {}
     for item in images:
         cam = calibration.cameras[item.camera]
         scale = cam.image_width / item.image.shape[1]
-        corners = (find_target_corners(item.image, target) + 0.5) * scale - 0.5  # pixel centres, OpenCV's
-        per_image.append({"file": os.path.basename(item.path), "camera": item.camera,
+        pixels, ids = target_corners(item.image, target)
+        corners = (pixels + 0.5) * scale - 0.5  # pixel centres, OpenCV's
+        per_image.append({"file": os.path.basename(item.path), "camera": item.camera, "frame": item.frame,
                           "width": int(item.image.shape[1]), "height": int(item.image.shape[0]),
                           "corners": int(len(corners)), "corner_pixels": corners})
-        per_camera.setdefault(item.camera, []).append(corners)
-    cover = {}
-    for index, corner_sets in sorted(per_camera.items()):
-        if sum(len(c) for c in corner_sets):
-            model = camera_model_from_json(calibration.cameras[index].to_json(), f"cameras[{index}]")
-            cover[f"cam{index}"] = coverage(model, corner_sets)
-    return {"images": per_image, "coverage": cover}
+        found.setdefault(item.camera, []).append((frame_numbers[item.frame], ids, corners))
+    observations, frames = {}, {}
+    for camera, seen in found.items():
+        keep: dict[tuple[int, int], np.ndarray] = {}  # a corner once per frame (two images of one frame: the first)
+        for frame, ids, corners in seen:
+            for corner, pixel in zip(ids.tolist(), corners):
+                keep.setdefault((frame, corner), pixel)
+        keys = list(keep)
+        observations[camera] = sdk_coverage.Observations.of(
+            [k[0] for k in keys], [k[1] for k in keys], np.array([keep[k] for k in keys]).reshape(-1, 2),
+            f"--images: cam{camera}")
+        frames[camera] = (sum(1 for _f, ids, _c in seen if len(ids)), len(seen))
+    return {"images": per_image, "coverage": coverage(calibration, observations, limits, frames)}
 
 
 # --------------------------------------------------------------------------------------------
@@ -512,8 +642,17 @@ def compute(calibration: Calibration, *, base: Calibration | None = None, thresh
         "rig": rig_numbers(calibration),
     }
     report["changes"] = change_checks(calibration, base, thresholds, base_name or "base") if base is not None else None
-    report["images"] = image_numbers(calibration, images, target) if images else None
-    report["passed"] = report["changes"]["passed"] if report["changes"] is not None else True
+    report["images"] = image_numbers(calibration, images, target, thresholds.sdk) if images else None
+    sdk_extrinsics = (sdk_change_checks(calibration, base, thresholds.sdk, base_name or "base")
+                      if base is not None else None)
+    sdk_cover = ([{"name": name, **{k: c[k] for k in ("cameraInds", "bucketsCoverage", "threshold", "passed")}}
+                  for name, c in report["images"]["coverage"].items()] if report["images"] is not None else None)
+    report["sdk_report"] = sdk_report(sdk_extrinsics, sdk_cover, thresholds.sdk)
+    manual = report["changes"]["passed"] if report["changes"] is not None else True
+    sdk = report["sdk_report"]["passed"] is not False
+    report["verdicts"] = {"manual": manual, "sdk_report": report["sdk_report"]["passed"],
+                          "passed_requires": "manual and sdk_report" if thresholds.require_sdk_report else "manual"}
+    report["passed"] = manual and (sdk or not thresholds.require_sdk_report)
     return report
 
 

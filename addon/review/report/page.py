@@ -81,15 +81,26 @@ def verdict_text(numbers: dict) -> str:
         parts.append(f"FAIL against {changes['base']}: {', '.join(changes['failed'])}")
     if numbers.get("stereo_check") and "passed" in numbers["stereo_check"]:
         parts.append("stereo check " + ("passed" if numbers["stereo_check"]["passed"] else "FAILED"))
+    sdk = numbers.get("sdk_report") or {}
+    if sdk.get("passed") is not None:
+        failed = sdk_failures(sdk)
+        parts.append("SDK report checks " + ("PASS" if sdk["passed"] else "FAIL: " + ", ".join(failed)))
     rig = numbers["rig"]
     if rig["baseline_mm"] is not None:
         parts.append(f"baseline {rig['baseline_mm']:.3f} mm, vergence {rig['vergence_degrees']:.4f} deg")
     return "; ".join(parts)
 
 
+def sdk_failures(sdk: dict) -> list[str]:
+    """What failed of the SDK report's checks, in words."""
+    return (sdk.get("extrinsics") or {}).get("failed", []) + [
+        f"{c['name']} coverage {c['bucketsCoverage']:.3f}, not >= {c['threshold']:.2f}"
+        for c in sdk.get("coverage") or () if not c["passed"]]
+
+
 def _failed_path(numbers: dict) -> str:
-    """The JSON path of the first thing that failed: ``cameras[1].imuToCamera``, the pair, or
-    the stereo check."""
+    """The JSON path of the first thing that failed: ``cameras[1].imuToCamera``, the pair, the
+    stereo check, or (when it is required) the SDK report's checks."""
     changes = numbers["changes"]
     if changes is not None:
         for camera in changes["cameras"]:
@@ -97,7 +108,13 @@ def _failed_path(numbers: dict) -> str:
                 return f"cameras[{camera['camera']}].imuToCamera"
         if any(not pair["passed"] for pair in changes["pairs"]):
             return "cameras[1].imuToCamera"  # T_0->1 = imuToCamera_1 . imuToCamera_0^-1
-    return "stereo_check"
+    if (numbers.get("stereo_check") or {}).get("passed") is False:
+        return "stereo_check"
+    sdk = numbers.get("sdk_report") or {}
+    for entry in (sdk.get("extrinsics") or {}).get("pairs", []):
+        if not entry["passed"]:
+            return f"cameras[{entry['cameraInds'][-1]}].imuToCamera"  # a pair: its second camera's
+    return "images"  # the SDK report's coverage
 
 
 def report_file(path: str, output: str, *, command: str, base_path: str | None = None,
