@@ -66,6 +66,7 @@ class _Parser(argparse.ArgumentParser):
 #: for the help (the numbers themselves: ``addon/review/report/numbers.py``'s ``SdkThresholds``,
 #: not imported here to keep every command's start light)
 SDK_REPORT_OPTIONS = {
+    # name: (the SDK's default, what it limits, the values it takes)
     "camera_max_rel_position_change": (0.05, "each pair's cam1ToCam0 translation change, a fraction of the base "
                                        "baseline"),
     "imu_max_rel_position_change": (0.2, "each camera's position change in the IMU frame, a fraction of its base "
@@ -219,7 +220,8 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
                        ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
         p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
     for name, (default, what) in SDK_REPORT_OPTIONS.items():
-        p.add_argument(f"--sdk-{name.replace('_', '-')}", dest=f"sdk_{name}", type=float, metavar="X",
+        p.add_argument(f"--sdk-{name.replace('_', '-')}", dest=f"sdk_{name}", metavar="X",
+                       type=_fraction if name.startswith("coverage") else _positive,
                        help=f"the SDK report's --{name} (its default {default:g}): {what}")
     p.add_argument("--require-sdk-report", action="store_true",
                    help="the SDK report's checks decide the verdict too (default: the manual's limits decide it, "
@@ -279,6 +281,26 @@ def _mebibytes(text: str) -> int:
     if not (0 < value <= MAX_INPUT_CEILING_MIB) or int(value * MIB) < 1:  # also nan, inf, 1e400
         raise argparse.ArgumentTypeError(f"{text!r}: give more than 0 and at most {MAX_INPUT_CEILING_MIB} MiB")
     return int(value * MIB)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (0 < value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a positive number")
+    return value
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a fraction from 0 to 1")
+    return value
 
 
 def _size(text: str) -> tuple[int, int]:
