@@ -229,30 +229,76 @@ def _target_frame(size=(1280, 800), at=(300, 100), side=500) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
 
 
-def test_target_corner_coverage_in_buckets(tmp_path):
+def _sdk_buckets(pixels, width, height, full):
+    """The SDK report's bucketCount, written out: 10 rows, round(w / h * 10) columns, int() and
+    clamp, a bucket full at ``full``; (counts, fraction of full buckets)."""
+    rows, columns = 10, round(width / height * 10)
+    counts = np.zeros((rows, columns), int)
+    for x, y in pixels:
+        counts[min(max(int(y / height * rows), 0), rows - 1), min(max(int(x / width * columns), 0), columns - 1)] += 1
+    return counts, float((np.minimum(counts, full) == full).sum()) / counts.size
+
+
+def test_target_corner_coverage_is_the_sdk_reports(tmp_path):
+    """Two frames of cam0 (one at half size) and of cam1 (the grid moved, half its tags hidden):
+    each camera's corners, and the pair's (the corners both saw in one frame, in each camera's
+    image), bucketed as the SDK report buckets them."""
     calibration = _calibration(example())
-    frame = _target_frame()
-    cv2.imwrite(str(tmp_path / "cam0_a.png"), frame)
-    cv2.imwrite(str(tmp_path / "cam0_half.png"), cv2.resize(frame, (640, 400), interpolation=cv2.INTER_AREA))
-    cv2.imwrite(str(tmp_path / "cam1_empty.png"), np.full((800, 1280, 3), 255, np.uint8))
-    images = report.assign_images(calibration, [str(tmp_path / n) for n in ("cam0_a.png", "cam0_half.png", "cam1_empty.png")])
-    assert [i.camera for i in images] == [0, 0, 1]
+    frames = {"cam0_0001.png": _target_frame(), "cam0_0002.png": cv2.resize(_target_frame(at=(700, 250)), (640, 400),
+                                                                           interpolation=cv2.INTER_AREA),
+              # a small grid twice on 3 x 3 buckets of 80 px: 16 corners a bucket a frame, some full at 30
+              "cam0_0003.png": _target_frame(at=(400, 320), side=240), "cam0_0004.png": _target_frame(at=(400, 320), side=240)}
+    for name, at in (("cam1_0001.png", (200, 120)), ("cam1_0002.png", (650, 280))):
+        frame = _target_frame(at=at)
+        frame[:, at[0] + 250:] = 255  # the right half of the grid hidden
+        frames[name] = frame
+    for name, frame in frames.items():
+        cv2.imwrite(str(tmp_path / name), frame)
+    images = report.assign_images(calibration, [str(tmp_path / n) for n in frames])
+    assert [(i.camera, i.frame) for i in images] == [(0, "cam*_0001.png"), (0, "cam*_0002.png"), (0, "cam*_0003.png"),
+                                                    (0, "cam*_0004.png"), (1, "cam*_0001.png"), (1, "cam*_0002.png")]
     numbers = report.image_numbers(calibration, images)
-    assert [i["corners"] for i in numbers["images"]] == [144, 144, 0]
-    # the half-size frame's corners are in calibrated pixels: where the full frame's are, to one of its pixels
-    full, half = (np.asarray(i["corner_pixels"]) for i in numbers["images"][:2])
-    assert np.abs(np.sort(full, axis=0) - np.sort(half, axis=0)).max() <= 2.0
-    cover = numbers["coverage"]["cam0"]
-    assert list(numbers["coverage"]) == ["cam0"] and cover["corners"] == 288 and cover["frames_with_target"] == 2
-    counts = np.array(cover["counts"])
-    assert cover["buckets"] == [8, 5] and counts.sum() == 288
-    # the grid spans x 300..800, y 100..600 in 160 px buckets: columns 1..4 and rows 0..3 at most
-    rows, cols = np.nonzero(counts)
-    assert set(cols) <= {1, 2, 3, 4} and set(rows) <= {0, 1, 2, 3}
-    assert cover["covered_buckets"] == len(rows) and cover["usable_buckets"] == 40
-    assert cover["covered_fraction"] == pytest.approx(len(rows) / 40)
+    assert [i["corners"] for i in numbers["images"]][:4] == [144] * 4
+    assert list(numbers["coverage"]) == ["cam0", "cam1", "cam0-cam1", "cam1-cam0"]
+    # the corners by hand: OpenCV's detector, ids 4 * tag + corner, calibrated pixels
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
+                                       cv2.aruco.DetectorParameters())
+    seen = {}
+    for number, (name, frame) in enumerate(frames.items()):
+        corners, ids, _ = detector.detectMarkers(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY))
+        scale = 1280 / frame.shape[1]
+        for tag, quad in zip(ids.ravel(), corners):
+            for k, (x, y) in enumerate(quad.reshape(4, 2)):
+                seen[(int(name[3]), int(name[5:9]), 4 * int(tag) + k)] = ((x + 0.5) * scale - 0.5, (y + 0.5) * scale - 0.5)
+    assert 0 < sum(1 for key in seen if key[0] == 1) < 288
+    for name, cameras, full in (("cam0", [0], 30), ("cam1", [1], 30), ("cam0-cam1", [0, 1], 20),
+                                ("cam1-cam0", [1, 0], 20)):
+        if len(cameras) == 1:
+            pixels = [xy for (cam, _f, _c), xy in seen.items() if cam == cameras[0]]
+        else:  # both saw the corner in one frame: where the second camera of the name saw it
+            pixels = [xy for (cam, f, c), xy in seen.items() if cam == cameras[1] and (cameras[0], f, c) in seen]
+        counts, fraction = _sdk_buckets(pixels, 1280, 800, full)
+        cover = numbers["coverage"][name]
+        assert cover["cameraInds"] == cameras and cover["in_image_of"] == cameras[-1]
+        assert np.array_equal(cover["counts"], counts) and cover["corners"] == len(pixels) > 0
+        assert cover["bucketsCoverage"] == fraction and cover["buckets"] == 160 and cover["bucketFullCount"] == full
+        assert cover["threshold"] == (0.8 if len(cameras) == 1 else 0.7) and cover["passed"] is (fraction >= cover["threshold"])
+    assert numbers["coverage"]["cam0-cam1"]["corners"] == numbers["coverage"]["cam1-cam0"]["corners"]
+    assert numbers["coverage"]["cam0"]["frames_with_target"] == 4
+    # a threshold right at a figure passes (>=), a hair above fails
+    fraction = numbers["coverage"]["cam0"]["bucketsCoverage"]
+    assert fraction > 0
+    for threshold, passed in ((fraction, True), (fraction + 1e-9, False)):
+        limits = report.SdkThresholds(coverage_threshold_monocular=threshold)
+        assert report.image_numbers(calibration, images, limits=limits)["coverage"]["cam0"]["passed"] is passed
+    # the report's verdicts: the SDK report's coverage fails (two frames fill few buckets), the manual has no base
+    whole = report.compute(calibration, images=images)
+    assert whole["sdk_report"]["passed"] is False and whole["passed"] is True
+    assert [c["name"] for c in whole["sdk_report"]["coverage"]] == list(numbers["coverage"])
+    assert report.compute(calibration, images=images, thresholds=report.Thresholds(require_sdk_report=True))["passed"] is False
     figures = report_figures.image_figures(calibration, images, numbers)
-    assert [f.key for f in figures] == ["image-0", "image-1", "image-2", "coverage-cam0"]
+    assert [f.key for f in figures] == [f"image-{i}" for i in range(6)] + [
+        "coverage-cam0", "coverage-cam1", "coverage-cam0-cam1", "coverage-cam1-cam0"]
     assert all(cv2.imdecode(np.frombuffer(f.png, np.uint8), cv2.IMREAD_COLOR) is not None for f in figures)
 
 
