@@ -296,3 +296,31 @@ def test_command_json_and_exit_codes(extension, tmp_path, capfd):
 def test_the_commands_defaults_are_the_sdks(extension):
     options = extension.blender.cli.SDK_REPORT_OPTIONS  # the help's defaults, written there to keep imports light
     assert {name: default for name, (default, _what) in options.items()} == report.SdkThresholds().to_json()
+
+
+def test_the_sidebar_operator_takes_the_sdk_limits(bpy_scene, tmp_path):
+    """The operator's SDK limits reach the page as typed (Blender keeps float32: 0.05 would read
+    0.0500000007), and requiring the SDK report makes its verdict the page's."""
+    from blender_helpers import import_file
+    from samples import EXAMPLE
+
+    bpy = bpy_scene
+    import_file(bpy, EXAMPLE)
+    bpy.context.view_layer.objects.active = bpy.data.objects["cam0"]
+    output = tmp_path / "rig-report.html"
+    base = ROOT / "examples" / "as-designed.json"
+    assert bpy.ops.calibration.write_report(filepath=str(output), base=str(base), sdk_camera_max_angle_change_degrees=1.7,
+                                            sdk_camera_max_rel_position_change=0.05, indoor=True,
+                                            require_sdk_report=True) == {"FINISHED"}
+    page = output.read_text()
+    shown = dict(re.findall(r'data-key="(sdk_report[^"]*)" data-value="([^"]*)"', page))
+    core = report.compute(_load(EXAMPLE), base=_load(base), thresholds=report.Thresholds(
+        indoor=True, sdk=report.SdkThresholds(camera_max_angle_change_degrees=1.7)))
+    assert json.loads(shown["sdk_report.extrinsics.pairs[1].threshold_degrees"]) == 1.7
+    assert json.loads(shown["sdk_report.extrinsics.pairs[4].threshold_mm"]) == \
+        core["sdk_report"]["extrinsics"]["pairs"][4]["threshold_mm"]
+    # cam0's 1.67 degrees pass indoors and under 1.7: both verdicts pass
+    assert shown["sdk_report.passed"] == "true" and 'data-key="passed" data-value="true"' in page
+    assert bpy.ops.calibration.write_report(filepath=str(output), base=str(base), indoor=True,
+                                            require_sdk_report=True) == {"FINISHED"}
+    assert 'data-key="passed" data-value="false"' in output.read_text()  # the SDK's 1 degree: required, failed
