@@ -232,7 +232,7 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
                        ("max-translation-mm", "each camera's position change, mm"),
                        ("max-pair-rotation-deg", "T_0->1's rotation change, degrees (the manual gives no limit)"),
                        ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
-        p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
+        p.add_argument(f"--{name}", type=_positive, metavar="X", help=f"fail above X: {what}")
     for name, (default, what) in SDK_REPORT_OPTIONS.items():
         p.add_argument(f"--sdk-{name.replace('_', '-')}", dest=f"sdk_{name}", metavar="X",
                        type=_fraction if name.startswith("coverage") else _positive,

@@ -288,7 +288,8 @@ def test_command_json_and_exit_codes(extension, tmp_path, capfd):
     assert out["files"][0]["error"]["path"] == "cameras[0].imuToCamera"
     # usage errors: exit 2, one JSON document
     for bad in (("--sdk-camera-max-angle-change-degrees", "0"), ("--sdk-coverage-threshold-stereo", "1.2"),
-                ("--sdk-imu-max-rel-position-change", "a lot")):
+                ("--sdk-imu-max-rel-position-change", "a lot"), ("--max-rotation-deg", "-1"),
+                ("--max-translation-mm", "nan"), ("--max-pair-translation-mm", "0")):
         code, out, _ = _json_run(handler, capfd, "report", pair_moved, *common, *bad)
         assert code == 2 and out["passed"] is False and bad[0] in out["usage_error"]
 
