@@ -171,15 +171,27 @@ def record(scene: bpy.types.Scene, imu: bpy.types.Object, target, out_dir: str, 
         report(1.0, "writing the videos")
         videos = core.write_videos(plan, out_dir)
     per_frame = float(np.mean(render_seconds)) if render_seconds else None
+    figures = core.coverage_info(plan)
     return {
         "summary": (f"{len(todo)} frame(s) rendered, {skipped} already there, {len(missing)} of "
-                    f"{timing.frame_count} still missing" + ("" if missing else "; videos written")),
+                    f"{timing.frame_count} still missing" + ("" if missing else "; videos written")
+                    + "; coverage from the truth " + _coverage_text(figures)),
         "folder": out_dir, "frames": timing.frame_count, "rendered": len(todo), "skipped": skipped,
         "missing": len(missing), "cameras": plan.camera_count, "videos": [os.path.basename(v) for v in videos],
         "imuSamples": int(len(timing.imu_times())), "secondsPerFrame": per_frame,
         "secondsPerImage": per_frame / plan.camera_count if per_frame else None,
         "seconds": time.perf_counter() - started, "trajectoryScale": plan.trajectory.scale,
+        "coverage": figures,
     }
+
+
+def _coverage_text(figures: dict) -> str:
+    """``cam0 0.91/0.8, cam0-1 0.89/0.7 ...`` and whether every figure passes."""
+    parts = []
+    for entry in figures["figures"]:
+        name = "cam" + "-".join(str(c) for c in entry["cameraInds"])
+        parts.append(f"{name} {entry['bucketsCoverage']:.2f}/{entry['threshold']:g}")
+    return ", ".join(parts) + (" (passes)" if figures["passed"] else " (below the SDK report's thresholds)")
 
 
 def _render_frames(scene, imu, cameras, plan: core.Plan, out_dir: str, todo: list[int], samples: int,

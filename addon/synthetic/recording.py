@@ -31,7 +31,7 @@ import numpy as np
 
 from ..calibration import document, json_text, files
 from ..geometry import output_frame
-from . import targets, trajectory
+from . import coverage, targets, trajectory
 from ..errors import CalibrationError
 from ..calibration.files import write_text_atomic
 from ..calibration.formats import kalibr, kalibr_target, parse_yaml, yaml_float
@@ -66,7 +66,7 @@ def make_plan(calibration: document.Calibration, target, timing: trajectory.Timi
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise CalibrationError(f"must be a whole number from 0, got {seed!r}", "--seed")
     layout = targets.layout(target)
-    path = trajectory.make_trajectory(calibration.to_json(), layout, seed, timing.frame_times())
+    path = trajectory.make_trajectory(calibration.to_json(), layout, seed, timing.frame_times(), timing.length)
     return Plan(calibration, target, layout, timing, path, noise or trajectory.ImuNoise(), seed)
 
 
@@ -266,7 +266,31 @@ def recording_info(plan: Plan, target_name: str) -> dict:
         "frameTimes": "exposure midpoints + timeOffset (the IMU's clock is the true one)",
         "imuNoise": {k: getattr(plan.noise, k) for k in trajectory.NOISE_FIELDS},
         "trajectoryScale": plan.trajectory.scale, "distance": plan.trajectory.distance,
+        "coverage": coverage_info(plan),
     }
+
+
+def truth_coverage(plan: Plan) -> list[coverage.Entry]:
+    """The SDK report's coverage figures from the truth: every corner a detector would find
+    (``trajectory.corner_views``) at every frame, where the lens puts it."""
+    views = trajectory.corner_views(plan.trajectory, plan.calibration.to_json(), plan.layout, plan.timing.frame_times())
+    observations = []
+    for camera, view in enumerate(views):
+        frames, corners = np.nonzero(view.found)
+        observations.append(coverage.Observations.of(frames, corners, view.pixels[frames, corners], f"cam{camera}"))
+    first = plan.calibration.cameras[0]
+    return coverage.report_coverage(observations, first.image_width, first.image_height)
+
+
+def coverage_info(plan: Plan) -> dict:
+    """recording.json's ``coverage``: each figure of the SDK report (``cameraInds`` ``[i]`` for a
+    camera, ``[i, j]`` for a pair's corners in camera j's image), its threshold and whether it
+    passes, from the truth."""
+    entries = truth_coverage(plan)
+    return {"source": "the truth: the corners a detector would find in each frame (whole tags, a whole "
+                      "checkerboard, big enough, inside the image)",
+            "bucketsVertical": coverage.ROWS, "passed": all(e.coverage.passed for e in entries),
+            "figures": [e.to_json() for e in entries]}
 
 
 def write_frame(path: str, gray: np.ndarray) -> None:

@@ -1,24 +1,41 @@
-"""A smooth calibration trajectory in front of a stationary target, with its exact derivatives,
-and the IMU samples it makes.
+"""A smooth calibration trajectory in front of a stationary target that brings the target into
+every region of every image, with its exact derivatives, and the IMU samples it makes.
 
 World frame: Z up (the manual's), metres, seconds. The target stands vertically, its printed
-face towards -Y; at the base pose camera 0 looks at the target's centre from ``distance``
+face towards -Y; at the base pose camera 0 looks at the target's centre ``c`` from ``distance``
 metres (its OpenCV X along world X, Y down, Z along world +Y), and the world origin is camera
 0's base position.
 
-The motion: an orbit about the target's centre, ``Q(t) = Rz(yaw) Rx(pitch) Ry(roll)`` (yaw about
-the vertical, pitch about the horizontal, roll about the viewing axis: every rotation axis),
-and a shift ``delta(t)`` of the rig in camera 0's base frame (every translation axis)::
+The motion has three parts, each analytic in time:
 
-    R_imu(t) = Q(t) R_imu,base
-    p_imu(t) = c + Q(t) (p_imu,base - c + R_cam0,base delta(t))
+- an orbit about the target's centre, ``Q(t) = Rz(yaw) Rx(pitch) Ry(roll)`` (yaw about the
+  vertical, pitch about the horizontal, roll about the viewing axis): the views' tilts;
+- a range ``k(t)`` (about 0.6 to 1.4) of the base distance, on its own slower channel;
+- a sweep: camera 0 turns about its own centre, ``L(t) = Ry(a) Rx(b)`` in its frame, so that
+  the target's centre runs a Lissajous path over the image, ``a = s_x(t) g_x(k)``,
+  ``b = s_y(t) g_y(k)`` with ``s`` a sinusoid of amplitude 1 and ``g(k) = scale (A - B / k)``:
+  ``A`` the angle from the optical axis to the image's edge, ``B`` the target's angular
+  half-size at the base distance (all of it for a checkerboard, which must be seen whole; a
+  part for an AprilGrid, whose tags are found one by one, so that its corners reach the
+  image's corners and edges). The nearer the target, the bigger it looks and the less the
+  camera turns.
 
-Each of the six channels is a sum of two sinusoids (frequencies and phases from the seed), so
-every derivative is analytic: the gyroscope is ``R_imu^T omega_world`` and the accelerometer
-the specific force ``R_imu^T (p'' + g Z)``, both in the IMU frame, to float64 round-off.
-Until every target corner is inside every camera's image with a margin at every frame, seen at
-less than 65 degrees from the target's normal, the rig steps back (up to twice the distance at
-which the target spans 70 % of camera 0's image), then the amplitudes shrink (by 15 % a step).
+Camera 0's pose and the IMU's::
+
+    R_cam0(t) = Q(t) R_cam0,base L(t)          p_cam0(t) = c + k(t) Q(t) (p_cam0,base - c)
+    R_imu(t) = R_cam0(t) R_imu->cam0            p_imu(t) = p_cam0(t) + R_cam0(t) t_imu->cam0
+
+Each rotation is a chain of turns about their own axes, so the angular velocity and
+acceleration are sums over the chain; the gyroscope is ``R_imu^T omega_world`` and the
+accelerometer the specific force ``R_imu^T (p'' + g Z)``, both in the IMU frame, to float64
+round-off. The seed draws the frequencies (as cycles over the recording's length, within
+hand-held rates), phases and signs. Until the target stays in front of every camera, at less
+than 75 degrees from its normal, a checkerboard whole inside every image and a third of an
+AprilGrid's corners inside every image at every frame, the sweep shrinks (by 10 % a step),
+then the orbit; and if the fastest turn is beyond ``MAX_RATE``, every frequency slows down.
+
+``corner_views`` says which corners a detector would find at each frame (the same rules), the
+truth behind a recording's coverage (``coverage.py``).
 """
 
 from __future__ import annotations
@@ -30,16 +47,28 @@ import numpy as np
 
 from ..lenses.camera_models import camera_model_from_json
 from ..errors import CalibrationError
+from ..calibration.formats.kalibr_target import AprilGrid
 
 #: standard gravity [m/s^2]; the world's gravity vector is (0, 0, -GRAVITY)
 GRAVITY = 9.80665
+#: the fastest turn of the rig [rad/s], below what the SDK's VIO tracks (about 1.5)
+MAX_RATE = 1.3
 
-# channel order: yaw, pitch, roll [rad]; shift x, y, z in camera 0's base frame [in distances]
-_AMPLITUDES = np.array([0.75, 0.60, 0.50, 0.06, 0.05, 0.12])
-_FREQUENCIES = (0.10, 0.40)  # Hz, the range the seed draws from
-_MARGIN = 0.04  # of the image size, on each side
-_MAX_OBLIQUE = math.radians(65.0)
-_IMAGE_FILL = 0.7  # of the image the target's width (or height) spans at the base pose
+_ORBIT = np.array([0.80, 0.62, 0.50])  # yaw, pitch, roll amplitudes [rad]: tilts up to ~50 degrees
+_RANGE = (0.30, 0.12)  # of the base distance: 0.58x to 1.42x
+_RANGE_MAX = 1.0 + sum(_RANGE)
+_FILL = 0.40  # of camera 0's image the target spans at the base distance (0.6 at most)
+_MIN_TAG_PX = 18.0  # an AprilGrid tag's shortest side, to be found
+_MIN_SQUARE_PX = 12.0  # a checkerboard square's
+_EDGE_PX = 3.0  # corners this close to the image's edge are not found
+_EDGE_MARGIN = 0.02  # of the image: the sweep's turn ends this far in
+_APRILGRID_REACH = 0.35  # of the grid's half-size kept in at the sweep's ends (its tags are found one by one)
+_MAX_OBLIQUE = math.radians(75.0)  # of the ray to a corner from the target's normal
+_MIN_INSIDE_APRILGRID = 1.0 / 3.0  # of the corners inside every image at every frame
+
+
+def _cycles_to_hz(cycles, length: float, low: float, high: float) -> np.ndarray:
+    return np.clip(np.asarray(cycles, dtype=np.float64) / length, low, high)
 
 
 @dataclass(frozen=True)
@@ -59,26 +88,37 @@ class Channels:
         a = self.amplitude
         return (a * s).sum(-1), (a * w * c).sum(-1), (-a * w * w * s).sum(-1)
 
+    def slowed(self, factor: float) -> "Channels":
+        return Channels(self.amplitude, self.frequency * factor, self.phase)
 
-def _rz(a):
+
+def _rotation(axis: int, a) -> np.ndarray:
+    """(N, 3, 3) turns by ``a`` about axis 0 (x), 1 (y) or 2 (z)."""
     c, s = np.cos(a), np.sin(a)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
     out = np.zeros(a.shape + (3, 3))
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
+    out[..., axis, axis] = 1.0
+    out[..., i, i], out[..., i, j], out[..., j, i], out[..., j, j] = c, -s, s, c
     return out
 
 
-def _rx(a):
-    c, s = np.cos(a), np.sin(a)
-    out = np.zeros(a.shape + (3, 3))
-    out[..., 0, 0], out[..., 1, 1], out[..., 1, 2], out[..., 2, 1], out[..., 2, 2] = 1.0, c, -s, s, c
-    return out
-
-
-def _ry(a):
-    c, s = np.cos(a), np.sin(a)
-    out = np.zeros(a.shape + (3, 3))
-    out[..., 0, 0], out[..., 0, 2], out[..., 1, 1], out[..., 2, 0], out[..., 2, 2] = c, s, 1.0, -s, c
-    return out
+def _chain(count: int, factors) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The product of ``factors`` (constant (3, 3) matrices, or ``(axis, angle, rate, acceleration)``
+    turns about their own axis) and its angular velocity and acceleration in the world: each
+    turn's axis is ``u_k = P_k e_k`` (``P_k`` the product before it), ``omega = sum a_k' u_k``,
+    ``alpha = sum a_k'' u_k + a_k' (omega_<k x u_k)``."""
+    prefix = np.broadcast_to(np.eye(3), (count, 3, 3)).copy()
+    omega, alpha = np.zeros((count, 3)), np.zeros((count, 3))
+    for factor in factors:
+        if isinstance(factor, np.ndarray):
+            prefix = prefix @ factor
+            continue
+        axis, a, da, dda = factor
+        u = prefix[:, :, axis]
+        alpha = alpha + dda[:, None] * u + da[:, None] * np.cross(omega, u)
+        omega = omega + da[:, None] * u
+        prefix = prefix @ _rotation(axis, a)
+    return prefix, omega, alpha
 
 
 @dataclass(frozen=True)
@@ -112,112 +152,232 @@ class Motion:
 class Trajectory:
     centre: np.ndarray  # (3,) world position of the target's centre
     target_to_world: np.ndarray  # (4, 4)
-    imu_to_world_base: np.ndarray  # (4, 4)
+    imu_to_cam0: np.ndarray  # (4, 4)
     cam0_rotation_base: np.ndarray  # (3, 3) camera 0's base orientation in the world
-    distance: float
-    channels: Channels
-    scale: float = 1.0  # of the amplitudes, after the visibility shrink
+    distance: float  # the base distance [m]
+    orbit: Channels  # yaw, pitch, roll [rad]
+    range: Channels  # k - 1 (one channel)
+    sweep: Channels  # s_x, s_y (amplitude 1)
+    reach: np.ndarray  # (2, 2): (A, B) [rad] of the sweep's turn about camera 0's y and x axes
+    scale: float = 1.0  # of the sweep, after the visibility shrink
+    orbit_scale: float = 1.0  # of the orbit's tilts, after the visibility shrink
+
+    @property
+    def imu_to_world_base(self) -> np.ndarray:
+        cam0_to_world = np.eye(4)
+        cam0_to_world[:3, :3] = self.cam0_rotation_base
+        return cam0_to_world @ self.imu_to_cam0
+
+    def ranges(self, t) -> np.ndarray:
+        """k(t): the distance over the base distance."""
+        return 1.0 + self.range.derivatives(t)[0][:, 0]
 
     def motion(self, t) -> Motion:
-        value, rate, accel = self.channels.derivatives(t)
-        scale = np.array([self.scale] * 3 + [self.scale * self.distance] * 3)
-        value, rate, accel = value * scale, rate * scale, accel * scale
-        yaw, pitch, roll = value[:, 0], value[:, 1], value[:, 2]
-        dyaw, dpitch, droll = rate[:, 0], rate[:, 1], rate[:, 2]
-        ddyaw, ddpitch, ddroll = accel[:, 0], accel[:, 1], accel[:, 2]
-        rz, rx, ry = _rz(yaw), _rx(pitch), _ry(roll)
-        rzx = rz @ rx
-        q = rzx @ ry
-        ez = np.array([0.0, 0.0, 1.0])
-        u1 = rz[:, :, 0]  # Rz e_x
-        u2 = rzx[:, :, 1]  # Rz Rx e_y
-        omega_zx = dyaw[:, None] * ez + dpitch[:, None] * u1
-        omega = omega_zx + droll[:, None] * u2
-        alpha = (ddyaw[:, None] * ez + ddpitch[:, None] * u1 + dpitch[:, None] * np.cross(dyaw[:, None] * ez, u1)
-                 + ddroll[:, None] * u2 + droll[:, None] * np.cross(omega_zx, u2))
-        base = self.imu_to_world_base
-        v = (base[:3, 3] - self.centre) + value[:, 3:] @ self.cam0_rotation_base.T
-        dv = rate[:, 3:] @ self.cam0_rotation_base.T
-        ddv = accel[:, 3:] @ self.cam0_rotation_base.T
-        qv = np.einsum("nij,nj->ni", q, v)
-        qdv = np.einsum("nij,nj->ni", q, dv)
-        qddv = np.einsum("nij,nj->ni", q, ddv)
-        position = self.centre + qv
-        velocity = np.cross(omega, qv) + qdv
-        acceleration = (np.cross(alpha, qv) + np.cross(omega, np.cross(omega, qv)) + 2.0 * np.cross(omega, qdv)
-                        + qddv)
-        poses = np.zeros((len(position), 4, 4))
-        poses[:, :3, :3] = q @ base[:3, :3]
-        poses[:, :3, 3] = position
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        n = len(t)
+        angle, rate, accel = (x * self.orbit_scale for x in self.orbit.derivatives(t))
+        orbit = [(2, angle[:, 0], rate[:, 0], accel[:, 0]), (0, angle[:, 1], rate[:, 1], accel[:, 1]),
+                 (1, angle[:, 2], rate[:, 2], accel[:, 2])]
+        k, dk, ddk = (x[:, 0] for x in self.range.derivatives(t))
+        k = k + 1.0
+        s, ds, dds = self.sweep.derivatives(t)
+        turns = []
+        for axis, (a_edge, b_half) in zip((1, 0), self.reach):  # a about camera 0's y, b about its x
+            g = self.scale * (a_edge - b_half / k)
+            dg = self.scale * b_half * dk / k**2
+            ddg = self.scale * b_half * (ddk / k**2 - 2.0 * dk**2 / k**3)
+            c = 0 if axis == 1 else 1
+            turns.append((axis, s[:, c] * g, ds[:, c] * g + s[:, c] * dg,
+                          dds[:, c] * g + 2.0 * ds[:, c] * dg + s[:, c] * ddg))
+        q, omega_q, alpha_q = _chain(n, orbit)
+        rotation, omega, alpha = _chain(n, orbit + [self.cam0_rotation_base] + turns)
+        qu = q @ (-self.distance * np.array([0.0, 1.0, 0.0]))  # Q (p_cam0,base - c)
+        w_qu = np.cross(omega_q, qu)
+        p_cam = self.centre + k[:, None] * qu
+        v_cam = dk[:, None] * qu + k[:, None] * w_qu
+        a_cam = (ddk[:, None] * qu + 2.0 * dk[:, None] * w_qu
+                 + k[:, None] * (np.cross(alpha_q, qu) + np.cross(omega_q, w_qu)))
+        lever = rotation @ self.imu_to_cam0[:3, 3]  # R_cam0 t_imu->cam0
+        w_lever = np.cross(omega, lever)
+        poses = np.zeros((n, 4, 4))
+        poses[:, :3, :3] = rotation @ self.imu_to_cam0[:3, :3]
+        poses[:, :3, 3] = p_cam + lever
         poses[:, 3, 3] = 1.0
-        return Motion(poses, velocity, acceleration, omega)
+        return Motion(poses, v_cam + w_lever, a_cam + np.cross(alpha, lever) + np.cross(omega, w_lever), omega)
 
 
-def make_trajectory(calibration_json: dict, layout, seed: int, check_times) -> Trajectory:
-    """The trajectory for a calibration (its ``cameras[]``, camera 0 aimed at the target) and a
-    target layout (``targets.TargetLayout``); amplitudes shrunk until the target stays in view of
-    every camera at ``check_times`` (the frame times)."""
+def _edge_angles(model, margin: float) -> tuple[float, float]:
+    """The angles from the optical axis to the image's nearer left/right and top/bottom edges,
+    ``margin`` of the image in (the lens's valid region where it ends first)."""
+    mx, my = margin * model.width, margin * model.height
+    pixels = np.array([[mx - 0.5, model.cy], [model.width - 0.5 - mx, model.cy],
+                       [model.cx, my - 0.5], [model.cx, model.height - 0.5 - my]])
+    rays = model.unproject(pixels)
+    limit = 0.95 * model.max_ray_angle
+    angles = []
+    for ray, along in zip(rays, (0, 0, 1, 1)):
+        angles.append(min(math.atan2(abs(ray[along]), ray[2]), limit) if np.isfinite(ray).all() else limit)
+    return min(angles[0], angles[1]), min(angles[2], angles[3])
+
+
+def make_trajectory(calibration_json: dict, layout, seed: int, check_times, length: float | None = None) -> Trajectory:
+    """The trajectory for a calibration (its ``cameras[]``, camera 0 aimed at the target), a
+    target layout (``targets.TargetLayout``) and a recording of ``length`` seconds (by default
+    the span of ``check_times``, the frame times), shrunk until the target stays in view of
+    every camera at ``check_times``."""
     cameras = calibration_json["cameras"]
     models = [camera_model_from_json(c, f"cameras[{i}]") for i, c in enumerate(cameras)]
     imu_to_cams = [np.array(c["imuToCamera"], dtype=np.float64) for c in cameras]
+    times = np.asarray(check_times, dtype=np.float64).reshape(-1)
+    if length is None:
+        length = float(times[0] + times[-1]) if times.size else 10.0  # frames at (k + 1/2) / fps
+    length = max(float(length), 1e-3)
     cam0 = models[0]
     width, height = layout.size
-    distance = max(width * cam0.fx / (_IMAGE_FILL * cam0.width), height * cam0.fy / (_IMAGE_FILL * cam0.height))
-    # the target: x along world X, y along world Z (up), its normal (z) towards -Y; centred at (0, d, 0)
+    fill_distance = max(width * cam0.fx / (_FILL * cam0.width), height * cam0.fy / (_FILL * cam0.height))
+    # near enough that the smallest tag (square) is still found at the farthest range
+    target = layout.target
+    element, least = ((target.tag_size, _MIN_TAG_PX) if isinstance(target, AprilGrid)
+                      else (min(target.col_spacing, target.row_spacing), _MIN_SQUARE_PX))
+    element_distance = min(cam0.fx, cam0.fy) * element / (least * _RANGE_MAX)
+    distance = max(min(fill_distance, element_distance), fill_distance * _FILL / 0.6)
     target_rotation = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     centre = np.array([0.0, distance, 0.0])
     target_to_world = np.eye(4)
     target_to_world[:3, :3] = target_rotation
     target_to_world[:3, 3] = centre - target_rotation @ layout.centre
     cam0_rotation = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # OpenCV X, Y down, Z = +Y
-    cam0_to_world = np.eye(4)
-    cam0_to_world[:3, :3] = cam0_rotation
-    imu_to_world_base = cam0_to_world @ imu_to_cams[0]
+
     rng = np.random.default_rng(seed)
-    count = len(_AMPLITUDES)
-    amplitude = np.column_stack([_AMPLITUDES * 0.7, _AMPLITUDES * 0.3])
-    amplitude = amplitude * rng.choice([-1.0, 1.0], size=(count, 2))
-    frequency = rng.uniform(*_FREQUENCIES, size=(count, 2))
-    phase = rng.uniform(0.0, 2.0 * np.pi, size=(count, 2))
-    channels = Channels(amplitude, frequency, phase)
-    normal_world = target_to_world[:3, 2]
-    times = np.asarray(check_times, dtype=np.float64)
-    scale, base_distance = 1.0, distance
-    for _ in range(60):
-        trajectory = Trajectory(centre, target_to_world.copy(), imu_to_world_base, cam0_rotation, float(distance),
-                                channels, scale)
-        points_world = layout.points @ target_to_world[:3, :3].T + target_to_world[:3, 3]
-        if times.size == 0 or _target_in_view(trajectory, times, models, imu_to_cams, points_world, normal_world):
-            return trajectory
-        # step back first (the views keep their tilt, which pins the focal length down), then move less
-        if distance < 2.0 * base_distance:
-            distance *= 1.06
-            centre = np.array([0.0, distance, 0.0])
-            target_to_world[:3, 3] = centre - target_rotation @ layout.centre
+    signs = rng.choice([-1.0, 1.0], size=(3, 2))
+    orbit_cycles = rng.uniform(1.0, 2.0, size=3)
+    orbit = Channels(np.column_stack([_ORBIT * 0.7, _ORBIT * 0.3]) * signs,
+                     _cycles_to_hz(np.column_stack([orbit_cycles, orbit_cycles * rng.uniform(2.0, 3.0, 3)]), length,
+                                   0.03, 0.30),
+                     rng.uniform(0.0, 2.0 * np.pi, size=(3, 2)))
+    range_cycles = rng.uniform(1.2, 1.6)
+    distance_range = Channels(np.array([_RANGE]), _cycles_to_hz([[range_cycles, range_cycles * rng.uniform(2.2, 2.8)]],
+                                                                 length, 0.03, 0.20),
+                              rng.uniform(0.0, 2.0 * np.pi, size=(1, 2)))
+    sweep_cycles = rng.uniform(3.0, 3.6)
+    sweep = Channels(np.ones((2, 1)), _cycles_to_hz([[sweep_cycles], [sweep_cycles * rng.uniform(1.35, 1.55)]], length,
+                                                    0.05, 0.35),
+                     rng.uniform(0.0, 2.0 * np.pi, size=(2, 1)))
+    edge_x, edge_y = _edge_angles(cam0, _EDGE_MARGIN)
+    kept = 1.0 if not isinstance(target, AprilGrid) else _APRILGRID_REACH
+    reach = np.array([[edge_x, kept * math.atan(0.5 * width / distance)],
+                      [edge_y, kept * math.atan(0.5 * height / distance)]])
+    imu_to_cam0 = imu_to_cams[0]
+
+    def build(scale, orbit_scale, slow):
+        return Trajectory(centre, target_to_world, imu_to_cam0, cam0_rotation, float(distance), orbit.slowed(slow),
+                          distance_range.slowed(slow), sweep.slowed(slow), reach, scale, orbit_scale)
+
+    # the fastest turn, at 50 Hz over the recording
+    dense = np.linspace(0.0, length, int(math.ceil(length * 50.0)) + 1)
+    scale, orbit_scale = 1.0, 1.0
+    for attempt in range(60):
+        trajectory = build(scale, orbit_scale, 1.0)
+        if times.size == 0 or _target_in_view(trajectory, times, models, imu_to_cams, layout):
+            break
+        if attempt < 30:
+            scale *= 0.9  # a smaller sweep first: the tilts pin the focal length down
         else:
-            scale *= 0.85
-    raise CalibrationError("the target does not stay in view of every camera on any trajectory tried "
-                           "(are the cameras pointing the same way?)", "cameras")
+            orbit_scale *= 0.85
+    else:
+        raise CalibrationError("the target does not stay in view of every camera on any trajectory tried "
+                               "(are the cameras pointing the same way?)", "cameras")
+    fastest = float(np.linalg.norm(trajectory.motion(dense).angular_velocity, axis=1).max())
+    if fastest > MAX_RATE:
+        trajectory = build(scale, orbit_scale, MAX_RATE / fastest)  # the same path, slower
+    return trajectory
 
 
-def _target_in_view(trajectory: Trajectory, times, models, imu_to_cams, points_world, normal_world) -> bool:
-    poses = trajectory.motion(times).imu_to_world
-    world_to_imu = np.linalg.inv(poses)
+# --------------------------------------------------------------------------------------------
+# what a detector would find
+
+
+def _tag_corners(grid: AprilGrid) -> np.ndarray:
+    """(tags, 4) indices of each tag's corners in ``targets.aprilgrid_points``' order, around it."""
+    columns = 2 * grid.tag_cols
+    out = []
+    for row in range(grid.tag_rows):
+        for col in range(grid.tag_cols):
+            first = (2 * row) * columns + 2 * col
+            out.append([first, first + 1, first + columns + 1, first + columns])
+    return np.array(out, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class CornerViews:
+    """One camera's view of every target corner at N frames."""
+
+    pixels: np.ndarray  # (N, M, 2), NaN where the lens does not see the corner
+    inside: np.ndarray  # (N, M) in front, in the lens's valid region, inside the image, not too oblique
+    found: np.ndarray  # (N, M) what a detector finds: a whole tag (a whole checkerboard) inside, big enough
+
+
+def corner_views(trajectory: Trajectory, calibration_json: dict, layout, times) -> list[CornerViews]:
+    models = [camera_model_from_json(c, f"cameras[{i}]") for i, c in enumerate(calibration_json["cameras"])]
+    imu_to_cams = [np.array(c["imuToCamera"], dtype=np.float64) for c in calibration_json["cameras"]]
+    return _corner_views(trajectory, np.asarray(times, dtype=np.float64).reshape(-1), models, imu_to_cams, layout)
+
+
+def _corner_views(trajectory, times, models, imu_to_cams, layout) -> list[CornerViews]:
+    world_to_imu = np.linalg.inv(trajectory.motion(times).imu_to_world)
+    target_to_world = trajectory.target_to_world
+    points_world = layout.points @ target_to_world[:3, :3].T + target_to_world[:3, 3]
+    normal_world = target_to_world[:3, 2]
+    views = []
     for model, imu_to_cam in zip(models, imu_to_cams):
         world_to_cam = imu_to_cam @ world_to_imu  # (N, 4, 4)
         points = np.einsum("nij,mj->nmi", world_to_cam[:, :3, :3], points_world) + world_to_cam[:, None, :3, 3]
-        if not (points[..., 2] > 0.05 * trajectory.distance).all():
+        normal = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], normal_world)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pixels = model.project(points.reshape(-1, 3)).reshape(points.shape[:2] + (2,))
+            cos = -(points * normal[:, None, :]).sum(-1) / np.linalg.norm(points, axis=-1)
+        u, v = pixels[..., 0], pixels[..., 1]
+        inside = ((points[..., 2] > 0.05 * trajectory.distance) & np.isfinite(pixels).all(-1)
+                  & (u >= _EDGE_PX - 0.5) & (u <= model.width - 0.5 - _EDGE_PX)
+                  & (v >= _EDGE_PX - 0.5) & (v <= model.height - 0.5 - _EDGE_PX) & (cos > math.cos(_MAX_OBLIQUE)))
+        views.append(CornerViews(pixels, inside, _found(layout.target, pixels, inside)))
+    return views
+
+
+def _found(target, pixels, inside) -> np.ndarray:
+    if isinstance(target, AprilGrid):
+        quads = _tag_corners(target)  # (T, 4)
+        corners = pixels[:, quads]  # (N, T, 4, 2)
+        sides = np.linalg.norm(corners - np.roll(corners, 1, axis=2), axis=-1).min(-1)
+        tags = inside[:, quads].all(-1) & (np.nan_to_num(sides, nan=0.0) >= _MIN_TAG_PX)
+        found = np.zeros_like(inside)
+        for k in range(4):
+            found[np.arange(len(found))[:, None], quads[None, :, k]] |= tags
+        return found
+    grid = pixels.reshape(len(pixels), target.target_rows, target.target_cols, 2)
+    across = np.linalg.norm(np.diff(grid, axis=2), axis=-1).reshape(len(pixels), -1)
+    down = np.linalg.norm(np.diff(grid, axis=1), axis=-1).reshape(len(pixels), -1)
+    shortest = np.nan_to_num(np.minimum(across.min(-1), down.min(-1)), nan=0.0)
+    whole = inside.all(-1) & (shortest >= _MIN_SQUARE_PX)
+    return np.broadcast_to(whole[:, None], inside.shape).copy()
+
+
+def _target_in_view(trajectory: Trajectory, times, models, imu_to_cams, layout) -> bool:
+    world_to_imu = np.linalg.inv(trajectory.motion(times).imu_to_world)
+    for model, imu_to_cam in zip(models, imu_to_cams):
+        world_to_cam = imu_to_cam @ world_to_imu
+        centre = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], trajectory.centre) + world_to_cam[:, :3, 3]
+        normal = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], trajectory.target_to_world[:3, 2])
+        if not (centre[:, 2] > 0.05 * trajectory.distance).all():
             return False
-        pixels = model.project(points.reshape(-1, 3)).reshape(points.shape[:2] + (2,))
-        mx, my = _MARGIN * model.width, _MARGIN * model.height
-        inside = (np.isfinite(pixels).all(-1) & (pixels[..., 0] > mx - 0.5) & (pixels[..., 0] < model.width - 0.5 - mx)
-                  & (pixels[..., 1] > my - 0.5) & (pixels[..., 1] < model.height - 0.5 - my))
-        if not inside.all():
-            return False
-        centre_cam = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], trajectory.centre) + world_to_cam[:, :3, 3]
-        normal_cam = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], normal_world)
-        cos = -(centre_cam * normal_cam).sum(-1) / np.linalg.norm(centre_cam, axis=-1)
+        cos = -(centre * normal).sum(-1) / np.linalg.norm(centre, axis=-1)
         if not (cos > math.cos(_MAX_OBLIQUE)).all():
+            return False
+    for view in _corner_views(trajectory, times, models, imu_to_cams, layout):
+        if isinstance(layout.target, AprilGrid):
+            if not (view.inside.mean(-1) >= _MIN_INSIDE_APRILGRID).all():
+                return False
+        elif not view.inside.all():
             return False
     return True
 
