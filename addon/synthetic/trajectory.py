@@ -235,11 +235,11 @@ def make_trajectory(calibration_json: dict, layout, seed: int, check_times, leng
     cam0 = models[0]
     width, height = layout.size
     fill_distance = max(width * cam0.fx / (_FILL * cam0.width), height * cam0.fy / (_FILL * cam0.height))
-    # near enough that the smallest tag (square) is still found at the farthest range
+    # near enough that the smallest tag (square) is still found at the farthest range, tilted by 50 degrees
     target = layout.target
     element, least = ((target.tag_size, _MIN_TAG_PX) if isinstance(target, AprilGrid)
                       else (min(target.col_spacing, target.row_spacing), _MIN_SQUARE_PX))
-    element_distance = min(cam0.fx, cam0.fy) * element / (least * _RANGE_MAX)
+    element_distance = min(cam0.fx, cam0.fy) * element * math.cos(math.radians(50.0)) / (least * _RANGE_MAX)
     distance = max(min(fill_distance, element_distance), fill_distance * _FILL / 0.6)
     target_rotation = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     centre = np.array([0.0, distance, 0.0])
@@ -273,8 +273,8 @@ def make_trajectory(calibration_json: dict, layout, seed: int, check_times, leng
         return Trajectory(centre, target_to_world, imu_to_cam0, cam0_rotation, float(distance), orbit.slowed(slow),
                           distance_range.slowed(slow), sweep.slowed(slow), reach, scale, orbit_scale)
 
-    # the fastest turn, at 50 Hz over the recording
-    dense = np.linspace(0.0, length, int(math.ceil(length * 50.0)) + 1)
+    # the fastest turn, at 100 Hz over the recording
+    dense = np.linspace(0.0, length, int(math.ceil(length * 100.0)) + 1)
     scale, orbit_scale = 1.0, 1.0
     for attempt in range(60):
         trajectory = build(scale, orbit_scale, 1.0)
