@@ -153,14 +153,41 @@ def aruco_object_points(grid: AprilGrid, tag_id: int) -> np.ndarray:
 
 
 def aruco_detector():
-    """OpenCV's detector set up for Kalibr's tags (2-bit border). Its corners lean outwards onto
-    the corner squares by a pixel or two: refine them with ``cv2.cornerSubPix`` (each tag corner
-    is a saddle point between the tag and its corner square)."""
+    """OpenCV's detector set up for Kalibr's tags (2-bit border: 10 cells across a tag). Each
+    cell is sampled at 8 x 8 pixels and only its middle half read (OpenCV's defaults, 4 x 4 and
+    the middle 3/4, are for markers of few cells): a tag of 10 cells has 2 to 4 pixels a cell
+    in a calibration frame, and ArUco's corners lean outwards onto Kalibr's corner squares by a
+    pixel or two, which shifts the cells' edges. Refine the corners with ``cv2.cornerSubPix``
+    (each tag corner is a saddle point between the tag and its corner square)."""
     import cv2
 
     parameters = cv2.aruco.DetectorParameters()
     parameters.markerBorderBits = BORDER_BITS
+    parameters.perspectiveRemovePixelPerCell = 8
+    parameters.perspectiveRemoveIgnoredMarginPerCell = 0.25
     return cv2.aruco.ArucoDetector(aruco_dictionary(), parameters)
+
+
+#: what ``detect_tags`` scales a frame by before ArUco looks at it
+DETECT_UPSAMPLE = 2
+
+
+def detect_tags(gray: np.ndarray):
+    """ArUco's tags in a grey frame: ``(corners, ids)`` as ``detectMarkers`` gives them (corners
+    in the frame's OpenCV pixels), or ``([], None)``. The frame is scaled up twice (bicubic)
+    first: on Kalibr's grids ArUco finds a tag's outline with its corner squares attached, and
+    at twice the pixels the attachment is thinner against the tag. On a 480 x 300 fisheye
+    recording (``tests/synthetic/test_record.py``) this found 145 of the tags a plain pass
+    found 62 of (and no wrong ids); ``trajectory``'s detectability rule is measured with it."""
+    import cv2
+
+    scale = DETECT_UPSAMPLE
+    large = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+    corners, ids, _rejected = aruco_detector().detectMarkers(large)
+    if ids is None:
+        return [], None
+    # pixel centres: x_large + 0.5 = scale (x + 0.5)
+    return [(np.asarray(quad, dtype=np.float32) + 0.5) / scale - 0.5 for quad in corners], ids
 
 
 # --------------------------------------------------------------------------------------------
