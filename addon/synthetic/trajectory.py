@@ -34,8 +34,22 @@ than 75 degrees from its normal, a checkerboard whole inside every image and a t
 AprilGrid's corners inside every image at every frame, the sweep shrinks (by 10 % a step),
 then the orbit; and if the fastest turn is beyond ``MAX_RATE``, every frequency slows down.
 
+The base distance puts the smallest tag (square) at the size it is found at (below) at the
+far end of the range, tilted by 50 degrees, unless the target would then span more than 0.9 of
+camera 0's image at the base distance (an AprilGrid, which may leave the image in part) or 0.6
+(a checkerboard, kept whole): a small target on a small image is found near and lost far, and
+``corner_views`` says so frame by frame.
+
 ``corner_views`` says which corners a detector would find at each frame (the same rules), the
-truth behind a recording's coverage (``coverage.py``).
+truth behind a recording's coverage (``coverage.py``). Its sizes are measured, not guessed: on
+a 480 x 300 Kannala-Brandt recording of a 4 x 3 AprilGrid (20 frames, tags of 16 to 70 px,
+tilts to 60 degrees; ``tests/synthetic/test_record.py``), ``targets.detect_tags`` found 82 % of
+the whole tags in view whose shortest side was 24 px or more, 91 % at 30 px and more, 93 % at
+36 px; hence 30 px (3 px a cell of Kalibr's 10-cell tags). It found as many tags again below
+30 px: the rule is what a detector can be counted on for, not all it may find. Obliquity up to
+75 degrees is carried by the shortest side's foreshortening (tags tilted less than 50
+degrees: 93 % at 30 px). Checkerboards (12 px
+squares) were found whole in every frame of a 640 x 480 pair the rule said they would be.
 """
 
 from __future__ import annotations
@@ -57,8 +71,9 @@ MAX_RATE = 1.3
 _ORBIT = np.array([0.80, 0.62, 0.50])  # yaw, pitch, roll amplitudes [rad]: tilts up to ~50 degrees
 _RANGE = (0.30, 0.12)  # of the base distance: 0.58x to 1.42x
 _RANGE_MAX = 1.0 + sum(_RANGE)
-_FILL = 0.40  # of camera 0's image the target spans at the base distance (0.6 at most)
-_MIN_TAG_PX = 18.0  # an AprilGrid tag's shortest side, to be found
+_FILL = 0.40  # of camera 0's image the target spans at the base distance
+_FILL_MAX = {True: 0.9, False: 0.6}  # at most, for an AprilGrid (may leave the image in part) and a checkerboard
+_MIN_TAG_PX = 30.0  # an AprilGrid tag's shortest side, to be found (measured: the module's docstring)
 _MIN_SQUARE_PX = 12.0  # a checkerboard square's
 _EDGE_PX = 3.0  # corners this close to the image's edge are not found
 _EDGE_MARGIN = 0.02  # of the image: the sweep's turn ends this far in
@@ -240,7 +255,8 @@ def make_trajectory(calibration_json: dict, layout, seed: int, check_times, leng
     element, least = ((target.tag_size, _MIN_TAG_PX) if isinstance(target, AprilGrid)
                       else (min(target.col_spacing, target.row_spacing), _MIN_SQUARE_PX))
     element_distance = min(cam0.fx, cam0.fy) * element * math.cos(math.radians(50.0)) / (least * _RANGE_MAX)
-    distance = max(min(fill_distance, element_distance), fill_distance * _FILL / 0.6)
+    fill_max = _FILL_MAX[isinstance(target, AprilGrid)]
+    distance = max(min(fill_distance, element_distance), fill_distance * _FILL / fill_max)
     target_rotation = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     centre = np.array([0.0, distance, 0.0])
     target_to_world = np.eye(4)
