@@ -10,6 +10,7 @@ Brown-Conrady stereo pair in front of a checkerboard, with a camera-IMU time off
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import json
 import math
@@ -22,7 +23,8 @@ import yaml
 
 from samples import EXAMPLE
 
-from addon.synthetic import targets, trajectory
+from addon.synthetic import recording, targets, trajectory
+from addon.calibration import document
 from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
 from addon.geometry.transforms import rotation_angle
@@ -132,6 +134,7 @@ def _frames(out: Path, camera: int) -> list[tuple[int, np.ndarray]]:
     return frames
 
 
+@functools.lru_cache(maxsize=4)  # read once per recording (5001 rows); the arrays are only read
 def _ground_truth(out: Path) -> tuple[np.ndarray, np.ndarray]:
     """IMU times (s) and IMU-to-world poses (N, 4, 4) from trajectory.csv."""
     rows = np.loadtxt(out / "trajectory.csv", delimiter=",", comments="#")
@@ -156,22 +159,30 @@ def _true_pixels(out: Path, camera: int, frame: int, points_target: np.ndarray) 
 
 
 def _detect_aprilgrid(gray, grid):
-    corners, ids, _rejected = targets.aruco_detector().detectMarkers(gray)
+    """(object points, refined pixels, tag ids) of the tags found, or None."""
+    corners, ids = targets.detect_tags(gray)
     if ids is None:
         return None
-    object_points = np.concatenate([targets.aruco_object_points(grid, i) for i in ids.ravel()])
     # ArUco's corners lean outwards onto Kalibr's corner squares; every tag corner is a saddle
     # point between them, which cornerSubPix finds (as Kalibr refines its corners), in a window
-    # that stays within the corner square (small on a tag seen at a slant)
-    refined = []
-    for quad in corners:
+    # that stays within the corner square (small on a tag seen at a slant). A corner that left
+    # its window found another saddle: the tag is dropped (as Kalibr drops a tag whose
+    # refinement moved too far)
+    object_points, refined, kept = [], [], []
+    for quad, tag_id in zip(corners, ids.ravel()):
         quad = quad.reshape(4, 2)
         edge = np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1).min()
         half = int(np.clip(0.5 * edge * grid.tag_spacing, 2, 5))
-        refined.append(cv2.cornerSubPix(gray, quad.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
-                                        (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)))
-    corners = np.concatenate(refined)
-    return object_points, corners.reshape(-1, 2)
+        better = cv2.cornerSubPix(gray, quad.reshape(-1, 1, 2).copy(), (half, half), (-1, -1),
+                                  (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)).reshape(4, 2)
+        if np.abs(better - quad).max() > half:
+            continue
+        object_points.append(targets.aruco_object_points(grid, tag_id))
+        refined.append(better)
+        kept.append(int(tag_id))
+    if not kept:
+        return None
+    return np.concatenate(object_points), np.concatenate(refined), kept
 
 
 def _detect_checkerboard(gray, board, truth_pixels):
@@ -268,13 +279,44 @@ def _intrinsics_errors(camera_matrix, truth: dict) -> list[float]:
     return [abs(g - w) / w for g, w in zip(got, want)]
 
 
+def _planned_views(out: Path, target) -> list:
+    """The planner's ``corner_views`` of a recording, remade from its recording.json."""
+    info = json.loads((out / "recording.json").read_text())
+    calibration = json.loads((out / "calibration.json").read_text())
+    plan = recording.make_plan(document.parse_calibration(calibration), target,
+                               trajectory.check_timing(info["length"], info["fps"], info["imuRate"]), info["seed"])
+    return trajectory.corner_views(plan.trajectory, calibration, plan.layout, plan.timing.frame_times())
+
+
 def test_fisheye_calibration_recovers_the_kannala_brandt_lens(kb4):
+    """OpenCV finds the tags the planner says a detector finds, and calibrates the lens from them."""
     out, _reports = kb4
     grid = kalibr_target.read_kalibr_target(APRILGRID)
     truth = _kb4_calibration()["cameras"][0]
-    detections = [_detect_aprilgrid(gray, grid) for _ns, gray in _frames(out, 0)]
-    found = [d for d in detections if d is not None and len(d[0]) >= 16]
-    assert len(found) >= 0.9 * len(detections)
+    view = _planned_views(out, grid)[0]
+    planned = view.found[:, trajectory._tag_corners(grid)].all(-1)  # (frames, tags)
+    detected = np.zeros_like(planned)
+    found, wrong = [], 0
+    for k, (_ns, gray) in enumerate(_frames(out, 0)):
+        detection = _detect_aprilgrid(gray, grid)
+        if detection is None:
+            continue
+        object_points, pixels, tags = detection
+        # a tag whose corners are not where the truth puts them was taken for another
+        good = (np.linalg.norm(pixels - _true_pixels(out, 0, k, object_points), axis=1) < 2.0).reshape(-1, 4).all(-1)
+        wrong += int((~good).sum())
+        detected[k, np.array(tags)[good]] = True
+        keep = np.repeat(good, 4)
+        if keep.sum() >= 16:
+            found.append((object_points[keep], pixels[keep]))
+    frames_planned = planned.sum(-1) >= 4
+    print(f"fisheye: the planner's tags found {(detected & planned).sum()}/{planned.sum()}, beyond them "
+          f"{(detected & ~planned).sum()}, misplaced {wrong}; frames with 4 tags planned {frames_planned.sum()}, "
+          f"found {len(found)}")
+    assert (detected & planned).sum() >= 0.85 * planned.sum()  # the planner's detectability rule holds
+    assert wrong <= 0.02 * detected.sum()
+    assert frames_planned.sum() >= 0.75 * len(planned)  # the short recording keeps the tags big enough
+    assert len(found) >= 0.9 * frames_planned.sum()
     object_points = [d[0].reshape(-1, 1, 3) for d in found]
     image_points = [d[1].reshape(-1, 1, 2) for d in found]
     rms, camera_matrix, coefficients, _r, _t = cv2.fisheye.calibrate(
@@ -282,7 +324,7 @@ def test_fisheye_calibration_recovers_the_kannala_brandt_lens(kb4):
         flags=cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC | cv2.fisheye.CALIB_FIX_SKEW,
         criteria=(cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12))
     errors = _intrinsics_errors(camera_matrix, truth)
-    print(f"fisheye: {len(found)}/{len(detections)} frames, rms {rms:.4f} px, fx fy cx cy errors "
+    print(f"fisheye: {len(found)}/{len(planned)} frames, rms {rms:.4f} px, fx fy cx cy errors "
           + ", ".join(f"{100 * e:.4f} %" for e in errors) + f", k {coefficients.ravel()}")
     assert rms < 0.3
     assert max(errors) < 0.003
