@@ -168,13 +168,16 @@ def output_format(path: str | os.PathLike, to: str | None) -> str:
                            f"{OUTPUT_NAME_RULE}; or give --to ({', '.join(FORMATS)})")
 
 
-def load_any(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str]:
-    """Read and validate a calibration in any supported format."""
-    calibration, fmt, _text = load_any_with_text(path, fmt)
+def load_any(path: str | os.PathLike, fmt: str | None = None,
+             warnings: list[str] | None = None) -> tuple[Calibration, str]:
+    """Read and validate a calibration in any supported format. ``warnings``: a list to append
+    what calibration.json cannot hold of another format's file to (one line per field)."""
+    calibration, fmt, _text = load_any_with_text(path, fmt, warnings)
     return calibration, fmt
 
 
-def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple[Calibration, str, str | None]:
+def load_any_with_text(path: str | os.PathLike, fmt: str | None = None,
+                       warnings: list[str] | None = None) -> tuple[Calibration, str, str | None]:
     """``load_any``, and the file's text when it is a calibration.json (for an export that keeps
     the spelling of unchanged values, ``document.dump(..., keep_text=)``)."""
     name = os.path.basename(os.fspath(path))
@@ -188,26 +191,29 @@ def load_any_with_text(path: str | os.PathLike, fmt: str | None = None) -> tuple
     if fmt == "kalibr-imu":
         raise CalibrationError("a Kalibr IMU noise model, not a camera calibration", file=name)
     reader = _readers()[fmt]
-    data = reader(data, file=name)
+    data = reader(data, file=name, warnings=warnings)
     try:
         return document.parse_calibration(data), fmt, None
     except CalibrationError as err:
         raise err.with_file(name) from None
 
 
-def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0) -> None:
-    """Write atomically in ``fmt``; an existing file is only replaced by a complete new one."""
+def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera: int = 0,
+             warnings: list[str] | None = None) -> None:
+    """Write atomically in ``fmt``; an existing file is only replaced by a complete new one.
+    ``warnings``: a list to append what ``fmt`` cannot hold to (one line per field; calibration.json
+    holds everything)."""
     from .calibration.formats import kalibr, opencv_stereo, ros_camera_info
 
     data = calibration.to_json()
     if fmt == "json":
         json_text.dump(calibration, path)
     elif fmt == "kalibr":
-        kalibr.dump(data, path)
+        kalibr.dump(data, path, warnings=warnings)
     elif fmt == "ros":
-        ros_camera_info.dump(data, path, camera)
+        ros_camera_info.dump(data, path, camera, warnings=warnings)
     elif fmt == "opencv":
-        opencv_stereo.dump(data, path)
+        opencv_stereo.dump(data, path, warnings=warnings)
     else:
         raise CalibrationError(f"unknown output format {fmt!r}")
 
@@ -533,7 +539,8 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
     root = common_folder(inputs)
 
     def plan(path):
-        calibration, found = load_any(path, fmt)
+        warnings: list[str] = []  # what the input has that calibration.json cannot hold
+        calibration, found = load_any(path, fmt, warnings)
         target_format = to if into_folder else output_format(output, to)
         base = output_path_for(path, output, target_format, root=root) if into_folder else output
         if target_format == "ros" and camera is None and len(calibration.cameras) > 1:
@@ -542,16 +549,24 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
             writes = [(f"{stem}_cam{index}{ext or '.yaml'}", index) for index in range(len(calibration.cameras))]
         else:
             writes = [(base, camera or 0)]
+        if target_format == "ros" and camera is not None:
+            warnings += [f"cameras[{index}]: ROS camera_info holds one camera (--camera {camera} written); dropped"
+                         for index in range(len(calibration.cameras)) if index != camera]
 
         def finish():
             for target, index in writes:
-                save_any(calibration, target, target_format, index)
+                save_any(calibration, target, target_format, index, warnings)
             return FileResult(path, True, found, outputs=[t for t, _ in writes],
-                              details={"summary": f"{found} -> {target_format}"})
+                              details={"summary": f"{found} -> {target_format}"}, warnings=_once(warnings))
 
         return Planned([t for t, _ in writes], finish)
 
     return run_planned(inputs, plan, into_folder)
+
+
+def _once(lines: list[str]) -> list[str]:
+    """``lines`` in order, each once (one ROS file per camera repeats ``imuToOutput``'s line)."""
+    return list(dict.fromkeys(lines))
 
 
 def compose(stereo_path: str, designed_path: str, output: str, reference: int = 0, to: str | None = None) -> FileResult:
@@ -629,3 +644,91 @@ def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:
         return result
 
     return run_each([path], work)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# FRD from a recording (sai-cli calibrate-frd's frame, without its window)
+
+
+@dataclass(frozen=True)
+class GravityFrd:
+    """The FRD output frame of a recording: ``imu_to_output`` (origin at the IMU), the forward
+    ray it was made from and the rest window's figures."""
+
+    calibration: Calibration  # the recording's, with imuToOutput and imuForward set
+    imu_to_output: Any  # (4, 4)
+    ray_imu: Any  # (3,) the pixel's ray in IMU coordinates
+    rest: Any  # geometry.gravity.Rest
+    camera: int
+    pixel: tuple[float, float]
+
+    def figures(self) -> dict[str, Any]:
+        from .geometry import output_frame
+
+        rows = self.imu_to_output[:3, :3]
+        return {"camera": self.camera, "pixel": list(self.pixel),
+                "imu_to_output": self.imu_to_output.tolist(),
+                "imu_forward": rows[0].tolist(), "down_imu": rows[2].tolist(), "ray_imu": self.ray_imu.tolist(),
+                "ray_to_forward_deg": output_frame.angle_between(self.ray_imu, rows[0]),
+                **output_frame.frd_to_camera_axes(self.imu_to_output,
+                                                  self.calibration.cameras[self.camera].imu_to_camera_matrix),
+                "rest": self.rest.to_json()}
+
+
+def gravity_frd(recording: str, camera: int, pixel: Sequence[float], rest_seconds: float | None = None) -> GravityFrd:
+    """``sai-cli calibrate-frd``'s frame from a recording folder (``data.jsonl`` and
+    ``calibration.json``): down from the mean accelerometer of the device at rest at the start
+    (``geometry.gravity``), forward from the ray of ``pixel`` (x, y; pixel centres at whole
+    numbers) of camera ``camera`` through its exact model, made level; the origin at the IMU."""
+    import numpy as np
+
+    from .geometry import gravity, output_frame
+    from .lenses.camera_models import camera_model_from_json
+
+    folder = os.fspath(recording)
+    if not os.path.isdir(folder):
+        raise CalibrationError("is not a folder (give the recording's folder, with data.jsonl and calibration.json)",
+                               file=folder)
+    calibration = document.load(os.path.join(folder, "calibration.json"))
+    if isinstance(camera, bool) or not isinstance(camera, int) or not 0 <= camera < len(calibration.cameras):
+        raise CalibrationError(f"has no camera {camera!r} (cameras 0 to {len(calibration.cameras) - 1})",
+                               "--camera", "calibration.json")
+    x, y = (float(v) for v in pixel)
+    entry = calibration.cameras[camera]
+    model = camera_model_from_json(entry.to_json(), f"cameras[{camera}]")
+    if not (np.isfinite([x, y]).all() and -0.5 <= x <= model.width - 0.5 and -0.5 <= y <= model.height - 0.5):
+        raise CalibrationError(f"({x:g}, {y:g}) is outside camera {camera}'s {model.width}x{model.height} image",
+                               "--pixel")
+    ray = model.unproject(np.array([[x, y]]))[0]
+    if not np.isfinite(ray).all():
+        raise CalibrationError(f"({x:g}, {y:g}) is outside camera {camera}'s valid region "
+                               f"({model.describe_valid_region()}): it has no ray", "--pixel")
+    rest = gravity.rest_down(os.path.join(folder, "data.jsonl"),
+                             gravity.DEFAULT_REST_SECONDS if rest_seconds is None else rest_seconds)
+    ray_imu = entry.imu_to_camera_matrix[:3, :3].T @ ray
+    imu_to_output = output_frame.frd_from_down_forward(rest.down, ray_imu, path="--pixel")
+    extra = dict(calibration.extra, imuForward=imu_to_output[0, :3].tolist())  # as calibrate-frd writes it
+    calibration = calibration.with_changes(imu_to_output=imu_to_output, extra=extra)
+    return GravityFrd(calibration, imu_to_output, ray_imu, rest, camera, (x, y))
+
+
+def frd(recording: str, camera: int, pixel: Sequence[float], output: str, rest_seconds: float | None = None) -> FileResult:
+    """``calibration frd``: the recording's calibration.json with the FRD ``imuToOutput`` of
+    ``gravity_frd`` (and ``imuForward``), written to ``output``; every other value as the
+    recording's file spelled it."""
+    def work(_):
+        files.check_output(output, (".json",))
+        result = gravity_frd(recording, camera, pixel, rest_seconds)
+        source = os.path.join(os.fspath(recording), "calibration.json")
+        json_text.dump(result.calibration, output, keep_text=read_input(source).decode("utf-8-sig"))
+        figures = result.figures()
+        summary = (f"FRD from gravity and camera {camera}'s pixel ({pixel[0]:g}, {pixel[1]:g}): forward "
+                   f"{figures['forward_to_camera_z_deg']:.3f} deg from the camera's Z, down "
+                   f"{figures['down_to_camera_y_deg']:.3f} deg from its Y; origin at the IMU")
+        return FileResult(os.fspath(recording), True, "recording", outputs=[output],
+                          details={"summary": summary, **figures})
+
+    result = run_each([recording], work)[0]
+    if not result.ok and result.error and result.error.file in ("data.jsonl", "calibration.json"):
+        result.path = os.path.join(os.fspath(recording), result.error.file)  # the line names the file that failed
+    return result

@@ -62,6 +62,21 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(message, self.format_usage(), self.prog)
 
 
+#: the SDK calibration report's limits ``report`` takes as ``--sdk-...``, with the SDK's defaults
+#: for the help (the numbers themselves: ``addon/review/report/numbers.py``'s ``SdkThresholds``,
+#: not imported here to keep every command's start light)
+SDK_REPORT_OPTIONS = {
+    # name: (the SDK's default, what it limits, the values it takes)
+    "camera_max_rel_position_change": (0.05, "each pair's cam1ToCam0 translation change, a fraction of the base "
+                                       "baseline"),
+    "imu_max_rel_position_change": (0.2, "each camera's position change in the IMU frame, a fraction of its base "
+                                    "distance from the IMU"),
+    "camera_max_angle_change_degrees": (1.0, "each camera's and each pair's angle change, degrees"),
+    "coverage_threshold_monocular": (0.8, "the coverage one camera needs (with --images)"),
+    "coverage_threshold_stereo": (0.7, "the coverage a pair needs (with --images)"),
+}
+
+
 def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     parser = _Parser(
         prog=prog,
@@ -185,6 +200,20 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
     p.add_argument("--orientation-only", action="store_true",
                    help="R_Out->NED = R_ENU->NED . R_Out->ENU, positions kept (default: the whole pose)")
 
+    p = add("frd", "the FRD output frame from a recording, as sai-cli calibrate-frd makes it: down from the mean "
+            "accelerometer while the device is at rest at the start, forward from the ray of a pixel that looks "
+            "forward (made level), the origin at the IMU; writes the recording's calibration.json with imuToOutput "
+            "(and imuForward) and says how far forward and down are from the camera's Z and Y")
+    p.add_argument("recording", metavar="RECORDING", help="the recording's folder (data.jsonl and calibration.json, "
+                   "the SDK's layout)")
+    p.add_argument("--camera", type=int, default=0, help="the camera whose pixel looks forward (default 0)")
+    p.add_argument("--pixel", type=float, nargs=2, required=True, metavar=("X", "Y"),
+                   help="the pixel that looks forward (pixel centres at whole numbers, 0,0 the top left one)")
+    p.add_argument("--rest", type=float, default=1.0, metavar="SECONDS",
+                   help="the device is at rest for the first SECONDS of the IMU data (default %(default)g); "
+                   "refused when the gyroscope or accelerometer says it moved")
+    p.add_argument("-o", "--output", required=True, help="the calibration.json to write (.json)")
+
     p = add("report", "one self-contained HTML page reviewing a calibration: per camera the model, field of view and "
             "distortion plots; the rig's picture, extrinsics, baseline and vergence; changes against --base with the "
             "verdict (exit 1 when it fails)")
@@ -203,7 +232,14 @@ def _parser(prog: str = BLENDER_PROG) -> argparse.ArgumentParser:
                        ("max-translation-mm", "each camera's position change, mm"),
                        ("max-pair-rotation-deg", "T_0->1's rotation change, degrees (the manual gives no limit)"),
                        ("max-pair-translation-mm", "T_0->1's translation change, mm (the manual gives no limit)")):
-        p.add_argument(f"--{name}", type=float, metavar="X", help=f"fail above X: {what}")
+        p.add_argument(f"--{name}", type=_positive, metavar="X", help=f"fail above X: {what}")
+    for name, (default, what) in SDK_REPORT_OPTIONS.items():
+        p.add_argument(f"--sdk-{name.replace('_', '-')}", dest=f"sdk_{name}", metavar="X",
+                       type=_fraction if name.startswith("coverage") else _positive,
+                       help=f"the SDK report's --{name} (its default {default:g}): {what}")
+    p.add_argument("--require-sdk-report", action="store_true",
+                   help="the SDK report's checks decide the verdict too (default: the manual's limits decide it, "
+                   "the SDK report's verdict is shown beside, sdk_report.passed)")
     p.add_argument("--picture-size", type=_size, default=(640, 400), metavar="WxH",
                    help="the rig picture's size in pixels (default 640x400)")
 
@@ -285,6 +321,26 @@ def _mebibytes(text: str) -> int:
     if not (0 < value <= MAX_INPUT_CEILING_MIB) or int(value * MIB) < 1:  # also nan, inf, 1e400
         raise argparse.ArgumentTypeError(f"{text!r}: give more than 0 and at most {MAX_INPUT_CEILING_MIB} MiB")
     return int(value * MIB)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (0 < value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: give a positive number")
+    return value
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: give a fraction from 0 to 1")
+    return value
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -441,6 +497,8 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]
+    if args.command == "frd":
+        return [batch.frd(args.recording, args.camera, args.pixel, args.output, args.rest)]
     if args.command == "report":
         from . import report as report_render
 

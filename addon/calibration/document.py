@@ -28,7 +28,29 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "kannala-brandt4": (4,),
     "kannala-brandt18": (18,),
     "omnidir": (6,),
+    "doublesphere": (2,),
+    "eucm": (2,),
 }
+
+#: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the
+#: model has no meaning (Mei's xi < 0; the unified papers' alpha outside [0, 1], beta <= 0, and a
+#: Double Sphere xi <= -1, where the paraxial focal length fx / (1 + xi) is infinite).
+MODEL_COEFFICIENT_RANGES: dict[str, tuple[tuple[int, str, str, Any], ...]] = {
+    "omnidir": ((3, "xi", "must be >= 0", lambda v: v >= 0.0),),
+    "doublesphere": ((0, "xi", "must be above -1", lambda v: v > -1.0),
+                     (1, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0)),
+    "eucm": ((0, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0),
+             (1, "beta", "must be positive", lambda v: v > 0.0)),
+}
+
+
+def check_coefficient_ranges(model: str, coefficients, path: str) -> None:
+    """CalibrationError at ``path[i]`` for a coefficient outside the range its model allows."""
+    for index, name, rule, test in MODEL_COEFFICIENT_RANGES.get(model, ()):
+        value = coefficients[index]
+        if not test(value):
+            raise CalibrationError(f"{model} {name} (coefficient {index}) {rule}, got {value!r}",
+                                   path=join_path(path, index))
 
 
 #: the camera fields of the manual, in the order a new file writes them
@@ -42,7 +64,12 @@ CAMERA_FIELDS = (
     "model",
     "distortionCoefficients",
     "imuToCamera",
+    "imuToCameraShiftSeconds",
 )
+
+
+#: the optional camera fields (a camera without them is complete)
+OPTIONAL_CAMERA_FIELDS = ("imuToCameraShiftSeconds",)
 
 
 TOP_LEVEL_FIELDS = ("cameras", "imuToOutput")
@@ -81,6 +108,9 @@ class Camera:
     key_order: tuple[str, ...] = ()
     #: ``False`` when the source had no ``distortionCoefficients`` field (a bare pinhole)
     has_coefficient_field: bool = True
+    #: ``imuToCameraShiftSeconds`` (optional; None when absent): the SDK's camera-IMU time
+    #: offset, t_imu = t_camera - shift (a frame stamped t shows the scene at IMU time t - shift)
+    imu_to_camera_shift_seconds: float | None = None
 
     @property
     def imu_to_camera_matrix(self) -> np.ndarray:
@@ -99,6 +129,8 @@ class Camera:
         }
         if self.has_coefficient_field or self.distortion_coefficients:
             values["distortionCoefficients"] = list(self.distortion_coefficients)
+        if self.imu_to_camera_shift_seconds is not None:
+            values["imuToCameraShiftSeconds"] = self.imu_to_camera_shift_seconds
         return _ordered(values, self.extra, self.key_order, CAMERA_FIELDS)
 
     def with_changes(self, **changes) -> "Camera":
@@ -462,10 +494,14 @@ def parse_camera(data: Any, path: str) -> Camera:
         raise CalibrationError(f"model {model!r} takes {allowed} coefficients, not {len(listed)}",
                                path=coefficients_path)
     coefficients = _number_list(listed, coefficients_path)
+    check_coefficient_ranges(model, coefficients, coefficients_path)
     imu_to_camera = parse_rigid_matrix(need("imuToCamera"), join_path(path, "imuToCamera"))
+    shift = None
+    if "imuToCameraShiftSeconds" in data:
+        shift = _number(data["imuToCameraShiftSeconds"], join_path(path, "imuToCameraShiftSeconds"))
     extra = {k: v for k, v in data.items() if k not in CAMERA_FIELDS}
     return Camera(
-        width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera, extra, tuple(data), has_field
+        width, height, fx, fy, cx, cy, model, coefficients, imu_to_camera, extra, tuple(data), has_field, shift
     )
 
 

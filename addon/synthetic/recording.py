@@ -31,7 +31,7 @@ import numpy as np
 
 from ..calibration import document, json_text, files
 from ..geometry import output_frame
-from . import targets, trajectory
+from . import coverage, targets, trajectory
 from ..errors import CalibrationError
 from ..calibration.files import write_text_atomic
 from ..calibration.formats import kalibr, kalibr_target, parse_yaml, yaml_float
@@ -66,7 +66,7 @@ def make_plan(calibration: document.Calibration, target, timing: trajectory.Timi
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise CalibrationError(f"must be a whole number from 0, got {seed!r}", "--seed")
     layout = targets.layout(target)
-    path = trajectory.make_trajectory(calibration.to_json(), layout, seed, timing.frame_times())
+    path = trajectory.make_trajectory(calibration.to_json(), layout, seed, timing.frame_times(), timing.length)
     return Plan(calibration, target, layout, timing, path, noise or trajectory.ImuNoise(), seed)
 
 
@@ -170,7 +170,7 @@ def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml", r
         written.append(path)
 
     put("data.jsonl", data_jsonl(plan, samples))
-    put("calibration.json", json_text.dumps(plan.calibration))
+    put("calibration.json", json_text.dumps(truth_calibration(plan)))
     put("vio_config.yaml", output_frame.vio_config_text(None, output_frame.output_camera_pose_for(plan.calibration)))
     put("recording.json", json.dumps({**recording_info(plan, target_name), **(rendering or {})}, indent=2) + "\n")
     put("trajectory.csv", trajectory_csv(samples))
@@ -275,20 +275,25 @@ def imu_sensor_yaml(plan: Plan) -> str:
     return "\n".join(lines) + "\n"
 
 
+def truth_calibration(plan: Plan, always: bool = False) -> document.Calibration:
+    """The recording's calibration: the input's, with every camera's ``imuToCameraShiftSeconds``
+    the recording's time offset (frames are stamped late by it: t_imu = t_cam - shift). Set only
+    when the offset is not zero or the input has the field (or ``always``), so that a zero-offset
+    recording of a file without one has the input's calibration."""
+    offset = _number(plan.timing.time_offset)
+    cameras = plan.calibration.cameras
+    if not (always or offset != 0.0 or any(c.imu_to_camera_shift_seconds is not None for c in cameras)):
+        return plan.calibration
+    return plan.calibration.with_changes(cameras=[c.with_changes(imu_to_camera_shift_seconds=offset) for c in cameras])
+
+
 def camchain_text(plan: Plan) -> str | None:
-    """Kalibr's camchain-imucam with ``timeshift_cam_imu`` (``t_imu = t_cam + shift``); None when
-    a camera's model has no Kalibr equivalent."""
+    """Kalibr's camchain-imucam, ``timeshift_cam_imu`` included (``t_imu = t_cam + timeshift``,
+    zero too, as Kalibr writes it); None when a camera's model has no Kalibr equivalent."""
     try:
-        text = kalibr.write_kalibr(plan.calibration.to_json())
+        return kalibr.write_kalibr(truth_calibration(plan, always=True).to_json())
     except CalibrationError:
         return None
-    shift = yaml_float(_number(-plan.timing.time_offset))
-    lines = []
-    for line in text.splitlines():
-        lines.append(line)
-        if line.startswith("  rostopic:"):  # the last field of each camera
-            lines.append(f"  timeshift_cam_imu: {shift}")
-    return "\n".join(lines) + "\n"
 
 
 def recording_info(plan: Plan, target_name: str) -> dict:
@@ -302,7 +307,31 @@ def recording_info(plan: Plan, target_name: str) -> dict:
         "frameTimes": "exposure midpoints + timeOffset (the IMU's clock is the true one)",
         "imuNoise": {k: getattr(plan.noise, k) for k in trajectory.NOISE_FIELDS},
         "trajectoryScale": plan.trajectory.scale, "distance": plan.trajectory.distance,
+        "coverage": coverage_info(plan),
     }
+
+
+def truth_coverage(plan: Plan) -> list[coverage.Entry]:
+    """The SDK report's coverage figures from the truth: every corner a detector would find
+    (``trajectory.corner_views``) at every frame, where the lens puts it."""
+    views = trajectory.corner_views(plan.trajectory, plan.calibration.to_json(), plan.layout, plan.timing.frame_times())
+    observations = []
+    for camera, view in enumerate(views):
+        frames, corners = np.nonzero(view.found)
+        observations.append(coverage.Observations.of(frames, corners, view.pixels[frames, corners], f"cam{camera}"))
+    first = plan.calibration.cameras[0]
+    return coverage.report_coverage(observations, first.image_width, first.image_height)
+
+
+def coverage_info(plan: Plan) -> dict:
+    """recording.json's ``coverage``: each figure of the SDK report (``cameraInds`` ``[i]`` for a
+    camera, ``[i, j]`` for a pair's corners in camera j's image), its threshold and whether it
+    passes, from the truth."""
+    entries = truth_coverage(plan)
+    return {"source": "the truth: the corners a detector would find in each frame (whole tags, a whole "
+                      "checkerboard, big enough, inside the image)",
+            "bucketsVertical": coverage.ROWS, "passed": all(e.coverage.passed for e in entries),
+            "figures": [e.to_json() for e in entries]}
 
 
 def write_frame(path: str, gray: np.ndarray) -> None:

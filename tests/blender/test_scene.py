@@ -79,6 +79,9 @@ def test_blender_camera_matches_pinhole_part(bpy_scene, tmp_path, model, count):
     if model == "omnidir":
         xi = camera["distortionCoefficients"][3]
         pinhole = (camera["focalLengthX"] / (1 + xi), camera["focalLengthY"] / (1 + xi), camera["principalPointX"], camera["principalPointY"])
+    if model == "doublesphere":  # the same paraxial focal length, xi first
+        xi = camera["distortionCoefficients"][0]
+        pinhole = (camera["focalLengthX"] / (1 + xi), camera["focalLengthY"] / (1 + xi), camera["principalPointX"], camera["principalPointY"])
     errors = pixel_errors(bpy, objects["cam0"], objects["imu"], camera, pinhole=pinhole)
     assert errors.max() < 1e-3, errors.max()
 
@@ -218,6 +221,8 @@ def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
     ("kannala-brandt4", 4, [("kannala-brandt18", lambda c: c + [0.0] * 14), ("kannala-brandt4", lambda c: c)]),
     ("kannala-brandt18", 18, [("kannala-brandt4", lambda c: c[:4])]),
     ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2]])]),
+    ("doublesphere", 2, [("eucm", lambda c: [c[1], 1.0]), ("omnidir", lambda c: [0.0] * 6),
+                         ("doublesphere", lambda c: [0.0, 0.0])]),
 ])
 def test_changing_the_model_in_the_sidebar_keeps_coefficients_by_meaning(bpy_scene, tmp_path, start, count, steps):
     bpy = bpy_scene
@@ -996,3 +1001,32 @@ def test_export_keeps_the_imported_text_where_nothing_changed(bpy_scene, tmp_pat
                if line[:1] in "+-" and not line.startswith(("+++", "---"))]
     assert 2 <= len(changed) <= 6 and all("," in line and line.strip("+- ").startswith("[") for line in changed), changed
     assert same_bits(json.loads(out.read_text())["cameras"][0], example()["cameras"][0])
+
+
+def test_the_time_shift_survives_import_and_export_and_is_edited_in_the_panel(bpy_scene, tmp_path):
+    """``imuToCameraShiftSeconds`` is kept per camera bit for bit (a long double, -0.0), drawn in
+    the camera's panel, edited there as text (empty removes it); a Kalibr file's
+    ``timeshift_cam_imu`` imports as it negated."""
+    bpy = bpy_scene
+    source = example()
+    source["cameras"][0]["imuToCameraShiftSeconds"] = 0.009991234567891234
+    source["cameras"][1]["imuToCameraShiftSeconds"] = -0.0
+    import_file(bpy, write(tmp_path, source))
+    objects = _objects(bpy)
+    assert same_bits(export_file(bpy, tmp_path / "out.json"), source)
+    props = objects["cam0"].calibration
+    assert props.imu_to_camera_shift_seconds == "0.009991234567891234"
+    assert ("prop", "imu_to_camera_shift_seconds", "0.009991234567891234") in _draw(bpy, objects["cam0"])
+    props.imu_to_camera_shift_seconds = "soon"
+    assert "imuToCameraShiftSeconds: 'soon' is not a number" in props.edit_error
+    props.imu_to_camera_shift_seconds = "-0.0125"
+    objects["cam1"].calibration.imu_to_camera_shift_seconds = ""
+    assert props.edit_error == ""
+    source["cameras"][0]["imuToCameraShiftSeconds"] = -0.0125
+    del source["cameras"][1]["imuToCameraShiftSeconds"]
+    assert same_bits(export_file(bpy, tmp_path / "edited.json"), source)
+    kalibr_file = FORMATS_DATA / "kalibr_wiki_chain.yaml"
+    import_file(bpy, kalibr_file)
+    cameras = sorted((o for o in bpy.data.collections[kalibr_file.stem].objects if o.calibration.role == "CAMERA"),
+                     key=lambda o: o.calibration.index)
+    assert [json.loads(o.calibration.data_json)["imuToCameraShiftSeconds"] for o in cameras] == [8.121e-05, 8.681e-05]

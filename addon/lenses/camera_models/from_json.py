@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 
+from ...calibration.document import check_coefficient_ranges
 from ...errors import CalibrationError, join_path
 from .brown_conrady import BrownConrady
 from .base import CameraModel, MODEL_COEFFICIENT_COUNTS
 from .kannala_brandt import KannalaBrandt18, KannalaBrandt4
 from .omnidir import Omnidir
+from .unified import DoubleSphere, ExtendedUnified
 
 
 # --------------------------------------------------------------------------------------------
@@ -21,6 +23,8 @@ _CLASSES = {
     "kannala-brandt4": KannalaBrandt4,
     "kannala-brandt18": KannalaBrandt18,
     "omnidir": Omnidir,
+    "doublesphere": DoubleSphere,
+    "eucm": ExtendedUnified,
 }
 
 
@@ -70,8 +74,7 @@ def camera_model_from_json(camera: dict, path: str = "") -> CameraModel:
     if len(coeffs) not in counts:
         allowed = " or ".join(str(c) for c in counts)
         raise CalibrationError(f"model {model!r} takes {allowed} coefficients, got {len(coeffs)}", cpath)
-    if model == "omnidir" and not coeffs[3] >= 0:
-        raise CalibrationError(f"omnidir xi (coefficient 3) must be >= 0, got {coeffs[3]!r}", join_path(cpath, 3))
+    check_coefficient_ranges(model, coeffs, cpath)
     cls = _CLASSES[model]
     if cls is BrownConrady:
         return BrownConrady(int(width), int(height), fx, fy, cx, cy, coeffs, model=model)
