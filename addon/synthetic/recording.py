@@ -92,7 +92,8 @@ def choose_fps(calibration: document.Calibration, target, length: float, imu_rat
 
 def frame_flow(plan: Plan, times=None) -> np.ndarray:
     """(frames - 1, cameras): the largest image motion of the target's corners from one frame
-    to the next in each camera, in pixels (what a feature tracker must follow)."""
+    to the next in each camera, in pixels (what a feature tracker must follow), of the corners
+    inside the image in both frames (0 when none is)."""
     from ..lenses.camera_models import camera_model_from_json
 
     times = plan.timing.frame_times() if times is None else np.asarray(times, dtype=np.float64)
@@ -104,8 +105,11 @@ def frame_flow(plan: Plan, times=None) -> np.ndarray:
         world_to_camera = np.asarray(entry["imuToCamera"], dtype=np.float64) @ world_to_imu
         local = np.einsum("nij,mj->nmi", world_to_camera[:, :3, :3], points) + world_to_camera[:, None, :3, 3]
         pixels = model.project(local.reshape(-1, 3)).reshape(local.shape[:2] + (2,))
+        inside = (np.isfinite(pixels).all(-1) & (local[..., 2] > 0) & (pixels[..., 0] > -0.5)
+                  & (pixels[..., 0] < model.width - 0.5) & (pixels[..., 1] > -0.5) & (pixels[..., 1] < model.height - 0.5))
         step = np.linalg.norm(np.diff(pixels, axis=0), axis=-1)
-        out[:, index] = np.nanmax(np.where(np.isfinite(step), step, np.nan), axis=1) if len(step) else 0.0
+        seen = inside[1:] & inside[:-1]  # corners in the image in both frames (a tracker follows those)
+        out[:, index] = np.where(seen, step, 0.0).max(axis=1) if len(step) else 0.0
     return out
 
 
