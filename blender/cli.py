@@ -264,7 +264,9 @@ def recording_arguments(p) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="the recording's folder")
     p.add_argument("--scene", help="a .blend to record in (its rig from CALIB, its CAD parts occluding); default: empty")
     p.add_argument("--length", type=float, default=10.0, help="seconds (default %(default)g)")
-    p.add_argument("--fps", type=float, default=10.0, help="frames per second (default %(default)g)")
+    p.add_argument("--fps", type=_fps, default=None, metavar="F|auto",
+                   help="frames per second (default auto: the lowest of 10, 15, 20, 30, 40, 60 at which the "
+                        "target moves at most 12 px between frames, what the SDK's VIO tracks)")
     p.add_argument("--imu-rate", type=float, default=500.0, help="IMU samples per second (default %(default)g)")
     p.add_argument("--seed", type=int, default=0, help="the trajectory's (and the noise's) seed (default 0)")
     p.add_argument("--imu-noise", metavar="IMU.yaml", help="Kalibr imu.yaml: white noise and bias random walk "
@@ -272,8 +274,32 @@ def recording_arguments(p) -> None:
     p.add_argument("--time-offset", type=float, default=0.0, metavar="S",
                    help="frame stamps = exposure midpoints + S, in the IMU's clock (default 0)")
     p.add_argument("--frames", metavar="A:B", help="render frames A to B-1 only (a shard); the rest is written too")
-    p.add_argument("--samples", type=int, default=4, help="Cycles samples per pixel (default %(default)s)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="Cycles samples per pixel of each frame, split over its sub-frames (default 4; --quick: 1)")
     p.add_argument("--supersample", type=float, default=1.0, help="ideal-render pixels per frame pixel (default %(default)g)")
+    p.add_argument("--no-room", dest="room", action="store_false",
+                   help="no room around the target (default: a textured room with furniture, without --scene)")
+    p.add_argument("--exposure", type=float, default=None, metavar="S",
+                   help="exposure time: motion blur over it (default 0.005; --quick: 0)")
+    p.add_argument("--readout", type=float, default=None, metavar="S",
+                   help="rolling shutter readout, first row to last (default 0: global shutter)")
+    p.add_argument("--read-noise", type=float, default=None, metavar="LEVELS",
+                   help="read noise, standard deviation in 8-bit levels (default 1; --quick: 0)")
+    p.add_argument("--gain", type=float, default=None, metavar="LEVELS",
+                   help="8-bit levels per electron: shot noise of variance gain * level (default 0.1; --quick: 0)")
+    p.add_argument("--subframes", type=int, default=0, metavar="N",
+                   help="renders per frame over the exposure and readout (default 0: enough that the image moves at most 2 px between two)")
+    p.add_argument("--quick", action="store_true",
+                   help="for tries: 1 sample, no motion blur, no noise (explicit options win)")
+
+
+def _fps(text: str) -> float | None:
+    if text == "auto":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of frames per second or auto") from None
 
 
 def _colour(text: str) -> tuple[float, ...]:
@@ -463,7 +489,11 @@ def _dispatch(args) -> list[batch.FileResult]:
 
         return [recording.record_file(args.input, args.target, args.output, args.scene, args.length, args.fps,
                                       args.imu_rate, args.seed, args.imu_noise, args.time_offset, args.frames,
-                                      args.samples, args.supersample, progress=_progress_on_stderr)]
+                                      args.samples, args.supersample, progress=_progress_on_stderr,
+                                      formation=recording.formation_options(args.exposure, args.readout,
+                                                                            args.read_noise, args.gain,
+                                                                            args.subframes, args.quick),
+                                      room=args.room, quick=args.quick)]
     if args.command == "target":
         return [batch.make_target(args.kind, args.cols, args.rows, args.output, tag_size=args.tag_size,
                                   measured_width=args.measured_width, spacing=args.spacing, row_spacing=args.row_spacing)]

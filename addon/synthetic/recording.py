@@ -70,8 +70,47 @@ def make_plan(calibration: document.Calibration, target, timing: trajectory.Timi
     return Plan(calibration, target, layout, timing, path, noise or trajectory.ImuNoise(), seed)
 
 
-# --------------------------------------------------------------------------------------------
-# where things go
+#: the image motion between frames (pixels) above which the Spectacular AI SDK's VIO was seen
+#: to lose tracking: the manual's rig at 320 x 200 tracks at 10 fps; at 640 x 400 (twice the
+#: motion in pixels) or 320 x 200 at 5 fps it loses tracking (README, recording section)
+MAX_TRACKED_FLOW = 12.0
+#: the frame rates ``--fps auto`` chooses from (the lowest that keeps the flow under the limit)
+AUTO_FPS = (10.0, 15.0, 20.0, 30.0, 40.0, 60.0)
+
+
+def choose_fps(calibration: document.Calibration, target, length: float, imu_rate: float, time_offset: float,
+               seed: int = 0, noise: trajectory.ImuNoise | None = None) -> float:
+    """``--fps auto``: the lowest of ``AUTO_FPS`` at which the target's image motion between
+    frames stays under ``MAX_TRACKED_FLOW`` pixels in every camera (else the highest)."""
+    for fps in AUTO_FPS:
+        timing = trajectory.check_timing(length, fps, imu_rate, time_offset)
+        flow = frame_flow(make_plan(calibration, target, timing, seed, noise))
+        if not flow.size or flow.max() <= MAX_TRACKED_FLOW:
+            return fps
+    return AUTO_FPS[-1]
+
+
+def frame_flow(plan: Plan, times=None) -> np.ndarray:
+    """(frames - 1, cameras): the largest image motion of the target's corners from one frame
+    to the next in each camera, in pixels (what a feature tracker must follow), of the corners
+    inside the image in both frames (0 when none is)."""
+    from ..lenses.camera_models import camera_model_from_json
+
+    times = plan.timing.frame_times() if times is None else np.asarray(times, dtype=np.float64)
+    world_to_imu = np.linalg.inv(plan.trajectory.motion(times).imu_to_world)
+    points = plan.layout.points @ plan.trajectory.target_to_world[:3, :3].T + plan.trajectory.target_to_world[:3, 3]
+    out = np.zeros((max(len(times) - 1, 0), plan.camera_count))
+    for index, entry in enumerate(plan.calibration.to_json()["cameras"]):
+        model = camera_model_from_json(entry)
+        world_to_camera = np.asarray(entry["imuToCamera"], dtype=np.float64) @ world_to_imu
+        local = np.einsum("nij,mj->nmi", world_to_camera[:, :3, :3], points) + world_to_camera[:, None, :3, 3]
+        pixels = model.project(local.reshape(-1, 3)).reshape(local.shape[:2] + (2,))
+        inside = (np.isfinite(pixels).all(-1) & (local[..., 2] > 0) & (pixels[..., 0] > -0.5)
+                  & (pixels[..., 0] < model.width - 0.5) & (pixels[..., 1] > -0.5) & (pixels[..., 1] < model.height - 0.5))
+        step = np.linalg.norm(np.diff(pixels, axis=0), axis=-1)
+        seen = inside[1:] & inside[:-1]  # corners in the image in both frames (a tracker follows those)
+        out[:, index] = np.where(seen, step, 0.0).max(axis=1) if len(step) else 0.0
+    return out
 
 
 def frame_folder(out_dir: str, camera: int) -> str:
@@ -121,8 +160,9 @@ def imu_samples(plan: Plan) -> ImuSamples:
 # writing
 
 
-def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml") -> list[str]:
-    """Every file but the frames and videos (atomically); returns their paths."""
+def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml", rendering: dict | None = None) -> list[str]:
+    """Every file but the frames and videos (atomically); returns their paths. ``rendering``
+    (how the frames are made: image formation, room) goes into ``recording.json``."""
     os.makedirs(out_dir, exist_ok=True)
     samples = imu_samples(plan)
     written = []
@@ -136,7 +176,7 @@ def write_metadata(plan: Plan, out_dir: str, target_name: str = "target.yaml") -
     put("data.jsonl", data_jsonl(plan, samples))
     put("calibration.json", json_text.dumps(truth_calibration(plan)))
     put("vio_config.yaml", output_frame.vio_config_text(None, output_frame.output_camera_pose_for(plan.calibration)))
-    put("recording.json", json.dumps(recording_info(plan, target_name), indent=2) + "\n")
+    put("recording.json", json.dumps({**recording_info(plan, target_name), **(rendering or {})}, indent=2) + "\n")
     put("trajectory.csv", trajectory_csv(samples))
     put("target.yaml", kalibr_target.write_kalibr_target(plan.target))
     put("imu.yaml", trajectory.imu_yaml_text(plan.noise, plan.timing.imu_rate))
