@@ -407,7 +407,12 @@ def read_rig(imu: bpy.types.Object, scene: bpy.types.Scene) -> Calibration:
         raise CalibrationError(f"rig {imu.name!r} has {len(outputs)} output frames; keep one")
     if outputs:
         matrix, untouched = current_imu_to_output(imu, outputs[0], scene)
+        imported = header.get("imuToOutput")
         header["imuToOutput"] = json.loads(outputs[0].calibration.data_json) if untouched else matrix.tolist()
+        if "imuForward" in header and header["imuToOutput"] != imported:
+            # the SDK's calibrate-frd writes imuForward = imuToOutput's first row, and warns when
+            # the two differ: a moved output frame (a preset, by hand) takes its forward along
+            header["imuForward"] = [float(v) for v in np.asarray(header["imuToOutput"], dtype=np.float64)[0, :3]]
     else:
         header.pop("imuToOutput", None)
     try:

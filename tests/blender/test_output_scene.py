@@ -81,6 +81,21 @@ def test_preset_creates_the_output_frame_or_moves_the_one_there(bpy_scene, tmp_p
     assert {"REGISTER", "UNDO"} <= package.operators.output.CALIBRATION_OT_output_preset.bl_options
 
 
+def test_a_moved_output_frame_takes_the_sdks_imu_forward_along(bpy_scene, tmp_path):
+    """calibrate-frd writes ``imuForward`` = imuToOutput's first row and the SDK warns when they
+    differ: an untouched frame keeps both as read, a moved one writes its own first row."""
+    bpy = bpy_scene
+    source = example()
+    source["imuForward"] = [0.1, 0.2, 0.9746794344808963]  # as read, even when it disagrees
+    import_file(bpy, write(tmp_path, source))
+    out = export_file(bpy, tmp_path / "same.json")
+    assert out["imuForward"] == source["imuForward"] and out["imuToOutput"] == source["imuToOutput"]
+    assert bpy.ops.calibration.output_preset(preset="FRD", forward=0.1, height=0.02) == {"FINISHED"}
+    out = export_file(bpy, tmp_path / "moved.json")
+    assert out["imuForward"] == out["imuToOutput"][0][:3]
+    assert out["imuToOutput"] != source["imuToOutput"]
+
+
 def test_preset_refusals(bpy_scene, tmp_path):
     bpy = bpy_scene
     assert not bpy.ops.calibration.output_preset.poll()
