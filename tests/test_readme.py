@@ -1,10 +1,12 @@
-"""Every code block of the README runs, as a new user would run it, from a clean copy of the
-repository (its tracked files), on the Blender of this venv.
+"""Every code block of the README and of the user guide (``docs/*.md``, ``docs/**/*.md``) runs, as
+a new user would run it, from a clean copy of the repository (its tracked files), on the Blender of
+this venv. A block's test id is its page and line (``docs/preview.md:line52``).
 
 - ``sh`` blocks run in bash with ``-euo pipefail``: every command must succeed. ``blender -b -c
   calibration ...`` runs the same CLI handler through the bpy module (no Blender binary here).
 - ``python`` blocks run with this venv's Python, from the copy's root.
-- ``json`` blocks are the output of the command that the README says prints them.
+- ``json`` blocks are the output of the command that the page says prints them (there is one, in
+  docs/command-line.md).
 - ``make`` blocks are CI's: each target must exist and be run by ``.ci/run`` (``make test``
   is the command running this very file).
 
@@ -31,16 +33,25 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 
 
-def blocks() -> list[tuple[int, str, str]]:
-    """(line, language, code) of every fenced block."""
-    text = README.read_text()
-    return [(text[: m.start()].count("\n") + 1, m.group(1), m.group(2))
-            for m in re.finditer(r"(?ms)^```(\w*)\n(.*?)^```", text)]
+def pages() -> list[Path]:
+    """The README and every page of the guide and the reference."""
+    return [README, *sorted((ROOT / "docs").rglob("*.md"))]
+
+
+def blocks() -> list[tuple[str, int, str, str]]:
+    """(page, line, language, code) of every fenced block of every page."""
+    out = []
+    for page in pages():
+        text = page.read_text()
+        name = page.relative_to(ROOT).as_posix()
+        out += [(name, text[: m.start()].count("\n") + 1, m.group(1), m.group(2))
+                for m in re.finditer(r"(?ms)^```(\w*)\n(.*?)^```", text)]
+    return out
 
 
 def by_language(*languages):
-    return [pytest.param(code, id=f"line{line}") for line, language, code in blocks() if language in languages
-            and not (language == "sh" and code.lstrip().startswith("make "))]
+    return [pytest.param(code, id=f"{page}:line{line}") for page, line, language, code in blocks()
+            if language in languages and not (language == "sh" and code.lstrip().startswith("make "))]
 
 
 def tracked_files() -> list[str]:
@@ -98,7 +109,7 @@ def test_python_block_runs(clone, code):
 
 
 def test_json_block_is_what_validate_prints(clone):
-    shown = [json.loads(code) for _line, language, code in blocks() if language == "json"]
+    shown = [json.loads(code) for _page, _line, language, code in blocks() if language == "json"]
     assert len(shown) == 1
     error = shown[0]["files"][0]
     bad = json.loads((ROOT / "examples" / "calibration.json").read_text())
@@ -113,7 +124,7 @@ def test_json_block_is_what_validate_prints(clone):
 def test_make_blocks_are_run_by_ci():
     ci = (ROOT / ".ci" / "run").read_text()
     makefile = (ROOT / "Makefile").read_text()
-    targets = [word for _line, language, code in blocks() if language == "sh" and code.lstrip().startswith("make ")
+    targets = [word for _page, _line, language, code in blocks() if language == "sh" and code.lstrip().startswith("make ")
                for line in code.splitlines() if line.startswith("make ") for word in [line.split()[1]]]
     assert {"demo", "test", "build"} <= set(targets)
     run_by_ci = set(re.findall(r"(?m)^make ([\w -]+)", ci)[0].split()) if re.search(r"(?m)^make ", ci) else set()
