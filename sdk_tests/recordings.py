@@ -44,7 +44,9 @@ class Recording:
     fps: float = 30.0  # the image moves under 10 px a frame (the SDK's VIO follows about 12), and 450 frames fill the buckets
     time_offset: float = 0.007  # frame stamps = true exposure midpoints + this, in the IMU's clock
     samples: int = 1  # the target is an emissive plane: one Cycles sample renders it noise-free
-    extra: tuple[str, ...] = field(default=())
+    # the room (record's default); sensor noise as the defaults make it, but no motion blur: its
+    # sub-frame renders would triple the time, and the checks pass without it
+    extra: tuple[str, ...] = field(default=("--quick", "--read-noise", "1", "--gain", "0.1"))
 
     def record_arguments(self, folder: Path) -> list[str]:
         return [str(self.rig), "--target", str(TARGET), "-o", str(folder), "--length", f"{self.length:g}",
@@ -57,7 +59,10 @@ RECORDINGS = (
     # the manual's stereo rig at half its resolution (640 x 400)
     Recording("kb4", ROOT / "examples" / "recording-rig.json", "kb4", "kannala-brandt4", seed=0),
     # a Brown-Conrady stereo rig (k1, k2, p1, p2, k3; 640 x 400, 97 degrees across, a ray for every pixel), the manual's extrinsics
-    Recording("brown-conrady", RIGS / "brown-conrady.json", "pinhole-radtan8", "brown-conrady", seed=1),
+    # calibrated as pinhole-radtan6 (k1, k2, p1, p2, k3, k4: the rig's five and one rational term):
+    # pinhole-radtan8's rational denominator, free in k4-k6, put a pole at 55.3 degrees off axis on
+    # this recording, inside the image's corner (55.7 degrees), while radtan6 is within 0.3 px everywhere
+    Recording("brown-conrady", RIGS / "brown-conrady.json", "pinhole-radtan6", "brown-conrady", seed=1),
 )
 
 
