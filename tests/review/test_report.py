@@ -239,6 +239,35 @@ def _sdk_buckets(pixels, width, height, full):
     return counts, float((np.minimum(counts, full) == full).sum()) / counts.size
 
 
+def test_kalibr_aprilgrid_corners_are_found():
+    """Kalibr's AprilGrid (2-bit tag border, corner squares: what the SDK's aprilgrid-6x6 and our
+    recordings print) on a white frame: every tag's 4 corners, where the print puts them;
+    OpenCV's default ArUco detector (1-bit border) finds none of its tags."""
+    from addon.calibration.formats.kalibr_target import AprilGrid
+    from addon.synthetic import targets
+
+    grid = AprilGrid(6, 6, 0.06, 0.3)
+    texture = targets.layout(grid).texture
+    scale = 3  # texels to pixels: the grid 477 px across
+    frame = np.full((800, 1280), 255, np.uint8)
+    board = cv2.resize(texture, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    frame[100:100 + board.shape[0], 300:300 + board.shape[1]] = board
+    pixels, ids = report.target_corners(cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR))
+    assert sorted(ids.tolist()) == list(range(144))
+    default = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
+                                      cv2.aruco.DetectorParameters())
+    assert default.detectMarkers(frame)[1] is None
+    # tag 0's corners (ArUco's order) where the texture has them: texel edges, in frame pixels
+    layout = targets.layout(grid)
+    x0, y0, x1, y1 = layout.extent
+    texel = (x1 - x0) / texture.shape[1]
+    expected = targets.aruco_object_points(grid, 0)[:, :2]
+    expected = np.column_stack([(expected[:, 0] - x0) / texel, (y1 - expected[:, 1]) / texel]) * scale
+    expected += np.array([300, 100]) - 0.5  # the texture's edge is the frame pixels' edge
+    found = pixels[np.argsort(ids)][:4]
+    assert np.abs(found - expected).max() < 1.5
+
+
 def test_target_corner_coverage_is_the_sdk_reports(tmp_path):
     """Two frames of cam0 (one at half size) and of cam1 (the grid moved, half its tags hidden):
     each camera's corners, and the pair's (the corners both saw in one frame, in each camera's

@@ -549,11 +549,17 @@ def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarr
     """Calibration-target corners in ``image``: (N, 2) pixels and (N,) ids. A Kalibr
     checkerboard target: the chessboard's inner corners, in OpenCV's order (the id is the
     index); else the corners of every AprilTag (36h11, Kalibr's AprilGrid family) found, the id
-    ``4 * tag + corner``. Empty when there is no target in the picture."""
+    ``4 * tag + corner``. Empty when there is no target in the picture.
+
+    The tags are looked for as Kalibr prints them (a 2-bit black border, the corner squares:
+    ``synthetic.targets.detect_tags``), the AprilGrid the SDK's ``--pattern_type aprilgrid-NxM``
+    and its recordings use; a frame without one, as OpenCV's own boards print them (1-bit
+    border). OpenCV's default detector (1 bit) finds none of Kalibr's tags."""
     import cv2
 
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
     from ...calibration.formats.kalibr_target import Checkerboard
+    from ...synthetic import targets
 
     none = (np.zeros((0, 2)), np.zeros(0, np.int64))
     if isinstance(target, Checkerboard):
@@ -564,12 +570,14 @@ def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarr
                                    (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         corners = corners.reshape(-1, 2).astype(np.float64)
         return corners, np.arange(len(corners), dtype=np.int64)
-    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
-    corners, ids, _rejected = detector.detectMarkers(gray)
+    corners, ids = targets.detect_tags(gray)
+    if ids is None:
+        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+        detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
+        corners, ids, _rejected = detector.detectMarkers(gray)
     if ids is None or not len(corners):
         return none
-    pixels = np.concatenate([c.reshape(-1, 2) for c in corners]).astype(np.float64)
+    pixels = np.concatenate([np.asarray(c).reshape(-1, 2) for c in corners]).astype(np.float64)
     return pixels, (4 * np.asarray(ids, np.int64).reshape(-1, 1) + np.arange(4)).reshape(-1)
 
 
