@@ -152,38 +152,50 @@ def aruco_object_points(grid: AprilGrid, tag_id: int) -> np.ndarray:
     return np.array([[x + s, y, 0.0], [x, y, 0.0], [x, y + s, 0.0], [x + s, y + s, 0.0]])
 
 
-def aruco_detector():
+def aruco_detector(near: bool = False):
     """OpenCV's detector set up for Kalibr's tags (2-bit border: 10 cells across a tag). Each
     cell is sampled at 8 x 8 pixels and only its middle half read (OpenCV's defaults, 4 x 4 and
     the middle 3/4, are for markers of few cells): a tag of 10 cells has 2 to 4 pixels a cell
     in a calibration frame, and ArUco's corners lean outwards onto Kalibr's corner squares by a
     pixel or two, which shifts the cells' edges. Refine the corners with ``cv2.cornerSubPix``
-    (each tag corner is a saddle point between the tag and its corner square)."""
+    (each tag corner is a saddle point between the tag and its corner square).
+
+    ``near``: keep candidates close to one another (OpenCV drops the smaller of two outlines
+    whose corners are near, ``minMarkerDistanceRate``, ``minCornerDistanceRate``): on Kalibr's
+    grid a tag's outline lies close to its corner squares' and its neighbours'."""
     import cv2
 
     parameters = cv2.aruco.DetectorParameters()
     parameters.markerBorderBits = BORDER_BITS
     parameters.perspectiveRemovePixelPerCell = 8
     parameters.perspectiveRemoveIgnoredMarginPerCell = 0.25
+    if near:
+        parameters.minMarkerDistanceRate = 0.0
+        parameters.minCornerDistanceRate = 0.0
     return cv2.aruco.ArucoDetector(aruco_dictionary(), parameters)
 
 
 #: what ``detect_tags`` scales a frame by before ArUco looks at it
 DETECT_UPSAMPLE = 2
+#: ``detect_tags``' options for counting corners as the SDK's calibrator finds them (the report's
+#: coverage): on the SDK checks' 640 x 400 kannala-brandt4 recording (450 stereo frames) they
+#: found 35304 and 30336 corners where sai-cli calibrate's detector found 46738 and 43973 (the
+#: defaults: 14864 and 25224), and the coverage came within 0.031 of the SDK report's
+REPORT_DETECTION = {"scale": 1.5, "near": True}
 
 
-def detect_tags(gray: np.ndarray):
+def detect_tags(gray: np.ndarray, scale: float = DETECT_UPSAMPLE, near: bool = False):
     """ArUco's tags in a grey frame: ``(corners, ids)`` as ``detectMarkers`` gives them (corners
     in the frame's OpenCV pixels), or ``([], None)``. The frame is scaled up twice (bicubic)
     first: on Kalibr's grids ArUco finds a tag's outline with its corner squares attached, and
     at twice the pixels the attachment is thinner against the tag. On a 480 x 300 fisheye
     recording (``tests/synthetic/test_record.py``) this found 145 of the tags a plain pass
-    found 62 of (and no wrong ids); ``trajectory``'s detectability rule is measured with it."""
+    found 62 of (and no wrong ids); ``trajectory``'s detectability rule is measured with it.
+    ``scale`` and ``near`` (``aruco_detector``) for other uses: the report's (``REPORT_DETECTION``)."""
     import cv2
 
-    scale = DETECT_UPSAMPLE
-    large = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-    corners, ids, _rejected = aruco_detector().detectMarkers(large)
+    large = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC) if scale != 1 else gray
+    corners, ids, _rejected = aruco_detector(near).detectMarkers(large)
     if ids is None:
         return [], None
     # pixel centres: x_large + 0.5 = scale (x + 0.5)

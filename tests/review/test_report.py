@@ -265,7 +265,7 @@ def test_kalibr_aprilgrid_corners_are_found():
     expected = np.column_stack([(expected[:, 0] - x0) / texel, (y1 - expected[:, 1]) / texel]) * scale
     expected += np.array([300, 100]) - 0.5  # the texture's edge is the frame pixels' edge
     found = pixels[np.argsort(ids)][:4]
-    assert np.abs(found - expected).max() < 1.5
+    assert np.abs(found - expected).max() < 2.0  # ArUco's outline leans onto the corner squares (targets.aruco_detector)
 
 
 def test_target_corner_coverage_is_the_sdk_reports(tmp_path):

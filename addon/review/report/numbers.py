@@ -552,9 +552,10 @@ def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarr
     ``4 * tag + corner``. Empty when there is no target in the picture.
 
     The tags are looked for as Kalibr prints them (a 2-bit black border, the corner squares:
-    ``synthetic.targets.detect_tags``), the AprilGrid the SDK's ``--pattern_type aprilgrid-NxM``
-    and its recordings use; a frame without one, as OpenCV's own boards print them (1-bit
-    border). OpenCV's default detector (1 bit) finds none of Kalibr's tags."""
+    ``synthetic.targets.detect_tags`` with ``REPORT_DETECTION``), the AprilGrid the SDK's
+    ``--pattern_type aprilgrid-NxM`` and its recordings use; a frame without one, as OpenCV's
+    own boards print them (1-bit border). OpenCV's default detector (1 bit) finds none of
+    Kalibr's tags. A tag found twice counts once (the first)."""
     import cv2
 
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
@@ -570,15 +571,18 @@ def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarr
                                    (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         corners = corners.reshape(-1, 2).astype(np.float64)
         return corners, np.arange(len(corners), dtype=np.int64)
-    corners, ids = targets.detect_tags(gray)
+    corners, ids = targets.detect_tags(gray, **targets.REPORT_DETECTION)
     if ids is None:
         dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
         detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
         corners, ids, _rejected = detector.detectMarkers(gray)
     if ids is None or not len(corners):
         return none
-    pixels = np.concatenate([np.asarray(c).reshape(-1, 2) for c in corners]).astype(np.float64)
-    return pixels, (4 * np.asarray(ids, np.int64).reshape(-1, 1) + np.arange(4)).reshape(-1)
+    first = {}
+    for quad, tag in zip(corners, np.asarray(ids, np.int64).reshape(-1).tolist()):
+        first.setdefault(tag, np.asarray(quad, np.float64).reshape(4, 2))
+    pixels = np.concatenate(list(first.values()))
+    return pixels, (4 * np.array(list(first), np.int64).reshape(-1, 1) + np.arange(4)).reshape(-1)
 
 
 def coverage_name(cameras: Sequence[int]) -> str:
