@@ -47,3 +47,29 @@ def replay(recording, recordings_folder) -> oracle.ReplayRun:
 def calibration(recording, recordings_folder) -> oracle.CalibrationRun:
     """``sai-cli calibrate`` of the recording, run once per recording."""
     return oracle.calibrate(_folder(recordings_folder, recording), recording)
+
+
+def calibrate(recordings_folder: Path, name: str, cam_model: str | None = None) -> oracle.CalibrationRun:
+    """``sai-cli calibrate`` of recording ``name`` with ``cam_model`` (default: its own; the same
+    run as the ``calibration`` fixture's then, kept on disk by ``oracle.calibrate``)."""
+    recording = next(r for r in RECORDINGS if r.name == name)
+    return oracle.calibrate(_folder(recordings_folder, recording), recording, cam_model)
+
+
+#: every model sai-cli calibrate writes that the project reads: (recording, --cam_model, the
+#: calibration.json model); the recordings' own models are the ``calibration`` fixture's runs
+WRITTEN = (("kb4", "kb4", "kannala-brandt4"), ("brown-conrady", "pinhole-radtan8", "brown-conrady"),
+           ("kb4", "ds", "doublesphere"))
+
+
+@pytest.fixture(scope="session", params=WRITTEN, ids=lambda w: f"{w[0]}-{w[1]}")
+def written(request, recordings_folder) -> tuple[oracle.CalibrationRun, str]:
+    """A calibration.json sai-cli calibrate wrote, and the model it should say."""
+    name, cam_model, json_model = request.param
+    return calibrate(recordings_folder, name, cam_model), json_model
+
+
+@pytest.fixture(scope="session")
+def double_sphere(recordings_folder) -> oracle.CalibrationRun:
+    """``sai-cli calibrate --cam_model ds`` of the kb4 recording."""
+    return calibrate(recordings_folder, "kb4", "ds")

@@ -115,22 +115,38 @@ def replay(folder: Path) -> ReplayRun:
 
 @dataclass(repr=False)
 class CalibrationRun:
-    folder: Path
+    folder: Path  # the recording
+    cam_model: str  # sai-cli calibrate --cam_model
+    out: Path  # where sai-cli wrote: calibration.json, report.json, report-data.json, sai-cli.log
     output: dict  # the calibration.json sai-cli wrote
     report: dict  # its report's checks (--output_json): coverage, reprojection, passed
     seconds: float
 
     def __repr__(self) -> str:
-        return f"CalibrationRun({self.folder.name}: report passed {self.report.get('passed')})"
+        return f"CalibrationRun({self.folder.name} --cam_model {self.cam_model}: report passed {self.report.get('passed')})"
+
+    @property
+    def path(self) -> Path:
+        """The calibration.json sai-cli wrote (its bytes, for the round trips)."""
+        return self.out / "calibration.json"
+
+    def detected_pixels(self, camera: int) -> np.ndarray:
+        """The target corners sai-cli's calibrator detected in ``camera``'s frames (N x 2 px),
+        from its report data (``--report_path``): the image region the target covered."""
+        data = json.loads((self.out / "report-data.json").read_text())["data"]
+        pixels = [np.column_stack([f["detected_px"], f["detected_py"]]) for f in data if f["camera_ind"] == camera]
+        return np.concatenate(pixels).reshape(-1, 2) if pixels else np.zeros((0, 2))
 
 
-def calibrate(folder: Path, recording: Recording) -> CalibrationRun:
-    """``sai-cli calibrate`` of ``folder`` into ``folder/sdk-calibration/`` (a run already there
-    for the same command is kept: the checks of one recording share it)."""
-    out = folder / "sdk-calibration"
+def calibrate(folder: Path, recording: Recording, cam_model: str | None = None) -> CalibrationRun:
+    """``sai-cli calibrate`` of ``folder`` with ``cam_model`` (default: the recording's own) into
+    ``folder/sdk-calibration/`` (another model: ``folder/sdk-calibration-<model>/``); a run already
+    there for the same command is kept: the checks of one recording share it."""
+    cam_model = cam_model or recording.cam_model
+    out = folder / ("sdk-calibration" if cam_model == recording.cam_model else f"sdk-calibration-{cam_model}")
     out.mkdir(exist_ok=True)
     command = [str(Path(sys.executable).parent / "sai-cli"), "calibrate", str(folder),
-               "--cam_model", recording.cam_model, "--pattern_type", PATTERN, "--tag_size", f"{tag_size():g}",
+               "--cam_model", cam_model, "--pattern_type", PATTERN, "--tag_size", f"{tag_size():g}",
                "--opt_cam_time_offset", "--report_path", str(out / "report-data.json"),
                "--output_json", str(out / "report.json"), "--output", str(out / "calibration.json")]
     stamp = out / "command.json"
@@ -144,7 +160,7 @@ def calibrate(folder: Path, recording: Recording) -> CalibrationRun:
         assert run.returncode == 0, f"sai-cli calibrate failed (exit {run.returncode}): see {out / 'sai-cli.log'}"
         stamp.write_text(json.dumps(command))
         done.write_text(f"{time.perf_counter() - started:.1f}\n")
-    return CalibrationRun(folder, json.loads((out / "calibration.json").read_text()),
+    return CalibrationRun(folder, cam_model, out, json.loads((out / "calibration.json").read_text()),
                           json.loads((out / "report.json").read_text()), float(done.read_text()))
 
 
