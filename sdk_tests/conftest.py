@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -58,18 +59,32 @@ def calibrate(recordings_folder: Path, name: str, cam_model: str | None = None) 
 
 #: every model sai-cli calibrate writes that the project reads: (recording, --cam_model, the
 #: calibration.json model); the recordings' own models are the ``calibration`` fixture's runs
-WRITTEN = (("kb4", "kb4", "kannala-brandt4"), ("brown-conrady", "pinhole-radtan8", "brown-conrady"),
-           ("kb4", "ds", "doublesphere"))
+WRITTEN = tuple((r.name, r.cam_model, r.json_model) for r in RECORDINGS) + (("kb4", "ds", "doublesphere"),)
+
+
+#: the models sai-cli calibrate is asked for beside the recordings' own, on the kb4 recording
+OTHER_MODELS = ("ds", "eucm")
+
+
+@pytest.fixture(scope="session")
+def other_models(recordings_folder) -> dict[str, oracle.CalibrationRun]:
+    """``sai-cli calibrate --cam_model ds`` and ``eucm`` of the kb4 recording, the two at once
+    (each keeps about one core busy: on 2 cores the pair takes the time of one)."""
+    with ThreadPoolExecutor(len(OTHER_MODELS)) as pool:
+        runs = {m: pool.submit(calibrate, recordings_folder, "kb4", m) for m in OTHER_MODELS}
+        return {m: run.result() for m, run in runs.items()}
 
 
 @pytest.fixture(scope="session", params=WRITTEN, ids=lambda w: f"{w[0]}-{w[1]}")
 def written(request, recordings_folder) -> tuple[oracle.CalibrationRun, str]:
     """A calibration.json sai-cli calibrate wrote, and the model it should say."""
     name, cam_model, json_model = request.param
+    if cam_model in OTHER_MODELS:
+        return request.getfixturevalue("other_models")[cam_model], json_model
     return calibrate(recordings_folder, name, cam_model), json_model
 
 
 @pytest.fixture(scope="session")
-def double_sphere(recordings_folder) -> oracle.CalibrationRun:
+def double_sphere(other_models) -> oracle.CalibrationRun:
     """``sai-cli calibrate --cam_model ds`` of the kb4 recording."""
-    return calibrate(recordings_folder, "kb4", "ds")
+    return other_models["ds"]

@@ -61,10 +61,10 @@ def _kalibr_values(camera: dict) -> dict:
 
 
 @pytest.mark.parametrize("name, cam_model, kalibr_model", [("kb4", "ds", "ds"), ("kb4", "kb4", "pinhole")])
-def test_kalibr_and_back_to_the_same_values(recordings_folder, name, cam_model, kalibr_model):
+def test_kalibr_and_back_to_the_same_values(recordings_folder, other_models, name, cam_model, kalibr_model):
     from conftest import calibrate
 
-    run = calibrate(recordings_folder, name, cam_model)
+    run = other_models[cam_model] if cam_model in other_models else calibrate(recordings_folder, name, cam_model)
     calibration = document.load(run.path)
     warnings: list[str] = []
     text = kalibr.write_kalibr(calibration.to_json(), warnings=warnings)
@@ -143,13 +143,11 @@ def test_double_sphere_preview_within_0_2_px_of_scene_points(double_sphere, tmp_
             f"cameras[{r['camera']}]: a scene point {r['max_px']:.3f} px from where the model puts it")
 
 
-def test_eucm_as_the_sdk_writes_it_is_refused_naming_the_model(recordings_folder):
+def test_eucm_as_the_sdk_writes_it_is_refused_naming_the_model(other_models):
     """``--cam_model eucm``: SDK 1.54.0 writes its cameras without ``model`` and without
     ``distortionCoefficients`` (nothing says the lens is EUCM, nor its alpha and beta), so the
     file cannot be read as the calibration it is; the project refuses it, naming the field."""
-    from conftest import calibrate
-
-    run = calibrate(recordings_folder, "kb4", "eucm")
+    run = other_models["eucm"]
     cameras = run.output["cameras"]
     print(f"\nkb4 --cam_model eucm: cameras[0] has {sorted(cameras[0])}")
     try:

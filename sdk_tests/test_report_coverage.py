@@ -16,6 +16,10 @@ import json
 import subprocess
 from pathlib import Path
 
+import pytest
+
+from recordings import RECORDINGS
+
 ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE = 0.05
 
@@ -37,20 +41,33 @@ def sdk_corners(run) -> dict[int, tuple[int, int]]:
     return out
 
 
-def report_coverage(calibration_path: Path, folder: Path, names: list[str], out: Path) -> dict:
-    """``bin/calibration report --json`` of ``names`` (cam0's and cam1's image of each, in turn:
-    the files' names do not say the camera); its coverage entries by ``cameraInds``."""
-    images = [str(folder / "mav0" / f"cam{c}" / "data" / n) for n in names for c in (0, 1)]
-    run = subprocess.run([str(ROOT / "bin" / "calibration"), "report", str(calibration_path), "--images", *images,
-                          "--json", "-o", str(out)], capture_output=True, text=True)
-    assert run.returncode in (0, 1), f"report failed (exit {run.returncode}):\n{run.stderr[-3000:]}"
-    report = json.loads(run.stdout)["files"][0]["report"]
-    return {tuple(e["cameraInds"]): e for e in report["images"]["coverage"].values()}
+def report_command(folder: Path, out: Path) -> list[str]:
+    """``bin/calibration report --json`` of every stereo frame of ``folder`` (cam0's and cam1's
+    image of each, in turn: the files' names do not say the camera)."""
+    images = [str(folder / "mav0" / f"cam{c}" / "data" / n) for n in frame_names(folder) for c in (0, 1)]
+    return [str(ROOT / "bin" / "calibration"), "report", str(folder / "calibration.json"), "--images", *images,
+            "--json", "-o", str(out)]
 
 
-def test_the_reports_coverage_is_the_sdk_calibrates(calibration, tmp_path):
+@pytest.fixture(scope="module")
+def report_coverages(recordings_folder, tmp_path_factory) -> dict[str, dict]:
+    """The report's coverage entries of each recording, by ``cameraInds``: the reports run at
+    once (one core each; the corner detection is most of their time)."""
+    out = tmp_path_factory.mktemp("report")
+    runs = {r.name: subprocess.Popen(report_command(recordings_folder / r.name, out / f"{r.name}.html"),
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for r in RECORDINGS}
+    found = {}
+    for name, run in runs.items():
+        stdout, stderr = run.communicate()
+        assert run.returncode in (0, 1), f"{name}: report failed (exit {run.returncode}):\n{stderr[-3000:]}"
+        report = json.loads(stdout)["files"][0]["report"]
+        found[name] = {tuple(e["cameraInds"]): e for e in report["images"]["coverage"].values()}
+    return found
+
+
+def test_the_reports_coverage_is_the_sdk_calibrates(calibration, report_coverages):
     names = frame_names(calibration.folder)
-    ours = report_coverage(calibration.folder / "calibration.json", calibration.folder, names, tmp_path / "report.html")
+    ours = report_coverages[calibration.folder.name]
     theirs = {tuple(e["cameraInds"]): e for e in calibration.report["coverage"]}
     detected = sdk_corners(calibration)
     print(f"\n{calibration.folder.name}: coverage, report --images of {len(names)} stereo frames against sai-cli calibrate's: "
