@@ -196,7 +196,7 @@ def detect_tags(gray: np.ndarray, scale: float = DETECT_UPSAMPLE, near: bool = F
 
     large = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC) if scale != 1 else gray
     corners, ids, _rejected = aruco_detector(near).detectMarkers(large)
-    if ids is None:
+    if ids is None or not len(ids):  # OpenCV 4 says None, OpenCV 5 an empty array
         return [], None
     # pixel centres: x_large + 0.5 = scale (x + 0.5)
     return [(np.asarray(quad, dtype=np.float32) + 0.5) / scale - 0.5 for quad in corners], ids

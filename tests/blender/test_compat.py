@@ -71,7 +71,11 @@ def test_gpu_work_drops_the_egl_noise_and_passes_everything_else_on():
     unfiltered = _background_python("bpy.context.scene.render.engine = 'BLENDER_WORKBENCH'\n"
                                     "bpy.context.scene.render.resolution_x = 16\n"
                                     "bpy.ops.render.render(write_still=False)\n")
-    assert unfiltered.returncode == 0 and "EGL_BAD_MATCH" in unfiltered.stderr  # what the filter is for
+    # what the filter is for: the lines Blender prints on a machine without a GPU (5.3, on a machine
+    # with the libraries Debian's ffmpeg brings for the SDK oracle, was seen printing none)
+    assert unfiltered.returncode == 0
+    if "EGL_BAD_MATCH" not in unfiltered.stderr:
+        assert "EGL" not in unfiltered.stderr, unfiltered.stderr
 
 
 def test_report_says_nothing_of_egl_on_stderr(tmp_path):

@@ -256,7 +256,8 @@ def test_kalibr_aprilgrid_corners_are_found():
     assert sorted(ids.tolist()) == list(range(144))
     default = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11),
                                       cv2.aruco.DetectorParameters())
-    assert default.detectMarkers(frame)[1] is None
+    found = default.detectMarkers(frame)[1]
+    assert found is None or len(found) == 0  # None in OpenCV 4, an empty array in OpenCV 5
     # tag 0's corners (ArUco's order) where the texture has them: texel edges, in frame pixels
     layout = targets.layout(grid)
     x0, y0, x1, y1 = layout.extent

@@ -572,10 +572,12 @@ def target_corners(image: np.ndarray, target=None) -> tuple[np.ndarray, np.ndarr
         corners = corners.reshape(-1, 2).astype(np.float64)
         return corners, np.arange(len(corners), dtype=np.int64)
     corners, ids = targets.detect_tags(gray, **targets.REPORT_DETECTION)
-    if ids is None:
+    if ids is None or len(ids) < 4:  # OpenCV 5's Kalibr-border pass can read a stray tag in a 1-bit board
         dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
         detector = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
-        corners, ids, _rejected = detector.detectMarkers(gray)
+        one_bit, one_bit_ids, _rejected = detector.detectMarkers(gray)
+        if one_bit_ids is not None and len(one_bit_ids) > (0 if ids is None else len(ids)):
+            corners, ids = one_bit, one_bit_ids
     if ids is None or not len(corners):
         return none
     first = {}
