@@ -59,18 +59,11 @@ def _scene_matrix(world_to_scene: np.ndarray, pose_m: np.ndarray, unit: float) -
     return matrix
 
 
-class _TargetInScene:
-    """The target plane, its material and texture; ``remove()`` takes them away again."""
+class _TargetInScene(room_render.TemporaryBlocks):
+    """The target plane, its material and texture: ``_TargetInScene(scene, layout,
+    target_to_scene, unit)``; ``remove()`` takes them away again."""
 
-    def __init__(self, scene: bpy.types.Scene, layout: targets.TargetLayout, target_to_scene: np.ndarray, unit: float):
-        self.objects, self.meshes, self.materials, self.images = [], [], [], []
-        try:
-            self._make(scene, layout, target_to_scene, unit)
-        except BaseException:
-            self.remove()
-            raise
-
-    def _make(self, scene, layout, target_to_scene, unit):
+    def _make(self, scene: bpy.types.Scene, layout: targets.TargetLayout, target_to_scene: np.ndarray, unit: float):
         texture = layout.texture
         height, width = texture.shape
         image = bpy.data.images.new(TARGET_NAME, width, height, alpha=False)
@@ -107,16 +100,6 @@ class _TargetInScene:
         matrix = target_to_scene.copy()
         matrix[:3, :] = matrix[:3, :] / unit  # the plane and its pose are in metres
         obj.matrix_world = binding.to_blender(matrix)
-
-    def remove(self):
-        for collection, items in ((bpy.data.objects, self.objects), (bpy.data.meshes, self.meshes),
-                                  (bpy.data.materials, self.materials), (bpy.data.images, self.images)):
-            for item in items:
-                try:
-                    collection.remove(item)
-                except (ReferenceError, RuntimeError):
-                    pass
-            items.clear()
 
 
 _POSE_ATTRIBUTES = ("location", "rotation_mode", "rotation_euler", "rotation_quaternion", "rotation_axis_angle", "scale")

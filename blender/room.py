@@ -63,18 +63,38 @@ def _material(seed: int, images: list) -> bpy.types.Material:
     return material
 
 
-class RoomInScene:
-    """The room's objects, meshes and material in ``scene``; ``remove()`` takes them away."""
+class TemporaryBlocks:
+    """Data-blocks a recording adds to the scene for its frames: ``_make(*args)`` builds them,
+    recording each in ``objects``, ``meshes``, ``materials`` or ``images``; ``remove()`` takes
+    every one away again (also when ``_make`` fails half-way)."""
 
-    def __init__(self, scene: bpy.types.Scene, room: core.Room, world_to_scene: np.ndarray, unit: float):
+    def __init__(self, *args):
         self.objects, self.meshes, self.materials, self.images = [], [], [], []
         try:
-            self._make(scene, room, world_to_scene, unit)
+            self._make(*args)
         except BaseException:
             self.remove()
             raise
 
-    def _make(self, scene, room, world_to_scene, unit):
+    def _make(self, *args):
+        raise NotImplementedError
+
+    def remove(self):
+        for collection, items in ((bpy.data.objects, self.objects), (bpy.data.meshes, self.meshes),
+                                  (bpy.data.materials, self.materials), (bpy.data.images, self.images)):
+            for item in items:
+                try:
+                    collection.remove(item)
+                except (ReferenceError, RuntimeError):
+                    pass
+            items.clear()
+
+
+class RoomInScene(TemporaryBlocks):
+    """The room's objects, meshes and material in ``scene``: ``RoomInScene(scene, room,
+    world_to_scene, unit)``; ``remove()`` takes them away."""
+
+    def _make(self, scene: bpy.types.Scene, room: core.Room, world_to_scene: np.ndarray, unit: float):
         material = _material(room.seed, self.images)
         self.materials.append(material)
         matrix = world_to_scene.copy()
@@ -88,13 +108,3 @@ class RoomInScene:
             self.objects.append(obj)
             scene.collection.objects.link(obj)
             obj.matrix_world = binding.to_blender(matrix)
-
-    def remove(self):
-        for collection, items in ((bpy.data.objects, self.objects), (bpy.data.meshes, self.meshes),
-                                  (bpy.data.materials, self.materials), (bpy.data.images, self.images)):
-            for item in items:
-                try:
-                    collection.remove(item)
-                except (ReferenceError, RuntimeError):
-                    pass
-            items.clear()
