@@ -3,7 +3,7 @@ spheres on the rays of pixels spread over the image (centre, edges, corners), re
 extension's preview (``blender/preview.py``); each blob's centroid against where the camera model
 projects its sphere's centre, in preview pixels (as ``tests/synthetic/test_preview.py`` measures).
 
-Needs bpy: runs in the main venv, which the SDK's checks call (``test_sdk_models.py``):
+Needs bpy: runs in the main venv, which the SDK's checks call (``test_models.py``):
 
     .venv/bin/python sdk_tests/preview_points.py CALIBRATION.json --camera 0 1 -o errors.json
 
@@ -23,39 +23,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT / "tests"))  # the preview test's scene points (blender_helpers: no bpy at import)
 import blender_session  # noqa: E402
+from blender_helpers import add_blobs, black_world, blob_centroids  # noqa: E402
 
-#: OpenCV camera axes <-> Blender camera axes (the extension's is in blender/binding/units.py)
-FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 #: where the spheres go, as fractions of the image (the preview test's spots)
 SPOTS = [(0.5, 0.5), (0.08, 0.1), (0.92, 0.12), (0.1, 0.88), (0.9, 0.9), (0.5, 0.07), (0.04, 0.5), (0.97, 0.55),
          (0.3, 0.6)]
-
-
-def _emissive(bpy):
-    material = bpy.data.materials.new("blob")
-    if material.node_tree is None:
-        material.use_nodes = True
-    nodes = material.node_tree.nodes
-    for node in list(nodes):
-        if node.type != "OUTPUT_MATERIAL":
-            nodes.remove(node)
-    emission = nodes.new("ShaderNodeEmission")
-    material.node_tree.links.new(emission.outputs[0], nodes["Material Output"].inputs["Surface"])
-    return material
-
-
-def _centroids(image: np.ndarray, threshold: float = 0.03) -> np.ndarray:
-    import cv2
-
-    weight = image[:, :, :3].mean(axis=2)
-    count, labels = cv2.connectedComponents((weight > threshold).astype(np.uint8))
-    out = []
-    for label in range(1, count):
-        ys, xs = np.nonzero(labels == label)
-        w = weight[ys, xs]
-        out.append((float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())))
-    return np.array(out).reshape(-1, 2)
 
 
 def measure(bpy, package, path: Path, camera: int, scale: float, samples: int, depth: float = 2.0) -> dict:
@@ -70,12 +44,7 @@ def measure(bpy, package, path: Path, camera: int, scale: float, samples: int, d
     bpy.ops.wm.read_homefile(use_empty=True)
     assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
     scene = bpy.context.scene
-    scene.view_settings.view_transform = "Standard"
-    world = bpy.data.worlds.new("black")
-    if world.node_tree is None:
-        world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0, 0, 0, 1)
-    scene.world = world
+    black_world(bpy, scene)
     camera_obj = next(o for o in scene.objects
                       if binding.role(o) == binding.ROLE_CAMERA and o.calibration.index == camera)
     entry = json.loads(path.read_text())["cameras"][camera]
@@ -83,22 +52,13 @@ def measure(bpy, package, path: Path, camera: int, scale: float, samples: int, d
     pixels = np.array([(u * (model.width - 1), v * (model.height - 1)) for u, v in SPOTS])
     rays = model.unproject(pixels)
     assert np.isfinite(rays).all(), "the model has no ray for a spot"
-    camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
-    material = _emissive(bpy)
     radius = depth * (2.4 / scale) / model.fx * 0.5  # about 2.4 preview pixels across
-    for ray in rays:
-        location = camera_to_world @ np.append(ray / np.linalg.norm(ray) * depth, 1.0)
-        bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=tuple(location[:3]), segments=24, ring_count=12)
-        bpy.context.active_object.data.materials.append(material)
-    bpy.context.view_layer.update()
-    world_to_camera = FLIP @ np.linalg.inv(np.array(camera_obj.matrix_world))  # where Blender put them (float32)
-    centres = np.array([(world_to_camera @ np.append(np.array(o.location), 1.0))[:3]
-                        for o in scene.objects if o.type == "MESH"])
+    centres = add_blobs(bpy, scene, camera_obj, rays, depth, radius)
     started = time.perf_counter()
     result = preview.render_preview(scene, camera_obj, samples=samples, scale=scale)
     seconds = time.perf_counter() - started
     expected = result.model.project(centres)
-    found = _centroids(result.pixels)
+    found = blob_centroids(result.pixels)
     distance = np.linalg.norm(found[None, :, :] - expected[:, None, :], axis=2) if len(found) else np.zeros((len(expected), 0))
     matched = len(found) == len(expected) and len(set(distance.argmin(axis=1))) == len(expected)
     errors = distance.min(axis=1) if matched else np.full(len(expected), np.inf)

@@ -73,3 +73,63 @@ def pixel_errors(bpy, camera_obj, imu_obj, calibration_camera, metres_per_unit=1
         view = world_to_camera_view(scene, camera_obj, Vector(p[:3].tolist()))
         errors.append(max(abs(view.x * width - 0.5 - pu), abs((1.0 - view.y) * height - 0.5 - pv)))
     return np.array(errors)
+
+
+# --------------------------------------------------------------------------------------------
+# scene points: small emissive spheres on the rays of pixels, found again in a render
+# (tests/synthetic/test_preview.py, and sdk_tests/preview_points.py in the main venv)
+
+
+def emissive_material(bpy, name: str = "blob"):
+    """A material that only emits (strength 1): its pixels do not depend on lights or samples."""
+    material = bpy.data.materials.new(name)
+    if material.node_tree is None:
+        material.use_nodes = True
+    nodes = material.node_tree.nodes
+    for node in list(nodes):
+        if node.type != "OUTPUT_MATERIAL":
+            nodes.remove(node)
+    emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Strength"].default_value = 1.0
+    material.node_tree.links.new(emission.outputs[0], nodes["Material Output"].inputs["Surface"])
+    return material
+
+
+def black_world(bpy, scene) -> None:
+    """A black background and the Standard view transform: only the spheres light up."""
+    scene.view_settings.view_transform = "Standard"
+    world = bpy.data.worlds.new("black")
+    if world.node_tree is None:
+        world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0, 0, 0, 1)
+    scene.world = world
+
+
+def add_blobs(bpy, scene, camera_obj, rays, depth: float, radius: float) -> np.ndarray:
+    """A sphere of ``radius`` (m) ``depth`` metres along each unit ray (OpenCV camera frame) of
+    ``camera_obj``; returns their centres where Blender put them (float32), back in the camera
+    frame."""
+    camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
+    material = emissive_material(bpy)
+    for ray in rays:
+        location = camera_to_world @ np.append(ray * depth, 1.0)
+        bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=tuple(location[:3]), segments=24, ring_count=12)
+        bpy.context.active_object.data.materials.append(material)
+    bpy.context.view_layer.update()
+    world_to_camera = FLIP @ np.linalg.inv(np.array(camera_obj.matrix_world))
+    spheres = [o for o in scene.objects if o.type == "MESH"]
+    return np.array([(world_to_camera @ np.append(np.array(o.location), 1.0))[:3] for o in spheres]).reshape(-1, 3)
+
+
+def blob_centroids(image: np.ndarray, threshold: float = 0.03) -> np.ndarray:
+    """(N, 2) brightness-weighted centroids of the lit blobs of an RGBA render, OpenCV pixels."""
+    import cv2
+
+    weight = image[:, :, :3].mean(axis=2)
+    count, labels = cv2.connectedComponents((weight > threshold).astype(np.uint8))
+    out = []
+    for label in range(1, count):
+        ys, xs = np.nonzero(labels == label)
+        w = weight[ys, xs]
+        out.append((float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())))
+    return np.array(out).reshape(-1, 2)

@@ -16,7 +16,7 @@ import pytest
 from addon.synthetic import preview as core
 from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
-from blender_helpers import FLIP, data_snapshot, write
+from blender_helpers import FLIP, add_blobs, black_world, blob_centroids, data_snapshot, emissive_material, write
 from samples import example
 
 #: strong distortion, all at about 160 x 100 so that a render takes a fraction of a second
@@ -209,20 +209,6 @@ def _module(extension, name):
     return importlib.import_module(f"{extension.__name__}.{name}")
 
 
-def _emissive(bpy):
-    material = bpy.data.materials.new("blob")
-    if material.node_tree is None:
-        material.use_nodes = True
-    nodes = material.node_tree.nodes
-    for node in list(nodes):
-        if node.type != "OUTPUT_MATERIAL":
-            nodes.remove(node)
-    emission = nodes.new("ShaderNodeEmission")
-    emission.inputs["Strength"].default_value = 1.0
-    material.node_tree.links.new(emission.outputs[0], nodes["Material Output"].inputs["Surface"])
-    return material
-
-
 def _scene_with_blobs(bpy, tmp_path, entry, pixels, depth=2.0, blob_px=2.2):
     """Import a one-camera rig and put a small emissive sphere on the ray of each of ``pixels``
     (of the calibration's own resolution), ``depth`` metres away; returns (camera object,
@@ -232,41 +218,11 @@ def _scene_with_blobs(bpy, tmp_path, entry, pixels, depth=2.0, blob_px=2.2):
     path = write(tmp_path, doc)
     assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
     scene = bpy.context.scene
-    scene.view_settings.view_transform = "Standard"
-    world = bpy.data.worlds.new("black")
-    if world.node_tree is None:
-        world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Color"].default_value = (0, 0, 0, 1)
-    scene.world = world
+    black_world(bpy, scene)
     camera_obj = scene.objects["cam0"]
     model = camera_model_from_json(doc["cameras"][0])
     rays = model.unproject(np.asarray(pixels, dtype=np.float64).reshape(-1, 2))
-    camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
-    material = _emissive(bpy)
-    radius = depth * blob_px / model.fx * 0.5
-    for ray in rays:
-        location = camera_to_world @ np.append(ray * depth, 1.0)
-        bpy.ops.mesh.primitive_uv_sphere_add(radius=radius, location=tuple(location[:3]), segments=24, ring_count=12)
-        bpy.context.active_object.data.materials.append(material)
-    bpy.context.view_layer.update()
-    # the centres where Blender put them (float32), back in the camera frame
-    world_to_camera = FLIP @ np.linalg.inv(np.array(camera_obj.matrix_world))
-    spheres = [o for o in scene.objects if o.type == "MESH"]
-    centres = np.array([(world_to_camera @ np.append(np.array(o.location), 1.0))[:3] for o in spheres])
-    return camera_obj, centres
-
-
-def _blob_centroids(image: np.ndarray, threshold=0.03) -> np.ndarray:
-    import cv2
-
-    weight = image[:, :, :3].mean(axis=2)
-    count, labels = cv2.connectedComponents((weight > threshold).astype(np.uint8))
-    out = []
-    for label in range(1, count):
-        ys, xs = np.nonzero(labels == label)
-        w = weight[ys, xs]
-        out.append((float((xs * w).sum() / w.sum()), float((ys * w).sum() / w.sum())))
-    return np.array(out)
+    return camera_obj, add_blobs(bpy, scene, camera_obj, rays, depth, depth * blob_px / model.fx * 0.5)
 
 
 def _errors(found: np.ndarray, expected: np.ndarray) -> np.ndarray:
@@ -313,7 +269,7 @@ def test_preview_geometry_matches_the_model(bpy_scene, extension, tmp_path, name
     assert (model.width, model.height) == (round(entry["imageWidth"] * scale), round(entry["imageHeight"] * scale))
     assert result.pixels.shape == (model.height, model.width, 4)
     expected = model.project(centres)
-    errors = _errors(_blob_centroids(result.pixels), expected)
+    errors = _errors(blob_centroids(result.pixels), expected)
     print(f"\n{name}: ideal {result.ideal.describe()}; centroid error max {errors.max():.3f} px, "
           f"median {np.median(errors):.3f} px; {seconds:.2f} s")
     assert errors.max() < TOLERANCE_PX and np.median(errors) < MEDIAN_TOLERANCE_PX
@@ -359,7 +315,7 @@ def test_perspective_views_geometry_matches_the_model(bpy_scene, extension, tmp_
     assert all(v.kind == core.PERSPECTIVE for v in views) and result.details["engine"] == engine
     if entry in (FISHEYE_190, OMNIDIR):  # wider than a perspective camera sees: several views
         assert len(views) >= 2 and result.layout.kind == core.TILES
-    errors = _errors(_blob_centroids(result.pixels), result.model.project(centres))
+    errors = _errors(blob_centroids(result.pixels), result.model.project(centres))
     print(f"\n{engine} {name}: {result.layout.describe()}; centroid error max {errors.max():.3f} px, "
           f"median {np.median(errors):.3f} px")
     assert errors.max() < TOLERANCE_PX and np.median(errors) < MEDIAN_TOLERANCE_PX
@@ -393,13 +349,13 @@ def test_cycles_panorama_maps_directions_as_documented(bpy_scene, extension, tmp
     inside = (expected[:, 0] > 3) & (expected[:, 0] < ideal.width - 4) & (expected[:, 1] > 3) & (expected[:, 1] < ideal.height - 4)
     assert inside.all()
     camera_to_world = np.array(camera_obj.matrix_world) @ FLIP
-    material = bpy.data.materials["blob"] if "blob" in bpy.data.materials else _emissive(bpy)
+    material = bpy.data.materials["blob"] if "blob" in bpy.data.materials else emissive_material(bpy)
     for d in directions[inside]:
         location = camera_to_world @ np.append(d * 2.0, 1.0)
         bpy.ops.mesh.primitive_uv_sphere_add(radius=2.0 * 1.2 / ideal.focal, location=tuple(location[:3]), segments=24, ring_count=12)
         bpy.context.active_object.data.materials.append(material)
     image = preview_render.render_ideal(bpy.context.scene, camera_obj, ideal, samples=16)
-    errors = _errors(_blob_centroids(image), expected[inside])
+    errors = _errors(blob_centroids(image), expected[inside])
     print(f"\n{kind}: centroid error max {errors.max():.3f} px")
     assert errors.max() < TOLERANCE_PX
 
@@ -812,7 +768,7 @@ def test_eevee_renders_only_where_there_is_a_gpu(bpy_scene, extension, tmp_path)
         assert data_snapshot(bpy) == before and _settings(scene) == settings
         return
     result = preview_render.render_preview(scene, camera_obj, samples=16, engine="EEVEE")
-    errors_px = _errors(_blob_centroids(result.pixels), result.model.project(centres))
+    errors_px = _errors(blob_centroids(result.pixels), result.model.project(centres))
     assert errors_px.max() < TOLERANCE_PX and np.median(errors_px) < MEDIAN_TOLERANCE_PX
 
 
