@@ -80,8 +80,8 @@ def pixel_errors(bpy, camera_obj, imu_obj, calibration_camera, metres_per_unit=1
 # (tests/synthetic/test_preview.py, and sdk_tests/preview_points.py in the main venv)
 
 
-def emissive_material(bpy, name: str = "blob"):
-    """A material that only emits (strength 1): its pixels do not depend on lights or samples."""
+def emissive_material(bpy, name: str = "blob", color=(1.0, 1.0, 1.0, 1.0)):
+    """A material that only emits ``color`` (strength 1): its pixels do not depend on lights or samples."""
     material = bpy.data.materials.new(name)
     if material.node_tree is None:
         material.use_nodes = True
@@ -90,6 +90,7 @@ def emissive_material(bpy, name: str = "blob"):
         if node.type != "OUTPUT_MATERIAL":
             nodes.remove(node)
     emission = nodes.new("ShaderNodeEmission")
+    emission.inputs["Color"].default_value = color
     emission.inputs["Strength"].default_value = 1.0
     material.node_tree.links.new(emission.outputs[0], nodes["Material Output"].inputs["Surface"])
     return material

@@ -22,6 +22,7 @@ from addon.errors import CalibrationError
 from addon.geometry import gravity, output_frame
 from addon.lenses.camera_models import camera_model_from_json
 from addon.synthetic import recording, targets, trajectory
+from addon.synthetic.preview import scaled_camera
 
 APRILGRID = "target_type: 'aprilgrid'\ntagCols: 4\ntagRows: 3\ntagSize: 0.05\ntagSpacing: 0.3\n"
 REST = 1.5  # s at rest before the recorded motion
@@ -31,11 +32,7 @@ TILT = 4.6  # degrees: the camera looks this much down from the IMU's level
 def _tilted_calibration() -> dict:
     """The manual's cam0 at 160 x 100, its camera pitched ``TILT`` degrees down about its X."""
     doc = json.loads(EXAMPLE.read_text())
-    camera = doc["cameras"][0]
-    s = 0.125
-    camera.update(imageWidth=160, imageHeight=100, focalLengthX=camera["focalLengthX"] * s,
-                  focalLengthY=camera["focalLengthY"] * s, principalPointX=(camera["principalPointX"] + 0.5) * s - 0.5,
-                  principalPointY=(camera["principalPointY"] + 0.5) * s - 0.5)
+    camera = scaled_camera(doc["cameras"][0], 0.125)
     a = math.radians(TILT)
     pitch = np.array([[1, 0, 0, 0], [0, math.cos(a), -math.sin(a), 0], [0, math.sin(a), math.cos(a), 0], [0, 0, 0, 1]])
     camera["imuToCamera"] = (pitch @ np.array(camera["imuToCamera"])).tolist()

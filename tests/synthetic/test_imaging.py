@@ -19,7 +19,8 @@ from samples import EXAMPLE
 from addon.errors import CalibrationError
 from addon.synthetic import imaging, recording, room, targets, trajectory
 from addon.calibration import document
-from blender_helpers import FLIP, data_snapshot
+from addon.synthetic.preview import scaled_camera
+from blender_helpers import FLIP, data_snapshot, emissive_material
 
 WIDTH, HEIGHT, FOCAL = 64, 40, 40.0
 SPEED = 20.0  # m/s sideways, 1 m from the plane: FOCAL * SPEED = 800 px/s
@@ -105,14 +106,7 @@ def edge_rig(bpy_scene, tmp_path):
     assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}
     imu, cam0 = bpy.data.objects["imu"], bpy.data.objects["cam0"]
     camera_to_world = np.array(cam0.matrix_world) @ FLIP
-    material = bpy.data.materials.new("white")
-    if material.node_tree is None:
-        material.use_nodes = True
-    tree = material.node_tree
-    tree.nodes.clear()
-    emission = tree.nodes.new("ShaderNodeEmission")
-    emission.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    tree.links.new(emission.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
+    material = emissive_material(bpy, "white")
     corners = [(0.0, -3.0, 1.0), (30.0, -3.0, 1.0), (30.0, 3.0, 1.0), (0.0, 3.0, 1.0)]  # camera frame
     mesh = bpy.data.meshes.new("white half-plane")
     mesh.from_pydata([tuple((camera_to_world @ np.array([*c, 1.0]))[:3]) for c in corners], [], [(0, 1, 2, 3)])
@@ -196,12 +190,7 @@ def test_the_room_is_textured_and_gone_afterwards(bpy_scene, tmp_path):
     still in view, and the scene as it was afterwards."""
     bpy = bpy_scene
     doc = json.loads(EXAMPLE.read_text())
-    for camera in doc["cameras"]:
-        s = 0.05  # 64 x 40
-        camera.update(imageWidth=64, imageHeight=40, focalLengthX=camera["focalLengthX"] * s,
-                      focalLengthY=camera["focalLengthY"] * s,
-                      principalPointX=(camera["principalPointX"] + 0.5) * s - 0.5,
-                      principalPointY=(camera["principalPointY"] + 0.5) * s - 0.5)
+    doc["cameras"] = [scaled_camera(camera, 0.05) for camera in doc["cameras"]]  # 64 x 40
     path = tmp_path / "tiny.json"
     path.write_text(json.dumps(doc))
     assert bpy.ops.import_scene.calibration_json(filepath=str(path)) == {"FINISHED"}

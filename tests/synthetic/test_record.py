@@ -21,9 +21,11 @@ import numpy as np
 import pytest
 import yaml
 
+from blender_helpers import emissive_material
 from samples import EXAMPLE, same_bits
 
 from addon.synthetic import recording, targets, trajectory
+from addon.synthetic.preview import scaled_camera
 from addon.calibration import document
 from addon.lenses.camera_models import camera_model_from_json
 from addon.errors import CalibrationError
@@ -47,12 +49,7 @@ def _handler_json(handler, args) -> tuple[int, dict]:
 def _kb4_calibration() -> dict:
     """The manual's cam0 at 480 x 300 (0.375 of its resolution, pixel centres kept)."""
     doc = json.loads(EXAMPLE.read_text())
-    camera = doc["cameras"][0]
-    s = 0.375
-    camera.update(imageWidth=480, imageHeight=300, focalLengthX=camera["focalLengthX"] * s,
-                  focalLengthY=camera["focalLengthY"] * s, principalPointX=(camera["principalPointX"] + 0.5) * s - 0.5,
-                  principalPointY=(camera["principalPointY"] + 0.5) * s - 0.5)
-    return {"cameras": [camera]}
+    return {"cameras": [scaled_camera(doc["cameras"][0], 0.375)]}
 
 
 def _rotation(axis, degrees):
@@ -561,15 +558,7 @@ def test_operator_records_the_rig_in_its_scene_with_cad_parts_occluding(bpy_scen
     bpy.ops.mesh.primitive_cube_add(size=1.0)
     part = bpy.context.active_object
     part.name = "housing"
-    material = bpy.data.materials.new("housing")
-    if material.node_tree is None:
-        material.use_nodes = True
-    tree = material.node_tree
-    tree.nodes.clear()
-    emission = tree.nodes.new("ShaderNodeEmission")
-    emission.inputs["Color"].default_value = (0.2, 0.2, 0.2, 1.0)
-    tree.links.new(emission.outputs[0], tree.nodes.new("ShaderNodeOutputMaterial").inputs["Surface"])
-    part.data.materials.append(material)
+    part.data.materials.append(emissive_material(bpy, "housing", color=(0.2, 0.2, 0.2, 1.0)))
     flip = np.diag([1.0, -1.0, -1.0, 1.0])
     camera_to_world = np.array(cam0.matrix_world) @ flip  # OpenCV camera frame
     block = np.eye(4)
