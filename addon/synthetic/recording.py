@@ -97,14 +97,12 @@ def frame_flow(plan: Plan, times=None) -> np.ndarray:
     from ..lenses.camera_models import camera_model_from_json
 
     times = plan.timing.frame_times() if times is None else np.asarray(times, dtype=np.float64)
-    world_to_imu = np.linalg.inv(plan.trajectory.motion(times).imu_to_world)
-    points = plan.layout.points @ plan.trajectory.target_to_world[:3, :3].T + plan.trajectory.target_to_world[:3, 3]
+    entries = plan.calibration.to_json()["cameras"]
+    models = [camera_model_from_json(entry) for entry in entries]
+    imu_to_cams = [np.asarray(entry["imuToCamera"], dtype=np.float64) for entry in entries]
     out = np.zeros((max(len(times) - 1, 0), plan.camera_count))
-    for index, entry in enumerate(plan.calibration.to_json()["cameras"]):
-        model = camera_model_from_json(entry)
-        world_to_camera = np.asarray(entry["imuToCamera"], dtype=np.float64) @ world_to_imu
-        local = np.einsum("nij,mj->nmi", world_to_camera[:, :3, :3], points) + world_to_camera[:, None, :3, 3]
-        pixels = model.project(local.reshape(-1, 3)).reshape(local.shape[:2] + (2,))
+    seen_by = trajectory.target_in_cameras(plan.trajectory, times, models, imu_to_cams, plan.layout)
+    for index, (model, (local, pixels, _rotation)) in enumerate(zip(models, seen_by)):
         inside = (np.isfinite(pixels).all(-1) & (local[..., 2] > 0) & (pixels[..., 0] > -0.5)
                   & (pixels[..., 0] < model.width - 0.5) & (pixels[..., 1] > -0.5) & (pixels[..., 1] < model.height - 0.5))
         step = np.linalg.norm(np.diff(pixels, axis=0), axis=-1)

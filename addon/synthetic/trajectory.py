@@ -339,18 +339,28 @@ def corner_views(trajectory: Trajectory, calibration_json: dict, layout, times) 
     return _corner_views(trajectory, np.asarray(times, dtype=np.float64).reshape(-1), models, imu_to_cams, layout)
 
 
-def _corner_views(trajectory, times, models, imu_to_cams, layout) -> list[CornerViews]:
+def target_in_cameras(trajectory: Trajectory, times, models, imu_to_cams, layout):
+    """Per camera, at every time: the target's corners in the camera frame (N, M, 3), where its
+    lens puts them (N, M, 2; NaN outside its valid region) and the world-to-camera rotations (N,
+    3, 3), as a generator."""
     world_to_imu = np.linalg.inv(trajectory.motion(times).imu_to_world)
     target_to_world = trajectory.target_to_world
     points_world = layout.points @ target_to_world[:3, :3].T + target_to_world[:3, 3]
-    normal_world = target_to_world[:3, 2]
-    views = []
     for model, imu_to_cam in zip(models, imu_to_cams):
         world_to_cam = imu_to_cam @ world_to_imu  # (N, 4, 4)
         points = np.einsum("nij,mj->nmi", world_to_cam[:, :3, :3], points_world) + world_to_cam[:, None, :3, 3]
-        normal = np.einsum("nij,j->ni", world_to_cam[:, :3, :3], normal_world)
         with np.errstate(invalid="ignore", divide="ignore"):
             pixels = model.project(points.reshape(-1, 3)).reshape(points.shape[:2] + (2,))
+        yield points, pixels, world_to_cam[:, :3, :3]
+
+
+def _corner_views(trajectory, times, models, imu_to_cams, layout) -> list[CornerViews]:
+    normal_world = trajectory.target_to_world[:3, 2]
+    views = []
+    for model, (points, pixels, rotation) in zip(models, target_in_cameras(trajectory, times, models, imu_to_cams,
+                                                                            layout)):
+        normal = np.einsum("nij,j->ni", rotation, normal_world)
+        with np.errstate(invalid="ignore", divide="ignore"):
             cos = -(points * normal[:, None, :]).sum(-1) / np.linalg.norm(points, axis=-1)
         u, v = pixels[..., 0], pixels[..., 1]
         inside = ((points[..., 2] > 0.05 * trajectory.distance) & np.isfinite(pixels).all(-1)
