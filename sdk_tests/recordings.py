@@ -41,7 +41,7 @@ class Recording:
     json_model: str  # what that model writes as calibration.json's "model"
     seed: int
     length: float = 15.0
-    fps: float = 30.0  # the image moves under 10 px a frame (the SDK's VIO follows about 12), and 450 frames fill the buckets
+    fps: float = 30.0  # the target moves at most 12.2 / 13.5 px a frame (the SDK's VIO tracks both), and 450 frames fill the buckets
     time_offset: float = 0.007  # frame stamps = true exposure midpoints + this, in the IMU's clock
     samples: int = 1  # the target is an emissive plane: one Cycles sample renders it noise-free
     # the room (record's default); sensor noise as the defaults make it, but no motion blur: its
