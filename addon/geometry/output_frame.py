@@ -18,6 +18,7 @@ import numpy as np
 from ..calibration import document
 from ..errors import CalibrationError
 from ..calibration.files import check_output, read_input, write_text_atomic
+from .transforms import angle_between  # noqa: F401  (batch and the report call it from here too)
 
 PRESETS = ("FRD", "FLU", "CAMERA", "IMU")
 
@@ -104,14 +105,6 @@ def frd_from_down_forward(down, forward, origin=(0.0, 0.0, 0.0), path: str = "fo
     out[:3, :3] = np.stack([level / np.linalg.norm(level), right, down])
     out[:3, 3] = -out[:3, :3] @ origin
     return out
-
-
-def angle_between(a, b) -> float:
-    """The angle between two vectors in degrees (atan2 of the cross and dot products: exact near
-    0 and 180 degrees too)."""
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b))))
 
 
 def frd_to_camera_axes(imu_to_output, imu_to_camera) -> dict:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -48,6 +50,14 @@ def rotation_angle(rotation) -> float:
     sin = np.linalg.norm([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
                           rotation[1, 0] - rotation[0, 1]]) / 2.0
     return float(np.arctan2(sin, cos))
+
+
+def angle_between(a, b) -> float:
+    """The angle between two vectors in degrees (atan2 of the cross and dot products: exact near
+    0 and 180 degrees too)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b))))
 
 
 def rotate_rows(rows, matrix) -> np.ndarray:

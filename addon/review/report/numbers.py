@@ -44,7 +44,7 @@ from ...synthetic import coverage as sdk_coverage
 from ...lenses.camera_models import CameraModel, camera_model_from_json
 from ...calibration.document import Calibration
 from ...errors import CalibrationError
-from ...geometry.transforms import invert_rigid, rotation_angle
+from ...geometry.transforms import angle_between, invert_rigid, rotation_angle
 
 #: the distortion field is computed at every pixel up to this many pixels, else at every k-th
 #: pixel across and down (k = 2 for 1280 x 800): the figure is 560 px wide, and a fold-back
@@ -300,7 +300,7 @@ def vergence_degrees(imu_to_cam_a, imu_to_cam_b) -> float:
     """The angle between two cameras' principal axes (their Z axes) in the IMU frame."""
     za = np.asarray(imu_to_cam_a, dtype=np.float64)[2, :3]  # R^T (0, 0, 1): the third row of R
     zb = np.asarray(imu_to_cam_b, dtype=np.float64)[2, :3]
-    return math.degrees(math.atan2(float(np.linalg.norm(np.cross(za, zb))), float(np.dot(za, zb))))
+    return angle_between(za, zb)
 
 
 def pair_numbers(calibration: Calibration, a: int = 0, b: int = 1) -> dict:
