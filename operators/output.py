@@ -50,12 +50,7 @@ offsets, the camera's own frame, or the IMU's"""
             imu = binding.find_rig(scene, context.active_object)
             imu_to_camera = None
             if self.preset != "IMU":
-                cameras = {o.calibration.index: o for o in binding.rig_members(scene, imu)
-                           if binding.role(o) == binding.ROLE_CAMERA}
-                if self.camera not in cameras:
-                    have = ", ".join(str(i) for i in sorted(cameras)) or "none"
-                    raise CalibrationError(f"rig {imu.name!r} has no camera {self.camera} (cameras: {have})")
-                imu_to_camera, _untouched = binding.current_imu_to_camera(imu, cameras[self.camera], scene)
+                imu_to_camera, _untouched = binding.current_imu_to_camera(imu, _camera_of(scene, imu, self.camera), scene)
             offsets = (output_frame.typed_value(v) for v in (self.forward, self.lateral, self.height))
             imu_to_output = output_frame.imu_to_output_preset(self.preset, imu_to_camera, *offsets)
             output = binding.set_output_frame(context, imu, imu_to_output)
