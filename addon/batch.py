@@ -182,7 +182,16 @@ def load_any_with_text(path: str | os.PathLike, fmt: str | None = None,
     the spelling of unchanged values, ``document.dump(..., keep_text=)``)."""
     name = os.path.basename(os.fspath(path))
     data = read_input(path)  # once: a FIFO, a device or a huge file is refused here
-    fmt = fmt or detect_format(path, data.decode("utf-8", errors="replace"))
+    return parse_any(data, name, fmt, warnings)
+
+
+def parse_any(data: bytes, name: str | None = None, fmt: str | None = None,
+              warnings: list[str] | None = None) -> tuple[Calibration, str, str | None]:
+    """``load_any_with_text`` of a file's bytes ``data``: ``name`` (the file's base name, or
+    None) is what errors name and, ending in ``.json``, tells the format when ``fmt`` does not."""
+    fmt = fmt or detect_format(name or "", data.decode("utf-8", errors="replace"))
+    if fmt not in FORMATS + ("kalibr-target", "kalibr-imu"):
+        raise CalibrationError(f"unknown input format {fmt!r} (known: {', '.join(FORMATS)})", file=name)
     if fmt == "json":
         calibration = document.loads(data, file=name)
         return calibration, fmt, data.decode("utf-8-sig")
@@ -203,19 +212,28 @@ def save_any(calibration: Calibration, path: str | os.PathLike, fmt: str, camera
     """Write atomically in ``fmt``; an existing file is only replaced by a complete new one.
     ``warnings``: a list to append what ``fmt`` cannot hold to (one line per field; calibration.json
     holds everything)."""
+    files.write_text_atomic(path, dumps_any(calibration, fmt, camera, warnings))
+
+
+def dumps_any(calibration: Calibration, fmt: str, camera: int = 0, warnings: list[str] | None = None, *,
+              cameras: tuple[int, int] = (0, 1), keep_text: str | None = None) -> str:
+    """The text ``save_any`` writes: ``camera`` is the one camera of a ROS file, ``cameras`` the
+    pair of an OpenCV stereo file, ``keep_text`` the text a calibration.json came from
+    (``json_text.validated_text``)."""
     from .calibration.formats import kalibr, opencv_stereo, ros_camera_info
 
-    data = calibration.to_json()
+    if keep_text is not None and fmt != "json":
+        raise CalibrationError(f"keep_text is the text of a calibration.json: not for {fmt!r}")
     if fmt == "json":
-        json_text.dump(calibration, path)
-    elif fmt == "kalibr":
-        kalibr.dump(data, path, warnings=warnings)
-    elif fmt == "ros":
-        ros_camera_info.dump(data, path, camera, warnings=warnings)
-    elif fmt == "opencv":
-        opencv_stereo.dump(data, path, warnings=warnings)
-    else:
-        raise CalibrationError(f"unknown output format {fmt!r}")
+        return json_text.validated_text(calibration, keep_text)
+    data = calibration.to_json()
+    if fmt == "kalibr":
+        return kalibr.write_kalibr(data, warnings=warnings)
+    if fmt == "ros":
+        return ros_camera_info.write_ros_camera_info(data, camera, warnings=warnings)
+    if fmt == "opencv":
+        return opencv_stereo.write_opencv_stereo(data, cameras=cameras, warnings=warnings)
+    raise CalibrationError(f"unknown output format {fmt!r} (known: {', '.join(FORMATS)})")
 
 
 def _readers() -> dict[str, Callable[..., dict]]:
@@ -581,29 +599,38 @@ def compose(stereo_path: str, designed_path: str, output: str, reference: int = 
         files.check_output(output)
         stereo, _fmt = load_any(stereo_path)
         designed, _fmt2 = load_any(designed_path)
-        for name, calibration in ((stereo_path, stereo), (designed_path, designed)):
-            if not 0 <= reference < len(calibration.cameras):
-                raise CalibrationError(f"has no camera {reference} to use as the reference", "cameras", os.path.basename(name))
-        imu_to_reference = designed.cameras[reference].imu_to_camera_matrix
-        stereo_reference = stereo.cameras[reference].imu_to_camera_matrix
-        cameras = []
-        for index, camera in enumerate(stereo.cameras):
-            if index == reference:
-                matrix = designed.cameras[reference].imu_to_camera
-            else:
-                reference_to_k = extrinsics.camera_to_camera(stereo_reference, camera.imu_to_camera_matrix)
-                matrix = extrinsics.imu_to_camera_via(reference_to_k, imu_to_reference)
-            cameras.append(camera.with_changes(imu_to_camera=matrix))
-        changes: dict[str, Any] = {"cameras": cameras}
-        if designed.imu_to_output is not None:
-            changes["imu_to_output"] = designed.imu_to_output
-        result = stereo.with_changes(**changes)
+        result = composed(stereo, designed, reference, (os.path.basename(stereo_path), os.path.basename(designed_path)))
         fmt = output_format(output, to)
         save_any(result, output, fmt)
         return FileResult(stereo_path, True, "compose", outputs=[output],
                           details={"summary": f"intrinsics and T_{reference}->k from {stereo_path}, IMU extrinsics from {designed_path}"})
 
     return run_each([stereo_path], work)[0]
+
+
+def composed(device: Calibration, designed: Calibration, reference: int = 0,
+             names: tuple[str | None, str | None] = ("the device calibration", "the designed calibration")) -> Calibration:
+    """``compose``'s calibration: ``device`` with every ``imuToCamera`` from ``designed``'s
+    reference camera and ``device``'s ``T_ref->k`` (``T_IMU->Cam,k = T_ref->k . T_IMU->Cam,ref``;
+    the reference camera gets ``designed``'s matrix as it is), and ``designed``'s ``imuToOutput``
+    when it has one. ``names`` name the two in errors (as their files)."""
+    for name, calibration in zip(names, (device, designed)):
+        if not 0 <= reference < len(calibration.cameras):
+            raise CalibrationError(f"has no camera {reference} to use as the reference", "cameras", name)
+    imu_to_reference = designed.cameras[reference].imu_to_camera_matrix
+    device_reference = device.cameras[reference].imu_to_camera_matrix
+    cameras = []
+    for index, camera in enumerate(device.cameras):
+        if index == reference:
+            matrix = designed.cameras[reference].imu_to_camera
+        else:
+            reference_to_k = extrinsics.camera_to_camera(device_reference, camera.imu_to_camera_matrix)
+            matrix = extrinsics.imu_to_camera_via(reference_to_k, imu_to_reference)
+        cameras.append(camera.with_changes(imu_to_camera=matrix))
+    changes: dict[str, Any] = {"cameras": cameras}
+    if designed.imu_to_output is not None:
+        changes["imu_to_output"] = designed.imu_to_output
+    return device.with_changes(**changes)
 
 
 def check(path: str, reference_path: str, indoor: bool = False) -> FileResult:

@@ -191,10 +191,14 @@ def dump(calibration: Calibration | dict, path: str | os.PathLike, keep_text: st
 
     ``keep_text``: the text of the file the calibration came from; every value that did not
     change is then written as it was spelled there, with its spacing (``json_text``)."""
+    write_text_atomic(path, validated_text(calibration, keep_text))
+
+
+def validated_text(calibration: Calibration | dict, keep_text: str | None = None) -> str:
+    """The text ``dump`` writes: validated first (never a document we would not read back),
+    then ``dumps_keeping(keep_text, ...)`` when ``keep_text`` is given, else ``dumps``."""
     data = calibration.to_json() if isinstance(calibration, Calibration) else calibration
-    parse_calibration(data)  # never write a document we would not read back
+    parse_calibration(data)
     if keep_text:
-        text = dumps_keeping(keep_text, data)
-    else:
-        text = dumps(data)
-    write_text_atomic(path, text)
+        return dumps_keeping(keep_text, data)
+    return dumps(data)
