@@ -112,6 +112,11 @@ def test_an_upward_import_or_bpy_in_the_core_is_caught(tmp_path):
     assert violations(modules={"blender.binding.side": blender})
 
 
+#: packages whose ``__init__`` re-exports lazily: a module-level ``__getattr__`` (and ``__dir__``)
+#: that imports the named module on first use, so that importing the package stays cheap
+LAZY_RE_EXPORTS = {"addon": "api"}
+
+
 def test_init_files_of_the_packages_only_re_export():
     for name, path in MODULES.items():
         if path.name != "__init__.py" or name in ("__init__", "operators", "panels"):
@@ -119,8 +124,20 @@ def test_init_files_of_the_packages_only_re_export():
         tree = ast.parse(path.read_text())
         body = [n for n in tree.body if not (isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant))]
         logic = [n for n in body if not isinstance(n, (ast.Import, ast.ImportFrom))
-                 and not (isinstance(n, ast.Assign) and [t.id for t in n.targets if isinstance(t, ast.Name)] == ["__all__"])]
+                 and not (isinstance(n, ast.Assign) and [t.id for t in n.targets if isinstance(t, ast.Name)] == ["__all__"])
+                 and not (name in LAZY_RE_EXPORTS and isinstance(n, ast.FunctionDef) and n.name in ("__getattr__", "__dir__"))]
         assert not logic, f"{path.relative_to(ROOT)} holds more than re-exports"
+
+
+def test_lazy_re_exports_import_only_their_module():
+    """``addon/__init__.py``'s ``__getattr__`` imports ``api`` and nothing else, inside the
+    function: importing the package imports none of its modules."""
+    for name, module in LAZY_RE_EXPORTS.items():
+        tree = ast.parse(MODULES[name].read_text())
+        assert not [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))], name
+        imported = [(n.level, n.module, [a.name for a in n.names]) for n in ast.walk(tree)
+                    if isinstance(n, (ast.Import, ast.ImportFrom))]
+        assert imported == [(1, None, [module])], imported
 
 
 def cycles(modules=None) -> list[list[str]]:

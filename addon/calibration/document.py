@@ -91,7 +91,16 @@ IDENTITY4: Matrix4 = tuple(tuple(1.0 if i == j else 0.0 for j in range(4)) for i
 
 @dataclass(frozen=True)
 class Camera:
-    """One entry of ``cameras[]``, values exactly as read (``int`` or ``float``)."""
+    """One entry of ``cameras[]``, values exactly as read (``int`` or ``float``).
+
+    ``image_width``, ``image_height`` (pixels), ``focal_length_x``, ``focal_length_y``,
+    ``principal_point_x``, ``principal_point_y`` (pixels, OpenCV: the centre of pixel (0, 0) at
+    (0, 0)), ``model`` and ``distortion_coefficients`` (a tuple, in the manual's order),
+    ``imu_to_camera`` (the 4x4 ``imuToCamera`` as a tuple of rows; ``imu_to_camera_matrix``
+    gives it as a float64 array), ``imu_to_camera_shift_seconds`` (None when absent), ``extra``
+    (unknown fields, kept). ``with_changes(**fields)`` is a validated copy; ``to_json()`` the
+    entry as a dict.
+    """
 
     image_width: int
     image_height: int
@@ -146,7 +155,12 @@ class Camera:
 
 @dataclass(frozen=True)
 class Calibration:
-    """A whole ``calibration.json``."""
+    """A whole ``calibration.json``: ``cameras`` (a tuple of :class:`Camera`), ``imu_to_output``
+    (the 4x4 ``imuToOutput`` as a tuple of rows, None when absent; ``imu_to_output_matrix`` as
+    a float64 array) and ``extra`` (unknown top-level fields, kept). Frozen:
+    ``with_changes(cameras=..., imu_to_output=...)`` is a validated copy; ``to_json()`` the
+    document as a dict, in the source's field order.
+    """
 
     cameras: tuple[Camera, ...]
     imu_to_output: Matrix4 | None = None

@@ -195,6 +195,12 @@ class _RadialInverse:
 class CameraModel:
     """Base class: intrinsics, the chunked drivers, and the valid region.
 
+    Public: ``project(rays)`` ``(N, 3) -> (N, 2)``, ``unproject(pixels)`` ``(N, 2) -> (N, 3)``
+    unit rays, ``is_valid_pixel(pixels, within_image=False)``, ``pixel_grid()``,
+    ``valid_region`` (:class:`ValidRegion`), ``max_ray_angle`` (radians), ``camera_matrix``
+    (3x3 K), ``width``, ``height``, ``fx``, ``fy``, ``cx``, ``cy``, ``model``, ``coefficients``.
+    NaN rows where a model has no answer.
+
     Subclasses implement ``_project_block(X, Y, Z, out)`` and ``_unproject_block(u, v, out)``.
     """
 
