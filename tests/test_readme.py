@@ -4,7 +4,11 @@ this venv. A block's test id is its page and line (``docs/preview.md:line52``).
 
 - ``sh`` blocks run in bash with ``-euo pipefail``: every command must succeed. ``blender -b -c
   calibration ...`` runs the same CLI handler through the bpy module (no Blender binary here).
-- ``python`` blocks run with this venv's Python, from the copy's root.
+- ``python`` blocks run with this venv's Python, from the copy's root, with the copy's core
+  importable as the pip package's name too (``import camera_imu_calibration as cic``): a folder
+  beside the copy holds a symbolic link ``camera_imu_calibration -> <copy>/addon`` and is the
+  blocks' only ``PYTHONPATH`` entry (``site_folder``), so that they run as a user's script runs
+  after ``pip install .``.
 - ``json`` blocks are the output of the command that the page says prints them (there is one, in
   docs/command-line.md).
 - ``make`` blocks are CI's: each target must exist and be run by ``.ci/run`` (``make test``
@@ -82,6 +86,16 @@ def clone(tmp_path_factory) -> Path:
     return folder
 
 
+def site_folder(clone: Path) -> Path:
+    """A folder beside ``clone`` where ``camera_imu_calibration`` is the copy's ``addon/`` (a
+    symbolic link): the package name ``pip install .`` installs the core under."""
+    folder = clone.parent / f"{clone.name}-site"
+    if not folder.is_dir():
+        folder.mkdir()
+        (folder / "camera_imu_calibration").symlink_to(clone / "addon", target_is_directory=True)
+    return folder
+
+
 def private_tmp(clone: Path, code: str) -> str:
     """``code`` with ``/tmp/`` replaced by this run's own temporary folder."""
     folder = clone.parent / f"{clone.name}-tmp"
@@ -89,10 +103,12 @@ def private_tmp(clone: Path, code: str) -> str:
     return code.replace("/tmp/", f"{folder}/")
 
 
-def run_in(clone: Path, command: list[str]) -> subprocess.CompletedProcess:
+def run_in(clone: Path, command: list[str], pythonpath: Path | None = None) -> subprocess.CompletedProcess:
     shims = clone.parent / f"{clone.name}-bin"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "BLENDER_USER_RESOURCES")}
     env["PATH"] = f"{shims}{os.pathsep}{env.get('PATH', '')}"
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath)
     return subprocess.run(command, cwd=clone, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -104,7 +120,7 @@ def test_shell_block_runs(clone, code):
 
 @pytest.mark.parametrize("code", by_language("python"))
 def test_python_block_runs(clone, code):
-    done = run_in(clone, [sys.executable, "-c", private_tmp(clone, code)])
+    done = run_in(clone, [sys.executable, "-c", private_tmp(clone, code)], pythonpath=site_folder(clone))
     assert done.returncode == 0, f"{code}\nexit {done.returncode}\n{done.stdout}\n{done.stderr}"
 
 
