@@ -160,7 +160,8 @@ def dumps(calibration: Calibration, format: str = "json", *, keep_text: str | No
     ``json``: two-space indent, matrix rows on one line, every float the shortest text of its
     double; with ``keep_text`` (the text the calibration was read from) every unchanged value
     keeps its spelling and spacing there, so ``dumps(loads(text), keep_text=text) == text``.
-    ``kalibr``: camchain-imucam YAML. ``ros``: camera_info YAML of camera ``camera``.
+    ``kalibr``: camchain-imucam YAML. ``ros``: camera_info YAML of camera ``camera`` (one
+    camera a file: the others are not written, :func:`convert` writes a file each).
     ``opencv``: stereo YAML of the pair ``cameras``. ``warnings``: a list to append one line to
     for each value the format cannot hold (``imuToOutput`` in Kalibr, ...).
 
