@@ -1,7 +1,8 @@
-"""The report's picture of a rig: the IMU, each camera with its OpenCV axes and its true
-field-of-view cone (from its own camera model), and the output frame, rendered small with
-Workbench from stand-in geometry in a scene of its own, which is removed again: the rig's scene
-is left as it was.
+"""The report's picture of a rig rendered with Workbench, for the sidebar's Write Report: the
+core's layout (``addon/review/report/rig_picture.py``: the IMU, each camera with its OpenCV axes
+and its true field-of-view cone from its own camera model, the output frame, the labels, the
+view) made of stand-in geometry in a scene of its own, which is removed again: the rig's scene is
+left as it was. The command line's report draws the same layout with OpenCV, without Blender.
 """
 
 from __future__ import annotations
@@ -14,12 +15,15 @@ import numpy as np
 from mathutils import Matrix, Vector
 
 from . import binding, compat
-from ..addon.lenses import camera_models, field_of_view
+from ..addon.lenses import camera_models
+from ..addon.review.report import rig_picture as layout_of
 from ..addon.errors import CalibrationError
 
 AXIS_COLOURS = ((0.9, 0.15, 0.15, 1.0), (0.2, 0.7, 0.2, 1.0), (0.2, 0.35, 0.95, 1.0))
 CONE_COLOUR = (0.1, 0.45, 0.9, 1.0)
 INK = (0.1, 0.1, 0.1, 1.0)
+#: the layout's kinds of bar (``rig_picture.AXES``, ``rig_picture.CONE_KINDS``) in Workbench's colours
+COLOURS = dict(zip(layout_of.AXES, AXIS_COLOURS)) | {kind: CONE_COLOUR for kind in layout_of.CONE_KINDS}
 
 
 class _Bars:
@@ -52,16 +56,6 @@ class _Bars:
             scene.collection.objects.link(obj)
 
 
-def _axes(bars: _Bars, matrix: Matrix, size: float, thickness: float) -> list[Vector]:
-    origin = matrix.translation
-    tips = []
-    for i, colour in enumerate(AXIS_COLOURS):
-        tip = origin + matrix.col[i].xyz.normalized() * size
-        bars.add(origin, tip, thickness, colour)
-        tips.append(tip)
-    return tips
-
-
 def _label(scene, text: str, location: Vector, size: float, rotation) -> None:
     curve = bpy.data.curves.new(f"report label {text}", "FONT")
     curve.body = text
@@ -75,35 +69,30 @@ def _label(scene, text: str, location: Vector, size: float, rotation) -> None:
 
 
 def three_quarter_view(reference: Matrix) -> tuple[Matrix, Vector, Vector]:
-    """A view from behind, beside and above the camera ``reference`` (its world matrix), with its
-    up up: ``(view, view_direction, view_up)``; ``view``'s columns are the view's right, up and
-    the direction towards the viewer."""
-    forward, up = -reference.col[2].xyz, reference.col[1].xyz
-    side = forward.cross(up)
-    view_direction = (-forward * 0.9 + side * 0.7 + up * 0.8).normalized()
-    view_up = (up - view_direction * up.dot(view_direction)).normalized()
-    view = Matrix((view_up.cross(view_direction), view_up, view_direction)).transposed()
-    return view, view_direction, view_up
+    """``rig_picture.three_quarter_view`` of the Blender camera (or object) ``reference`` (its world
+    matrix: it looks down its -Z, its Y up), as Blender's types: ``(view, view_direction,
+    view_up)``, ``view``'s columns the view's right, up and the direction towards the viewer."""
+    view, direction, up = layout_of.three_quarter_view(-np.array(reference.col[2].xyz), np.array(reference.col[1].xyz))
+    return Matrix(view.tolist()), Vector(direction.tolist()), Vector(up.tolist())
 
 
 def frame_in_workbench(scene: bpy.types.Scene, drawn, centre: Vector, view: Matrix, extent: float, width: int,
                        height: int, *, name: str, margin: float, background) -> None:
     """Make ``scene`` render everything ``drawn`` (world points) from ``view``
-    (``three_quarter_view``): an orthographic camera ``name`` framing the points with ``margin``
-    (1.2: a fifth more than they span), Workbench with studio light, object colours and no
-    shadows, 8 anti-aliasing samples, the world ``background`` colour, ``width`` x ``height``."""
-    to_view = view.transposed()
-    flat = [to_view @ (p - centre) for p in drawn]
-    low = Vector((min(p.x for p in flat), min(p.y for p in flat)))
-    high = Vector((max(p.x for p in flat), max(p.y for p in flat)))
-    middle = centre + view @ Vector(((low.x + high.x) / 2, (low.y + high.y) / 2, 0.0))
+    (``three_quarter_view``): an orthographic camera ``name`` framing the points as
+    ``rig_picture.framing`` does with ``margin`` (1.2: a fifth more than they span), Workbench
+    with studio light, object colours and no shadows, 8 anti-aliasing samples, the world
+    ``background`` colour, ``width`` x ``height``."""
+    middle, per_pixel = layout_of.framing([tuple(p) for p in drawn], tuple(centre), [list(row) for row in view],
+                                          width, height, margin)
     camera_data = bpy.data.cameras.new(name)
     camera_data.type = "ORTHO"
-    camera_data.ortho_scale = margin * max(high.x - low.x, (high.y - low.y) * width / height, 1e-6)
+    camera_data.sensor_fit = "AUTO"  # the ortho scale spans the larger side
+    camera_data.ortho_scale = per_pixel * max(width, height)
     camera_data.clip_end = extent * 40
     camera = bpy.data.objects.new(camera_data.name, camera_data)
     scene.collection.objects.link(camera)
-    camera.matrix_world = Matrix.Translation(middle + view.col[2].xyz * extent * 10) @ view.to_4x4()
+    camera.matrix_world = Matrix.Translation(Vector(middle.tolist()) + view.col[2].xyz * extent * 10) @ view.to_4x4()
     scene.camera = camera
     scene.render.engine = "BLENDER_WORKBENCH"
     scene.display.shading.light = "STUDIO"
@@ -119,20 +108,29 @@ def frame_in_workbench(scene: bpy.types.Scene, drawn, centre: Vector, view: Matr
     scene.render.image_settings.file_format = "PNG"
 
 
-def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640, height: int = 400,
-                cone_rays: int = 96) -> np.ndarray:
-    """The rig of ``imu`` in ``scene`` as a BGR uint8 image of ``width`` x ``height``."""
-    import cv2
-
+def layout(scene: bpy.types.Scene, imu: bpy.types.Object, cone_rays: int = 96) -> layout_of.RigLayout:
+    """The core's layout of the rig of ``imu`` as it is in ``scene`` (world units, each camera's
+    model from its object)."""
     members = binding.rig_members(scene, imu)
     cameras = sorted((o for o in members if binding.role(o) == binding.ROLE_CAMERA), key=lambda o: o.calibration.index)
     outputs = [o for o in members if binding.role(o) == binding.ROLE_OUTPUT]
-    points = [imu.matrix_world.translation] + [o.matrix_world.translation for o in cameras + outputs]
-    centre = sum(points, Vector()) / len(points)
-    extent = max(max((p - centre).length for p in points), 0.03 / binding.metres_per_unit(scene))
-    size, thickness = extent * 0.5, extent * 0.012
-    reference = cameras[0].matrix_world.normalized() if cameras else imu.matrix_world.normalized()
-    view, _view_direction, view_up = three_quarter_view(reference)
+    pictured = [layout_of.PicturedCamera(
+        obj.name, binding.to_numpy(obj.matrix_world.normalized()) @ binding.OPENCV_TO_BLENDER_CAMERA,
+        camera_models.camera_model_from_json(binding.camera_entry(obj).to_json(), obj.name), obj.name)
+        for obj in cameras]
+    return layout_of.layout(binding.to_numpy(imu.matrix_world.normalized()), pictured,
+                            [binding.to_numpy(o.matrix_world.normalized()) for o in outputs],
+                            min_extent=0.03 / binding.metres_per_unit(scene), cone_rays=cone_rays)
+
+
+def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640, height: int = 400,
+                cone_rays: int = 96) -> np.ndarray:
+    """The rig of ``imu`` in ``scene`` as a BGR uint8 image of ``width`` x ``height``, rendered
+    with Workbench (``layout``)."""
+    import cv2
+
+    drawing = layout(scene, imu, cone_rays)
+    view = Matrix(drawing.view.tolist())
     had_render_result = "Render Result" in bpy.data.images
     fonts_before = set(bpy.data.fonts)
     picture = bpy.data.scenes.new("rig report picture")
@@ -140,31 +138,13 @@ def rig_picture(scene: bpy.types.Scene, imu: bpy.types.Object, width: int = 640,
     os.close(handle)
     try:
         bars = _Bars()
-        drawn = list(points)
-        for obj in cameras:
-            matrix = obj.matrix_world.normalized()
-            model = camera_models.camera_model_from_json(binding.camera_entry(obj).to_json(), obj.name)
-            _pixels, rays = field_of_view.outline(model, cone_rays, obj.name)
-            # OpenCV camera frame (X right, Y down, Z forward) to the Blender camera's
-            rim = [matrix @ (Vector((float(x), -float(y), -float(z))) * size * 1.6) for x, y, z in rays]
-            apex = matrix.translation
-            for i, (a, b) in enumerate(zip(rim, rim[1:] + rim[:1])):
-                bars.add(a, b, thickness * 0.5, CONE_COLOUR)
-                if i % max(1, len(rim) // 12) == 0:
-                    bars.add(apex, a, thickness * 0.3, CONE_COLOUR)
-            drawn += rim[::4]
-            drawn += _axes(bars, matrix @ Matrix.Diagonal((1.0, -1.0, -1.0, 1.0)), size * 0.6, thickness)
-            _label(picture, obj.name, apex + view_up * size * 0.25, size * 0.3, view.to_euler())
-        for obj, scale in [(imu, 0.8)] + [(o, 1.0) for o in outputs]:
-            matrix = obj.matrix_world.normalized()
-            drawn += _axes(bars, matrix, size * scale, thickness * 1.4)
-            name = "output" if obj in outputs else "imu"
-            below = -0.4 if obj is imu else 0.25  # the output frame often sits near the IMU: labels apart
-            _label(picture, name, matrix.translation + view_up * size * below - view.col[0].xyz * size * 0.3,
-                   size * 0.3, view.to_euler())
+        for bar in drawing.bars:
+            bars.add(Vector(bar.start.tolist()), Vector(bar.end.tolist()), bar.radius, COLOURS[bar.kind])
         bars.objects(picture)
-        frame_in_workbench(picture, drawn, centre, view, extent, width, height, name="rig report picture",
-                           margin=1.2, background=(0.96, 0.96, 0.95))
+        for label in drawing.labels:
+            _label(picture, label.text, Vector(label.position.tolist()), label.size, view.to_euler())
+        frame_in_workbench(picture, drawing.drawn, Vector(drawing.centre.tolist()), view, drawing.extent, width,
+                           height, name="rig report picture", margin=drawing.margin, background=(0.96, 0.96, 0.95))
         picture.view_settings.view_transform = "Standard"  # the background as given, not tone-mapped grey
         picture.render.image_settings.color_mode = "RGB"
         picture.render.filepath = path
