@@ -500,9 +500,9 @@ def _dispatch(args) -> list[batch.FileResult]:
     if args.command == "frd":
         return [batch.frd(args.recording, args.camera, args.pixel, args.output, args.rest)]
     if args.command == "report":
-        from . import report as report_render
+        from ..addon.review.report import command as report_command
 
-        return [report_render.report_command(args)]
+        return [report_command.report_command(args)]
     if args.command == "poses":
         return batch.run_each([args.input], lambda path: _poses(path, args.output, args.orientation_only))
     if args.command == "import":

@@ -197,22 +197,3 @@ def rig_picture_of(calibration, name: str, width: int = 640, height: int = 400) 
         return rig_picture(bpy.context.scene, imu, width, height)
     finally:
         bpy.ops.wm.read_homefile(use_empty=True)
-
-
-def report_command(args):
-    """The command line's ``report`` (``blender/cli.py`` parses the options)."""
-    from ..addon.review.report import numbers as report, page as report_page
-
-    sdk = {name: getattr(args, f"sdk_{name}") for name in report.SdkThresholds.__dataclass_fields__
-           if getattr(args, f"sdk_{name}", None) is not None}
-    thresholds = report.Thresholds(indoor=args.indoor, max_rotation_deg=args.max_rotation_deg,
-                                   max_translation_mm=args.max_translation_mm,
-                                   max_pair_rotation_deg=args.max_pair_rotation_deg,
-                                   max_pair_translation_mm=args.max_pair_translation_mm,
-                                   sdk=report.SdkThresholds(**sdk), require_sdk_report=args.require_sdk_report)
-    width, height = args.picture_size
-    return report_page.report_file(
-        args.input, args.output, command=args.command_line, base_path=args.base, image_paths=args.images,
-        target_path=args.target, thresholds=thresholds, stereo_left=args.left, stereo_right=args.right,
-        blender=bpy.app.version_string,
-        picture=lambda calibration, name: rig_picture_of(calibration, name, width, height))

@@ -95,7 +95,7 @@ class CALIBRATION_OT_write_report(bpy.types.Operator):
                         camera_max_rel_position_change=_typed(self.sdk_camera_max_rel_position_change),
                         imu_max_rel_position_change=_typed(self.sdk_imu_max_rel_position_change),
                         camera_max_angle_change_degrees=_typed(self.sdk_camera_max_angle_change_degrees))),
-                rig_picture=picture)
+                rig_picture=picture, picture_made=report_page.RENDERED_WITH_WORKBENCH)
             files.write_text_atomic(path, page)
         except CalibrationError as err:
             self.report({"ERROR"}, f"no report: {err}")

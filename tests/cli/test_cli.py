@@ -252,7 +252,7 @@ def test_every_subcommand_prints_one_json_document(extension, tmp_path, capfd):
         (0, ["export", rig_blend, "-o", tmp_path / "exported.json"]),
         (0, ["preview", EXAMPLE, "--scene", rig_blend, "--scale", "0.04", "--samples", "1", "-o", tmp_path / "p.png"]),
         (0, ["report", EXAMPLE, "--base", ROOT / "examples" / "as-designed.json", "--indoor", "-o", tmp_path / "r.html",
-             "--picture-size", "64x40"]),  # the rig picture's render log goes to stderr
+             "--picture-size", "64x40"]),
         (1, ["report", EXAMPLE, "--base", ROOT / "examples" / "as-designed.json", "-o", tmp_path / "r.html"]),
         (2, ["convert", EXAMPLE]),  # usage: IN OUT
         (2, ["rectify", EXAMPLE, "--alpha", "lots", tmp_path / "r.json"]),

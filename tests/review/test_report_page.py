@@ -15,11 +15,12 @@ import pytest
 
 import browser
 from addon.calibration import document
-from addon.review.report import numbers as report
+from addon.review.report import numbers as report, rig_picture
 from blender_helpers import data_snapshot, import_file
 from samples import EXAMPLE, example
 from test_cli import LAUNCHER, _json_run, run_launcher
 from test_report import _target_frame, rotated_rig
+from test_rig_picture import _colour_masks, rig_png
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -99,6 +100,8 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     assert (overlap["distance_m"], overlap["rays"]) == (1.0, 64) and 0.02 < overlap["near_m"] < 0.05
     assert [c["rotation_degrees"]["value"] for c in numbers["changes"]["cameras"]] == pytest.approx([degrees] * 2, abs=1e-9)
     assert numbers["images"]["coverage"]["cam0"]["corners"] == 144
+    # the rig's picture is the core's, drawn with OpenCV (no Workbench render): the same array
+    assert np.array_equal(rig_png(output.read_text()), rig_picture.rig_picture(calibration, 200, 125))
     page = browser.load(output)
     # 1 rig picture, 3 figures per camera, the frame with its corners and its coverage
     _check_page(page, numbers, figures=1 + 3 * 2 + 2)
@@ -114,9 +117,11 @@ def test_command_writes_a_page_chromium_loads_with_the_cores_numbers(tmp_path, d
     if not passed:
         assert "cam0 imuToCamera rotation 1.5000 deg, not < 1 (manual)" in page.text
     # the page and each of its 9 figures name the command as typed and the versions that made them
+    # (no Blender: it made nothing of the page)
     made_by = (f"made by {LAUNCHER} report {EXAMPLE} --base {base} --images {frame} -o {output} --json "
-               f"--picture-size 200x125 (Camera-IMU Calibration 0.1.0, OpenCV {cv2.__version__}, Blender ")
+               f"--picture-size 200x125 (Camera-IMU Calibration 0.1.0, OpenCV {cv2.__version__})")
     assert page.text.count(made_by) == 1 + 9
+    assert "output frame; drawn with OpenCV." in page.text
 
 
 def test_command_errors_name_the_file_and_keep_an_old_page(extension, tmp_path, capfd):
@@ -131,16 +136,18 @@ def test_command_errors_name_the_file_and_keep_an_old_page(extension, tmp_path, 
     assert output.read_text() == "the old report"
     code, out, _err = _json_run(handler, capfd, "report", EXAMPLE, "-o", output, "--picture-size", "10x10")
     assert code == 2 and "--picture-size" in out["usage_error"]
-    # what a Blender rig cannot hold (an output frame 2000 km away) has no picture; the rest holds
+    # what a Blender rig cannot hold (an output frame 2000 km away) is pictured all the same: the
+    # command line's picture is drawn by the core, with no Blender scene (a picture that cannot be
+    # made leaves a note instead: test_rig_picture.py)
     far = example()
     far["imuToOutput"][0][3] = 2.0e6
-    code, out, err = _json_run(handler, capfd, "report", _write(tmp_path / "far.json", far), "-o", output)
+    code, out, err = _json_run(handler, capfd, "report", _write(tmp_path / "far.json", far), "-o", output,
+                               "--picture-size", "200x125")
     assert code == 0, (out, err)
-    numbers = out["files"][0]["report"]
-    assert numbers["rig"]["no_picture"].startswith("imuToOutput: a translation of 2e+06 m is beyond what a Blender")
+    assert out["files"][0]["report"]["rig"]["no_picture"] is None
     page = browser.load(output)
-    assert page.errors == [] and len(page.images) == 3 * 2
-    assert "No picture of the rig: imuToOutput: a translation of 2e+06 m" in page.text
+    assert page.errors == [] and len(page.images) == 1 + 3 * 2
+    assert "No picture of the rig" not in page.text
 
 
 def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_path):
@@ -161,6 +168,7 @@ def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_pat
     numbers["made_by"] = {}
     _check_page(page, numbers, figures=1 + 3 * 2)
     assert "made by Blender: Sidebar > Calibration > Report > Write Report (calibration.write_report)" in page.text
+    assert "output frame; rendered with Blender's Workbench." in page.text
     assert page.text.split("\n")[1].startswith("FAIL against as-designed.json")
     # Sidebar > Calibration > Report: its two buttons, for any object of the rig
     from types import SimpleNamespace
@@ -180,6 +188,29 @@ def test_sidebar_operator_writes_the_report_of_the_active_rig(bpy_scene, tmp_pat
     bpy.ops.wm.read_homefile(use_empty=True)
     with pytest.raises(RuntimeError, match="no calibration rig in the scene"):
         operator(filepath=str(output))
+
+
+def test_workbench_renders_the_layout_the_core_draws(extension):
+    """The sidebar's Workbench picture and the command line's OpenCV one are of one layout, framed
+    alike: each sensor's axes where the other picture has them, and most of what one draws the
+    other draws too."""
+    size = (320, 200)
+    calibration = document.load(EXAMPLE)
+    workbench = extension.blender.report.rig_picture_of(calibration, "example", *size)
+    opencv = rig_picture.rig_picture(calibration, *size)
+    assert workbench.shape == opencv.shape and workbench.dtype == opencv.dtype == np.uint8
+    drawing = rig_picture.calibration_layout(calibration)
+    origins = [np.linalg.inv(c.imu_to_camera_matrix)[:3, 3] for c in calibration.cameras] + [np.zeros(3)]
+    for picture in (workbench, opencv):
+        masks = _colour_masks(picture)
+        axes = masks["x"] | masks["y"] | masks["z"]
+        for pixel in drawing.project(origins, *size)[0]:
+            window = axes[int(pixel[1]) - 4:int(pixel[1]) + 5, int(pixel[0]) - 4:int(pixel[0]) + 5]
+            assert window.any(), pixel
+    drawn = [cv2.dilate((np.abs(p.astype(int) - p[0, 0]).max(axis=2) > 30).astype(np.uint8), np.ones((5, 5)))
+             for p in (workbench, opencv)]
+    both = (drawn[0] & drawn[1]).sum()
+    assert both > 0.6 * drawn[0].sum() and both > 0.6 * drawn[1].sum()
 
 
 def test_command_with_a_stereo_pair_shows_its_check_and_fails_a_turned_calibration(tmp_path):

@@ -1,10 +1,18 @@
-"""The report's picture of a rig drawn by the core with OpenCV (``addon/review/report/rig_picture.py``):
-each sensor drawn where it is, with its axes' colours and its label, every camera model's cone,
-the same bytes each time."""
+"""The report's picture of a rig drawn by the core with OpenCV (``addon/review/report/rig_picture.py``)
+and the report command without Blender (``addon/review/report/command.py``): each sensor drawn
+where it is, with its axes' colours and its label, every camera model's cone, the same bytes
+each time, and a whole report from plain Python with no bpy imported. The Workbench picture of
+the same layout: ``test_report_page.py``."""
 
 from __future__ import annotations
 
+import base64
+import json
+import math
 import os
+import re
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -13,13 +21,15 @@ import numpy as np
 import pytest
 
 from addon.calibration import document
+from addon.errors import CalibrationError
 from addon.geometry.transforms import invert_rigid
 from addon.lenses import field_of_view
 from addon.lenses.camera_models import camera_model_from_json
-from addon.review.report import rig_picture
-from samples import MODELS, example, model_document
+from addon.review.report import numbers as report, page as report_page, rig_picture
+from samples import EXAMPLE, MODELS, example, model_document
 from test_report import WIDE
 
+ROOT = Path(__file__).resolve().parents[2]
 SIZE = (640, 400)
 #: a folder to write each model's picture to, to look at them (RIG_PICTURES=/tmp/rigs pytest ...)
 SHOW = os.environ.get("RIG_PICTURES")
@@ -170,3 +180,52 @@ def test_a_rig_without_cameras_or_with_a_far_output_frame_is_pictured():
     assert [label.text for label in drawing.labels] == ["imu", "output"] and drawing.cones == ()
     assert drawing.view[:, 2] @ [0.0, 0.0, 1.0] > 0.4 and drawing.view[:, 1] @ [0.0, 1.0, 0.0] > 0.5
     assert (rig_picture.draw(drawing, 200, 125) != rig_picture.BACKGROUND).any()
+
+
+def rig_png(page: str) -> np.ndarray:
+    """The rig's picture embedded in a report page, decoded."""
+    match = re.search(r'<figure id="fig-rig"><img alt="[^"]*" src="data:image/png;base64,([^"]+)"', page)
+    assert match, "the page has no rig picture"
+    return cv2.imdecode(np.frombuffer(base64.b64decode(match.group(1)), np.uint8), cv2.IMREAD_COLOR)
+
+
+REPORT_WITHOUT_BPY = """
+import argparse, json, sys
+sys.path.insert(0, sys.argv[1])
+from addon.review.report import command
+args = argparse.Namespace(
+    input=sys.argv[2], output=sys.argv[3], command_line="calibration report", base=sys.argv[4], images=[],
+    target=None, left=[], right=[], indoor=True, max_rotation_deg=None, max_translation_mm=None,
+    max_pair_rotation_deg=None, max_pair_translation_mm=None, require_sdk_report=False, picture_size=(320, 200))
+result = command.report_command(args)
+assert "bpy" not in sys.modules and "mathutils" not in sys.modules, "Blender was imported"
+print(json.dumps(result.to_json()))
+sys.exit(0 if result.ok else 1)
+"""
+
+
+def test_the_report_command_runs_without_blender(tmp_path):
+    """The core's report command in plain Python (the repo root on sys.path, no bpy): the page
+    holds the picture the core draws, byte for byte, and no Blender version."""
+    output = tmp_path / "report.html"
+    job = subprocess.run([sys.executable, "-c", REPORT_WITHOUT_BPY, str(ROOT), str(EXAMPLE), str(output),
+                          str(ROOT / "examples" / "as-designed.json")], capture_output=True, text=True, timeout=300)
+    assert job.returncode == 0, job.stdout + job.stderr
+    result = json.loads(job.stdout)
+    assert result["passed"] is True and result["outputs"] == [str(output)]
+    page = output.read_text()
+    picture = rig_png(page)
+    assert np.array_equal(picture, rig_picture.rig_picture(document.load(EXAMPLE), 320, 200))
+    assert "drawn with OpenCV" in page and "Blender " not in result["report"]["made_by"]["text"]
+
+
+def test_a_picture_that_cannot_be_made_leaves_a_note(tmp_path):
+    def refuse(_calibration, _name):
+        raise CalibrationError("no ray at the principal point", "cameras[1]")
+
+    output = tmp_path / "report.html"
+    result = report_page.report_file(str(EXAMPLE), str(output), command="test", picture=refuse)
+    assert result.ok and result.details["report"]["rig"]["no_picture"] == "cameras[1]: no ray at the principal point"
+    page = output.read_text()
+    assert "No picture of the rig: cameras[1]: no ray at the principal point." in page and 'id="fig-rig"' not in page
+    assert math.isfinite(result.details["report"]["rig"]["baseline_mm"])

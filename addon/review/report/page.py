@@ -1,6 +1,7 @@
 """The report, start to end (no bpy): the numbers (``report``), the figures (``report_figures``)
-and the page (``report_html``), written atomically. The rig's picture needs Blender, so it comes
-in as an image (``blender/report.py`` makes it).
+and the page (``report_html``), written atomically. The rig's picture comes in as an image: drawn
+with OpenCV by ``rig_picture.py`` (the command line), or rendered with Workbench by
+``blender/report.py`` (the sidebar's Write Report).
 """
 
 from __future__ import annotations
@@ -19,6 +20,11 @@ from ...calibration.document import Calibration
 from ...errors import CalibrationError
 
 
+#: how the rig's picture was made, for its caption: by ``rig_picture.py``, by ``blender/report.py``
+DRAWN_WITH_OPENCV = "drawn with OpenCV"
+RENDERED_WITH_WORKBENCH = "rendered with Blender's Workbench"
+
+
 def made_by(command: str, blender: str = "") -> dict:
     """What made the report and its figures: the command, this extension's, OpenCV's and
     Blender's versions, and when (UTC)."""
@@ -34,9 +40,11 @@ def made_by(command: str, blender: str = "") -> dict:
 def make(calibration: Calibration, *, source: str, command: str, blender: str = "", base: Calibration | None = None,
          base_name: str = "", thresholds: report.Thresholds = report.Thresholds(),
          images: Sequence[report.CameraImage] = (), target=None, rig_picture: np.ndarray | None = None,
-         no_picture: str = "", stereo_check: dict | None = None) -> tuple[dict, str]:
+         no_picture: str = "", stereo_check: dict | None = None,
+         picture_made: str = DRAWN_WITH_OPENCV) -> tuple[dict, str]:
     """``(numbers, page)``: the report's numbers (JSON-ready, what ``--json`` prints) and the HTML.
-    ``no_picture`` says why there is no ``rig_picture``."""
+    ``no_picture`` says why there is no ``rig_picture``, ``picture_made`` how it was made
+    (``DRAWN_WITH_OPENCV``, ``RENDERED_WITH_WORKBENCH``)."""
     numbers = report.compute(calibration, base=base, thresholds=thresholds, images=images, target=target,
                              source=source, base_name=base_name)
     numbers["made_by"] = made_by(command, blender)
@@ -47,7 +55,7 @@ def make(calibration: Calibration, *, source: str, command: str, blender: str = 
             "rig", "The rig", plots.png_bytes(rig_picture),
             "The IMU, each camera with its OpenCV axes (X red, Y green, Z blue) and its true field-of-view cone "
             "(blue: the rays of the image border or the lens's valid-region edge, from the camera model), and the "
-            "output frame; rendered with Blender's Workbench.")]
+            f"output frame; {picture_made}.")]
     for index in range(len(calibration.cameras)):
         figures[f"cam{index}"] = report_figures.camera_figures(calibration, index, images)
     if numbers["images"] is not None:
@@ -122,11 +130,12 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
                 thresholds: report.Thresholds = report.Thresholds(),
                 picture: Callable[[Calibration, str], np.ndarray] | None = None, blender: str = "",
                 stereo_check: dict | None = None, stereo_left: Sequence[str] = (),
-                stereo_right: Sequence[str] = ()) -> batch.FileResult:
+                stereo_right: Sequence[str] = (), picture_made: str = DRAWN_WITH_OPENCV) -> batch.FileResult:
     """The command line's ``report``: read everything, write the page to ``output``; the result
     is ok when the verdict passed (the page is written either way). ``stereo_left`` and
     ``stereo_right`` (files or globs, paired by sorted name) are checked with
-    ``stereo_check.stereo_check`` and the check's figures and numbers shown on the page."""
+    ``stereo_check.stereo_check`` and the check's figures and numbers shown on the page.
+    ``picture(calibration, name)`` makes the rig's picture (``picture_made`` says how)."""
     def work(_):
         files.check_output(output)
         calibration, _fmt = batch.load_any(path)
@@ -148,11 +157,12 @@ def report_file(path: str, output: str, *, command: str, base_path: str | None =
         if picture is not None:
             try:
                 rig_picture = picture(calibration, os.path.splitext(name)[0])
-            except CalibrationError as err:  # what a Blender rig cannot hold: the rest of the report still holds
+            except CalibrationError as err:  # a rig it cannot picture: the rest of the report still holds
                 no_picture = err.message if not err.path else f"{err.path}: {err.message}"
         numbers, page = make(calibration, source=name, command=command, blender=blender, base=base,
                              base_name=base_name or "", thresholds=thresholds, images=images, target=target,
-                             rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo)
+                             rig_picture=rig_picture, no_picture=no_picture, stereo_check=stereo,
+                             picture_made=picture_made)
         files.write_text_atomic(output, page)
         result = batch.FileResult(path, bool(numbers["passed"]), "report", outputs=[output],
                                   details={"summary": verdict_text(numbers), "passed": bool(numbers["passed"]),
