@@ -33,13 +33,15 @@ def thresholds_of(args) -> report.Thresholds:
                              sdk=report.SdkThresholds(**sdk), require_sdk_report=args.require_sdk_report)
 
 
-def report_command(args, picture: Picture = opencv_picture, *,
+def report_command(args, picture: Picture | None = None, *,
                    picture_made: str = report_page.DRAWN_WITH_OPENCV, blender: str = "") -> batch.FileResult:
     """``report``: the page of ``args.input`` written to ``args.output``. ``picture`` makes the
-    rig's picture (``blender.report.rig_picture_of`` renders it with Workbench), ``picture_made``
+    rig's picture (default ``opencv_picture``; ``blender.report.rig_picture_of`` renders it with
+    Workbench), ``picture_made``
     says how for its caption; ``blender`` is the Blender version that made the report, when one
     did (for what made it)."""
     width, height = args.picture_size
+    picture = picture or opencv_picture
     return report_page.report_file(
         args.input, args.output, command=args.command_line, base_path=args.base, image_paths=args.images,
         target_path=args.target, thresholds=thresholds_of(args), stereo_left=args.left, stereo_right=args.right,
