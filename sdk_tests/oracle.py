@@ -113,6 +113,16 @@ def replay(folder: Path) -> ReplayRun:
 # the calibration
 
 
+#: How many times :func:`calibrate` runs ``sai-cli calibrate`` when its IMU phase diverges.
+#: SDK 1.54.0 starts that phase from a random initialization (theia's RANSAC samplers, seeded
+#: by the SDK, not settable). Measured on the two recordings of make test-sdk: 15 runs started
+#: from a mean reprojection error of 20 to 171 px and converged to one calibration (to 1e-7 px);
+#: one run of the Brown-Conrady recording started from 1.7e14 px and ended at 1.5e9 px, with a
+#: time shift of -5.8 ms against the truth's 7 ms (a CI run saw another end at 18.6 px and
+#: -13.3 ms). A calibration engineer runs it again; so does the oracle, and says so.
+IMU_PHASE_ATTEMPTS = 4
+
+
 @dataclass(repr=False)
 class CalibrationRun:
     folder: Path  # the recording
@@ -121,6 +131,7 @@ class CalibrationRun:
     output: dict  # the calibration.json sai-cli wrote
     report: dict  # its report's checks (--output_json): coverage, reprojection, passed
     seconds: float
+    attempts: list  # per run of sai-cli: its reprojection with the IMU per pair (px), the last one kept
 
     def __repr__(self) -> str:
         return f"CalibrationRun({self.folder.name} --cam_model {self.cam_model}: report passed {self.report.get('passed')})"
@@ -138,10 +149,20 @@ class CalibrationRun:
         return np.concatenate(pixels).reshape(-1, 2) if pixels else np.zeros((0, 2))
 
 
+def imu_phase_diverged(report: dict) -> bool:
+    """Whether a report's cameras passed on their own and failed only with the IMU: the IMU
+    phase diverged (a camera-only failure is the recording's, and is never run again)."""
+    entries = report.get("reprojection", [])
+    return bool(entries) and all(e["errorCam"] <= e["thresholdCam"] for e in entries) and any(
+        e["errorCamImu"] is not None and not e["errorCamImu"] <= e["thresholdCamImu"] for e in entries)
+
+
 def calibrate(folder: Path, recording: Recording, cam_model: str | None = None) -> CalibrationRun:
     """``sai-cli calibrate`` of ``folder`` with ``cam_model`` (default: the recording's own) into
     ``folder/sdk-calibration/`` (another model: ``folder/sdk-calibration-<model>/``); a run already
-    there for the same command is kept: the checks of one recording share it."""
+    there for the same command is kept: the checks of one recording share it. A run whose IMU
+    phase diverged (:func:`imu_phase_diverged`) is made again, up to :data:`IMU_PHASE_ATTEMPTS`
+    runs in all; ``attempts.json`` keeps each run's figures and ``sai-cli-<n>.log`` its log."""
     cam_model = cam_model or recording.cam_model
     out = folder / ("sdk-calibration" if cam_model == recording.cam_model else f"sdk-calibration-{cam_model}")
     out.mkdir(exist_ok=True)
@@ -151,17 +172,29 @@ def calibrate(folder: Path, recording: Recording, cam_model: str | None = None) 
                "--output_json", str(out / "report.json"), "--output", str(out / "calibration.json")]
     stamp = out / "command.json"
     done = out / "seconds.txt"
-    if not (stamp.exists() and json.loads(stamp.read_text()) == command and done.exists()):
-        for stale in (stamp, done, out / "calibration.json", out / "report.json"):
+    tried = out / "attempts.json"
+    if not (stamp.exists() and json.loads(stamp.read_text()) == command and done.exists() and tried.exists()):
+        for stale in (stamp, done, tried, out / "calibration.json", out / "report.json", *out.glob("sai-cli*.log")):
             stale.unlink(missing_ok=True)
         started = time.perf_counter()
-        with open(out / "sai-cli.log", "w", encoding="utf-8") as log:
-            run = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT)
-        assert run.returncode == 0, f"sai-cli calibrate failed (exit {run.returncode}): see {out / 'sai-cli.log'}"
+        attempts = []
+        for attempt in range(1, IMU_PHASE_ATTEMPTS + 1):
+            log_path = out / ("sai-cli.log" if attempt == 1 else f"sai-cli-{attempt}.log")
+            with open(log_path, "w", encoding="utf-8") as log:
+                run = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT)
+            assert run.returncode == 0, f"sai-cli calibrate failed (exit {run.returncode}): see {log_path}"
+            report = json.loads((out / "report.json").read_text())
+            attempts.append({"log": log_path.name, "with_imu_px": [e["errorCamImu"] for e in report.get("reprojection", [])]})
+            if not imu_phase_diverged(report):
+                break
+            print(f"\n{folder.name} --cam_model {cam_model}: sai-cli's IMU phase diverged in run {attempt} "
+                  f"(with IMU {attempts[-1]['with_imu_px']} px); running it again", flush=True)
+        tried.write_text(json.dumps(attempts))
         stamp.write_text(json.dumps(command))
         done.write_text(f"{time.perf_counter() - started:.1f}\n")
     return CalibrationRun(folder, cam_model, out, json.loads((out / "calibration.json").read_text()),
-                          json.loads((out / "report.json").read_text()), float(done.read_text()))
+                          json.loads((out / "report.json").read_text()), float(done.read_text()),
+                          json.loads(tried.read_text()))
 
 
 # --------------------------------------------------------------------------------------------

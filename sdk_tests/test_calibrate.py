@@ -11,7 +11,9 @@ import oracle
 
 def test_the_report_passes_coverage(calibration):
     entries = calibration.report["coverage"]
-    print(f"\n{calibration.folder.name}: sai-cli calibrate {calibration.seconds:.0f} s; coverage "
+    runs = len(calibration.attempts)
+    print(f"\n{calibration.folder.name}: sai-cli calibrate {calibration.seconds:.0f} s"
+          + (f" ({runs} runs: the IMU phase diverged in {runs - 1})" if runs > 1 else "") + "; coverage "
           + ", ".join(f"{e['cameraInds']} {e['bucketsCoverage']:.3f}/{e['threshold']:g}" for e in entries))
     failed = [e for e in entries if not e["passed"]]
     if failed:  # the entries hold the report's figures as base64 PNGs: say the numbers only
