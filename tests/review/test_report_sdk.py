@@ -295,7 +295,7 @@ def test_command_json_and_exit_codes(extension, tmp_path, capfd):
 
 
 def test_the_commands_defaults_are_the_sdks(extension):
-    options = extension.blender.cli.SDK_REPORT_OPTIONS  # the help's defaults, written there to keep imports light
+    options = extension.addon.cli.SDK_REPORT_OPTIONS  # the help's defaults, written there to keep imports light
     assert {name: default for name, (default, _what) in options.items()} == report.SdkThresholds().to_json()
 
 
