@@ -105,13 +105,22 @@ class Thresholds:
 
 
 def extension_version() -> str:
-    """The extension's version, from its manifest (one folder up from this core)."""
+    """The extension's version, from its manifest (one folder up from this core); installed with
+    pip, where no manifest is beside it, the package's (the same number: pyproject.toml reads it
+    from the manifest)."""
     import tomllib
 
     path = Path(__file__).resolve().parent.parent.parent.parent / "blender_manifest.toml"
     try:
         return str(tomllib.loads(path.read_text(encoding="utf-8"))["version"])
-    except (OSError, KeyError, ValueError):
+    except OSError:
+        from importlib import metadata
+
+        try:
+            return metadata.version("camera_imu_calibration")
+        except metadata.PackageNotFoundError:
+            return "unknown"
+    except (KeyError, ValueError):
         return "unknown"
 
 
