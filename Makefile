@@ -6,6 +6,7 @@
 #   make test BLENDER=4.2      the suite on another release (venv .venv-4.2)
 #   make test-all              the suite on every supported release, one after the other
 #   make test-sdk              the Spectacular AI SDK's checks of synthetic recordings (sdk_tests/)
+#   make test-wheel            the pip package: its wheel built, installed alone, the core's tests run on it
 BLENDERS := 4.2 4.5 5.2 5.3
 BLENDER ?= 5.2
 ifeq ($(filter $(BLENDER),$(BLENDERS)),)
@@ -16,7 +17,7 @@ VENV := $(if $(filter 5.2,$(BLENDER)),.venv,.venv-$(BLENDER))
 PY := $(VENV)/bin/python
 REQUIREMENTS := requirements/blender-$(BLENDER).txt
 
-.PHONY: venv browser ffmpeg sdk-venv demo test test-all test-sdk build bench clean
+.PHONY: venv browser ffmpeg sdk-venv demo test test-all test-sdk test-wheel build bench clean
 
 venv: $(VENV)/.installed
 
@@ -75,6 +76,39 @@ test-sdk: sdk-venv ffmpeg
 	SDK_RECORDINGS=$(abspath $(SDK_RECORDINGS)) $(SDK_PY) -m pytest -q -s --tb=short sdk_tests; status=$$?; \
 	echo "test-sdk: rendering $$((rendered - started)) s, checks $$(($$(date +%s) - rendered)) s"; exit $$status
 
+# The pip package (pyproject.toml: addon/ as camera_imu_calibration, the camera-imu-calibration
+# command). The wheel is built from this tree into dist/, then, for each Python, installed into a
+# new venv of its own (.venv-wheel-X.Y) with its dependencies (at requirements/wheel.txt's
+# versions) and pytest, and nothing else; there the tests that need no bpy run against the
+# installed package (tests/conftest.py's wheel mode), the command line's outputs compared with
+# bin/calibration's in the Blender venv of the same Python (4.2's for 3.11, 5.2's for 3.13).
+# The two Pythons' runs go side by side; their logs are out/test-wheel-X.Y.log.
+WHEEL_PYTHONS := 3.11:4.2 3.13:5.2
+
+test-wheel: venv
+	@$(MAKE) --no-print-directory venv BLENDER=4.2
+	@rm -rf build camera_imu_calibration.egg-info dist/camera_imu_calibration-*.whl
+	$(PY) -m pip wheel --quiet --disable-pip-version-check --no-deps . -w dist
+	@rm -rf build camera_imu_calibration.egg-info
+	@started=$$(date +%s); wheel=$$(ls dist/camera_imu_calibration-*-py3-none-any.whl) || exit 1; mkdir -p out; \
+	for pair in $(WHEEL_PYTHONS); do \
+		version=$${pair%%:*}; python=$$(tools/find_python $$version) || exit 1; venv=.venv-wheel-$$version; \
+		rm -rf $$venv && $$python -m venv $$venv || exit 1; \
+		$$venv/bin/python -m pip install --quiet --disable-pip-version-check -c requirements/wheel.txt "$$wheel" pytest || exit 1; \
+	done; \
+	pids=""; for pair in $(WHEEL_PYTHONS); do \
+		version=$${pair%%:*}; blender=$${pair##*:}; blender_venv=$$([ $$blender = 5.2 ] && echo .venv || echo .venv-$$blender); \
+		CALIBRATION_TEST_WHEEL="$(CURDIR)/$$wheel" CALIBRATION_TEST_BLENDER_PYTHON="$(CURDIR)/$$blender_venv/bin/python" \
+			.venv-wheel-$$version/bin/python -P -m pytest -q -p no:cacheprovider tests > out/test-wheel-$$version.log 2>&1 & \
+		pids="$$pids $$!"; \
+	done; \
+	failed=""; set -- $$pids; for pair in $(WHEEL_PYTHONS); do \
+		version=$${pair%%:*}; wait $$1 || failed="$$failed $$version"; shift; \
+		echo "== the core's tests on the installed $$wheel, Python $$version"; cat out/test-wheel-$$version.log; \
+	done; \
+	echo "test-wheel: $$(($$(date +%s) - started)) s"; \
+	if [ -n "$$failed" ]; then echo "the wheel's tests failed on Python$$failed"; exit 1; fi
+
 demo: venv
 	$(PY) tools/demo.py
 
@@ -96,4 +130,4 @@ bench: venv
 	$(PY) benchmarks/camera_models.py
 
 clean:
-	rm -rf out dist
+	rm -rf out dist build camera_imu_calibration.egg-info .venv-wheel-*

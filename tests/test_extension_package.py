@@ -62,6 +62,21 @@ def test_zip_holds_the_extension_and_its_wheels_only(package):
     assert top <= {"blender_manifest.toml", "LICENSE", "wheels", "addon", "blender", "operators", "panels"} | {p.name for p in ROOT.glob("*.py")}
 
 
+def test_zip_file_list_is_the_tracked_extension_and_the_wheels(package):
+    """The zip holds exactly the tracked files of build_extension.INCLUDE and the platform's
+    wheels of the manifest: the pip package's files (pyproject.toml, MANIFEST.in, the version
+    reader tools/manifest_version.py, a build's build/ and *.egg-info) never get into it."""
+    assert build_extension.INCLUDE == ("blender_manifest.toml", "LICENSE", "__init__.py", "addon", "blender", "operators", "panels")
+    tracked = subprocess.run(["git", "ls-files", "-z", *build_extension.INCLUDE], cwd=ROOT, capture_output=True,
+                             check=True).stdout.decode().split("\0")
+    manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
+    wheels = [w[2:] for w in manifest["wheels"] if "linux-x64" in build_extension.wheel_platforms(Path(w).name)]
+    names = zipfile.ZipFile(package).namelist()
+    assert sorted(names) == sorted([n for n in tracked if n] + wheels)
+    packaging = ("pyproject.toml", "MANIFEST.in", "manifest_version.py", "setup.py", "setup.cfg", ".egg-info", "build/")
+    assert not [n for n in names if any(p in n for p in packaging)]
+
+
 def test_every_bundled_wheel_is_named_in_the_manifest_for_each_python_and_platform():
     manifest = tomllib.loads((ROOT / "blender_manifest.toml").read_text())
     wheels = [Path(w).name for w in manifest["wheels"]]
