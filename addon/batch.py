@@ -1,7 +1,7 @@
 """Batch work on calibration files without Blender: validate, convert, compose, check.
 
 Each operation takes many inputs and returns one :class:`FileResult` per file; a bad file is
-reported with its field path and the others go on. The command line (``blender/cli.py``) prints them.
+reported with its field path and the others go on. The command line (``addon/cli.py``) prints them.
 """
 
 from __future__ import annotations

@@ -3,7 +3,9 @@ a new user would run it, from a clean copy of the repository (its tracked files)
 this venv. A block's test id is its page and line (``docs/preview.md:line52``).
 
 - ``sh`` blocks run in bash with ``-euo pipefail``: every command must succeed. ``blender -b -c
-  calibration ...`` runs the same CLI handler through the bpy module (no Blender binary here).
+  calibration ...`` runs the same CLI handler through the bpy module (no Blender binary here);
+  ``camera-imu-calibration ...`` (the pip package's command) runs the core's console script from
+  the copy (``make test-wheel`` tests the installed wheel).
 - ``python`` blocks run with this venv's Python, from the copy's root.
 - ``json`` blocks are the output of the command that the page says prints them (there is one, in
   docs/command-line.md).
@@ -61,8 +63,8 @@ def tracked_files() -> list[str]:
 
 @pytest.fixture(scope="module")
 def clone(tmp_path_factory) -> Path:
-    """A clean copy of the repository's tracked files, with this venv as its ``.venv`` and a
-    ``blender`` command on the PATH."""
+    """A clean copy of the repository's tracked files, with this venv as its ``.venv`` and the
+    ``blender`` and ``camera-imu-calibration`` commands on the PATH."""
     folder = tmp_path_factory.mktemp("clone")
     for name in tracked_files():
         if (ROOT / name).is_file():
@@ -79,6 +81,15 @@ def clone(tmp_path_factory) -> Path:
         f'exec "{sys.executable}" "{folder}/tools/calibration_cli.py" "--prog=blender -b -c calibration" "${{@:4}}"\n'
     )
     blender.chmod(0o755)
+    console = shims / "camera-imu-calibration"
+    console.write_text(
+        "#!/usr/bin/env bash\n"
+        "# what `pip install .` installs: the core's console script, here from the copy (make test-wheel\n"
+        "# builds and installs the real wheel and runs the tests there)\n"
+        f'exec "{sys.executable}" -c "import sys; sys.path.insert(0, \'{folder}\'); sys.argv[0] = \'camera-imu-calibration\'; '
+        'from addon.cli import main; sys.exit(main())" "$@"\n'
+    )
+    console.chmod(0o755)
     return folder
 
 
