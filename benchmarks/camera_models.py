@@ -57,7 +57,7 @@ CAMERAS = {
     "kannala-brandt4": entry("kannala-brandt4", [-0.042199872, -0.0024873, -0.0156296, 0.008040966],
                              689.9600212721717, 625.7728119663589, 406.30847173743695),
     "kannala-brandt18": entry("kannala-brandt18", [0.021, 0.0042, -0.0019, 0.00021, 0.004, -0.001, 0.0002,
-                                                   0.5, -0.3, 0.2, 0.1, 0.003, -0.0005, 0.0001, 0.4, 0.2,
+                                                   0.003, -0.0005, 0.0001, 0.5, -0.3, 0.2, 0.1, 0.4, 0.2,
                                                    -0.3, 0.1], 430.0),
     # corners at 89 deg: cv2.omnidir.undistortPoints returns x/z, y/z, so the image stays below 90
     "omnidir": entry("omnidir", [-0.2, 0.05, 0.3, 1.0, 4e-4, -2e-4], 900.0),

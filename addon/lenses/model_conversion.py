@@ -17,7 +17,8 @@ coefficients the new model has a slot of the same meaning for, and zeroes the re
   ``beta = 1``). EUCM's ``beta`` is neutral at 1, not 0: a missing ``beta`` becomes 1.
 - ``kb_k0``..``kb_k3``: the Kannala-Brandt radial polynomial in the ray angle theta,
   ``theta (1 + k0 theta^2 + ... + k3 theta^8)``; Kannala-Brandt-4 and the first four of
-  Kannala-Brandt-18. The other 14 of Kannala-Brandt-18 (``l``, ``i``, ``m``, ``j``) are its own.
+  Kannala-Brandt-18. The other 14 of Kannala-Brandt-18 (``l``, ``m``, ``i``, ``j``, in the file in
+  that order) are its own.
 
 Fisheye terms never become Brown-Conrady terms, nor the other way: one is a polynomial in the
 angle theta, the other in ``r = tan(theta)``, and with all coefficients zero the first model is
@@ -40,8 +41,8 @@ from ..errors import CalibrationError
 _BROWN_CONRADY = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tx", "ty")
 _KANNALA_BRANDT4 = ("kb_k0", "kb_k1", "kb_k2", "kb_k3")
 _KANNALA_BRANDT18 = _KANNALA_BRANDT4 + (
-    "kb_l1", "kb_l2", "kb_l3", "kb_i1", "kb_i2", "kb_i3", "kb_i4",
-    "kb_m1", "kb_m2", "kb_m3", "kb_j1", "kb_j2", "kb_j3", "kb_j4",
+    "kb_l1", "kb_l2", "kb_l3", "kb_m1", "kb_m2", "kb_m3",
+    "kb_i1", "kb_i2", "kb_i3", "kb_i4", "kb_j1", "kb_j2", "kb_j3", "kb_j4",
 )
 
 #: model -> the meaning of each coefficient, in the file's order, for the longest form

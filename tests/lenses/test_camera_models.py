@@ -41,7 +41,7 @@ PRISM_12 = STRONG_RADIAL + [-0.01, 0.002, 0.0, 1e-3, -2e-4, -8e-4, 1e-4]
 TILT_14 = PRISM_12 + [0.012, -0.008]
 KB4_MANUAL = [-0.042199872, -0.0024873, -0.0156296, 0.008040966]  # the manual's example
 KB4_190 = [0.021, 0.0042, -0.0019, 0.00021]  # 190 deg across the image diagonal with f = 430
-KB18 = KB4_190 + [0.004, -0.001, 0.0002, 0.5, -0.3, 0.2, 0.1, 0.003, -0.0005, 0.0001, 0.4, 0.2, -0.3, 0.1]
+KB18 = KB4_190 + [0.004, -0.001, 0.0002, 0.003, -0.0005, 0.0001, 0.5, -0.3, 0.2, 0.1, 0.4, 0.2, -0.3, 0.1]
 OMNIDIR = [-0.25, 0.08, 0.4, 1.6, 4e-4, -2e-4]  # k1, k2, s, xi, p1, p2
 
 ROUND_TRIP = {
@@ -139,7 +139,7 @@ def test_project_matches_cv2_omnidir_beyond_90_degrees():
 
 def kb18_reference(m, rays):
     """The manual's equations, transcribed literally with atan2 / cos / sin."""
-    k0, k1, k2, k3, l1, l2, l3, i1, i2, i3, i4, m1, m2, m3, j1, j2, j3, j4 = m.coefficients
+    k0, k1, k2, k3, l1, l2, l3, m1, m2, m3, i1, i2, i3, i4, j1, j2, j3, j4 = m.coefficients
     x, y, z = rays[:, 0], rays[:, 1], rays[:, 2]
     theta = np.arctan2(np.hypot(x, y), z)
     phi = np.arctan2(y, x)
@@ -171,6 +171,34 @@ def test_kb18_matches_manual_equations():
     ours = m.project(rays)
     assert np.isfinite(ours).all()
     np.testing.assert_allclose(ours, kb18_reference(m, rays), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("terms, radial", [({4: 0.01, 10: 1.0}, True), ({5: 0.01, 11: 1.0}, True),
+                                           ({6: 0.01, 12: 1.0}, True), ({4: 0.01, 13: 1.0}, True),
+                                           ({7: 0.01, 14: 1.0}, False), ({8: 0.01, 15: 1.0}, False),
+                                           ({9: 0.01, 16: 1.0}, False), ({7: 0.01, 17: 1.0}, False)])
+def test_kb18_coefficient_order_is_the_sdks(terms, radial):
+    """[k0..k3, l1..l3, m1..m3, i1..i4, j1..j4], as the Spectacular AI SDK 1.54.0 writes and reads
+    it (its VIO's camera probed with one l or m term and one i or j term; sdk_tests/test_models.py
+    checks it on calibrated files): l with i moves a point along the radius, m with j across it,
+    by theta^(2n+1) times the angular term, and nothing else."""
+    coefficients = KB4_190 + [0.0] * 14
+    for index, value in terms.items():
+        coefficients[index] = value
+    full, plain = camera("kannala-brandt18", coefficients, f=430.0), camera("kannala-brandt4", KB4_190, f=430.0)
+    rays = random_rays(np.random.default_rng(6), 2000, math.radians(80))
+    theta, phi = np.arctan2(np.hypot(rays[:, 0], rays[:, 1]), rays[:, 2]), np.arctan2(rays[:, 1], rays[:, 0])
+    moved = (full.project(rays) - plain.project(rays)) / [full.fx, full.fy]
+    (power_index, scale), (angle_index, _) = sorted(terms.items())
+    power = 2 * ((power_index - 4) % 3) + 1
+    angle = (np.cos(phi), np.sin(phi), np.cos(2 * phi), np.sin(2 * phi))[(angle_index - 10) % 4]
+    along, across = np.stack([np.cos(phi), np.sin(phi)], 1), np.stack([-np.sin(phi), np.cos(phi)], 1)
+    radial_part, tangential_part = (moved * along).sum(1), (moved * across).sum(1)
+    np.testing.assert_allclose(radial_part if radial else tangential_part, scale * theta ** power * angle,
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tangential_part if radial else radial_part, 0.0, rtol=0, atol=1e-12)
+    pixels = full.project(rays)
+    np.testing.assert_allclose(full.project(full.unproject(pixels)), pixels, rtol=0, atol=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -29,8 +29,8 @@ PINHOLE = dict(model="pinhole", imageWidth=160, imageHeight=100, focalLengthX=12
                principalPointX=79.1, principalPointY=50.6, distortionCoefficients=[-0.12, 0.03, 0.0])
 KANNALA_BRANDT18 = dict(model="kannala-brandt18", imageWidth=160, imageHeight=100, focalLengthX=54.0, focalLengthY=54.1,
                         principalPointX=80.4, principalPointY=49.6,
-                        distortionCoefficients=[0.021, 0.0042, -0.0019, 0.00021, 0.004, -0.001, 0.0002, 0.5, -0.3, 0.2,
-                                                0.1, 0.003, -0.0005, 0.0001, 0.4, 0.2, -0.3, 0.1])
+                        distortionCoefficients=[0.021, 0.0042, -0.0019, 0.00021, 0.004, -0.001, 0.0002, 0.003, -0.0005,
+                                                0.0001, 0.5, -0.3, 0.2, 0.1, 0.4, 0.2, -0.3, 0.1])
 OMNIDIR = dict(model="omnidir", imageWidth=160, imageHeight=100, focalLengthX=95.0, focalLengthY=96.0,
                principalPointX=78.6, principalPointY=51.4, distortionCoefficients=[-0.1, 0.02, 0.0, 0.9, 0.0003, -0.0002])
 DOUBLE_SPHERE = dict(model="doublesphere", imageWidth=160, imageHeight=100, focalLengthX=52.0, focalLengthY=52.2,

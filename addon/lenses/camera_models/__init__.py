@@ -17,7 +17,7 @@ Models, by the calibration.json ``model`` field:
 * ``kannala-brandt4``: ``[k0, k1, k2, k3]``, OpenCV's fisheye model with ``theta = atan2(r, z)``
   so that lenses wider than 180 degrees work;
 * ``kannala-brandt18``: the manual's full Kannala-Brandt model,
-  ``[k0..k3, l1..l3, i1..i4, m1..m3, j1..j4]``;
+  ``[k0..k3, l1..l3, m1..m3, i1..i4, j1..j4]`` (the order SDK 1.54.0 writes and reads);
 * ``omnidir``: Mei's unified model as ``cv2.omnidir``, ``[k1, k2, s, xi, p1, p2]`` where ``s`` is
   the skew in ``u = fx*x + s*y + cx``;
 * ``doublesphere``: ``[xi, alpha]``, Usenko, Demmel and Cremers' Double Sphere model (2018);

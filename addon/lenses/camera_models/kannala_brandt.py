@@ -111,7 +111,9 @@ class KannalaBrandt4(CameraModel):
 
 
 class KannalaBrandt18(KannalaBrandt4):
-    """``kannala-brandt18``, the manual's full model:
+    """``kannala-brandt18``, the manual's full model, coefficients
+    ``[k0..k3, l1..l3, m1..m3, i1..i4, j1..j4]`` (the order the Spectacular AI SDK 1.54.0 writes
+    and reads: ``sdk_tests/test_models.py`` checks its VIO's camera against this one):
 
     (x', y') = (r(theta) + dr(theta, phi)) u_r(phi) + dt(theta, phi) u_phi(phi)
     dr = theta (l1 + l2 t + l3 t^2) (i1 cos phi + i2 sin phi + i3 cos 2phi + i4 sin 2phi)
@@ -124,11 +126,11 @@ class KannalaBrandt18(KannalaBrandt4):
         CameraModel.__init__(self, width, height, fx, fy, cx, cy, coefficients)
         c = self.coefficients
         self.l = _trim(c[4:7])
-        self.i = tuple(c[7:11])
-        self.m = _trim(c[11:14])
+        self.m = _trim(c[7:10])
+        self.i = tuple(c[10:14])
         self.j = tuple(c[14:18])
-        self.has_dr = any(c[4:7]) and any(c[7:11])
-        self.has_dt = any(c[11:14]) and any(c[14:18])
+        self.has_dr = any(c[4:7]) and any(c[10:14])
+        self.has_dt = any(c[7:10]) and any(c[14:18])
         self._setup_radial(c[:4])
         if self.has_dr or self.has_dt:
             self._setup_valid_angle()
