@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -50,41 +51,70 @@ def calibration(recording, recordings_folder) -> oracle.CalibrationRun:
     return oracle.calibrate(_folder(recordings_folder, recording), recording)
 
 
-def calibrate(recordings_folder: Path, name: str, cam_model: str | None = None) -> oracle.CalibrationRun:
-    """``sai-cli calibrate`` of recording ``name`` with ``cam_model`` (default: its own; the same
-    run as the ``calibration`` fixture's then, kept on disk by ``oracle.calibrate``)."""
-    recording = next(r for r in RECORDINGS if r.name == name)
-    return oracle.calibrate(_folder(recordings_folder, recording), recording, cam_model)
+@dataclass(frozen=True)
+class Model:
+    """What ``sai-cli calibrate --cam_model <cam_model>`` (SDK 1.54.0) writes, and on what input."""
+
+    cam_model: str
+    recording: str  # the recording (RECORDINGS' name) it calibrates
+    json_model: str | None  # the calibration.json "model" it writes (None: no "model" at all)
+    coefficients: int | None  # how many distortionCoefficients (None: no such field)
+    zeros: tuple[int, ...] = ()  # the coefficients it writes as 0 whatever the lens (what the model leaves out)
+    seconds: float | None = None  # only the first seconds of the recording (oracle.shortened), the cameras
+    # only (--visual_only: on 3 s the IMU phase diverged in one run of two, kb18's to a 546 mm baseline,
+    # radtan8's to 4.4 m); None: all of it, the IMU too
+    pinhole: bool = False  # that cut undistorted to a pinhole (oracle.shortened(pinhole=True))
+    kalibr: str = ""  # what Kalibr's camchain gets: "camera_model/distortion_model", or "refused [i]"
+
+    @property
+    def visual_only(self) -> bool:
+        return self.seconds is not None
 
 
-#: every model sai-cli calibrate writes that the project reads: (recording, --cam_model, the
-#: calibration.json model); the recordings' own models are the ``calibration`` fixture's runs
-WRITTEN = tuple((r.name, r.cam_model, r.json_model) for r in RECORDINGS) + (("kb4", "ds", "doublesphere"),)
+#: every --cam_model sai-cli calibrate offers, what 1.54.0 writes for it, and the input it runs on:
+#: the recordings' own models (the ``calibration`` fixture's runs), ds and eucm on the whole
+#: recordings, the others on their first 2 s (60 frames), kb18 on 3 s (fitted to 2 s it is 15-33 px
+#: from the truth at the corners; each of these 5-15 s instead of 60-120 s)
+MODELS = (
+    Model("kb4", "kb4", "kannala-brandt4", 4, kalibr="pinhole/equidistant"),
+    Model("pinhole-radtan6", "brown-conrady", "brown-conrady", 8, (6, 7), kalibr="refused [4]"),
+    Model("ds", "kb4", "doublesphere", 2, kalibr="ds/none"),
+    Model("kb2", "kb4", "kannala-brandt4", 4, (2, 3), 2.0, kalibr="pinhole/equidistant"),
+    Model("kb3", "kb4", "kannala-brandt4", 4, (3,), 2.0, kalibr="pinhole/equidistant"),
+    Model("kb18", "kb4", "kannala-brandt18", 18, (), 3.0, kalibr="refused [4]"),
+    # the Brown-Conrady lens is no pinhole (sai-cli's pinhole fit of it is 100-500 px off, its
+    # cameras 134 degrees apart): its frames undistorted to the pinhole of the same intrinsics
+    Model("pinhole", "brown-conrady", "pinhole", None, (), 2.0, pinhole=True, kalibr="pinhole/none"),
+    Model("pinhole-radtan4", "brown-conrady", "brown-conrady", 8, (4, 5, 6, 7), 2.0, kalibr="pinhole/radtan"),
+    Model("pinhole-radtan8", "brown-conrady", "brown-conrady", 8, (), 2.0, kalibr="refused [4]"),
+    Model("eucm", "kb4", None, None),  # the SDK's defect: no "model", no coefficients (test_models.py)
+)
+READ = tuple(m for m in MODELS if m.json_model)  # the models the project reads
+
+#: how many ``sai-cli calibrate`` at once (each keeps about one core busy); ``SDK_JOBS`` sets it
+JOBS = int(os.environ.get("SDK_JOBS", "2"))
 
 
-#: the models sai-cli calibrate is asked for beside the recordings' own, on the kb4 recording
-OTHER_MODELS = ("ds", "eucm")
+def model_input(recordings_folder: Path, model: Model) -> tuple[Path, object]:
+    """The folder ``model`` is calibrated on (made by ``oracle.shortened`` when a cut), and its recording."""
+    recording = next(r for r in RECORDINGS if r.name == model.recording)
+    folder = _folder(recordings_folder, recording)
+    return (oracle.shortened(folder, model.seconds, pinhole=model.pinhole) if model.seconds else folder), recording
 
 
 @pytest.fixture(scope="session")
-def other_models(recordings_folder) -> dict[str, oracle.CalibrationRun]:
-    """``sai-cli calibrate --cam_model ds`` and ``eucm`` of the kb4 recording, the two at once
-    (each keeps about one core busy: on 2 cores the pair takes the time of one)."""
-    with ThreadPoolExecutor(len(OTHER_MODELS)) as pool:
-        runs = {m: pool.submit(calibrate, recordings_folder, "kb4", m) for m in OTHER_MODELS}
+def model_runs(recordings_folder) -> dict[str, oracle.CalibrationRun]:
+    """``sai-cli calibrate`` with every model of MODELS, ``JOBS`` at a time, the longest first
+    (each kept on disk by ``oracle.calibrate``; the recordings' own are the ``calibration``
+    fixture's). The cuts are made first, one after the other."""
+    inputs = {m.cam_model: model_input(recordings_folder, m) for m in MODELS}
+    order = sorted(MODELS, key=lambda m: m.seconds is not None)
+    with ThreadPoolExecutor(JOBS) as pool:
+        runs = {m.cam_model: pool.submit(oracle.calibrate, *inputs[m.cam_model], m.cam_model, m.visual_only) for m in order}
         return {m: run.result() for m, run in runs.items()}
 
 
-@pytest.fixture(scope="session", params=WRITTEN, ids=lambda w: f"{w[0]}-{w[1]}")
-def written(request, recordings_folder) -> tuple[oracle.CalibrationRun, str]:
-    """A calibration.json sai-cli calibrate wrote, and the model it should say."""
-    name, cam_model, json_model = request.param
-    if cam_model in OTHER_MODELS:
-        return request.getfixturevalue("other_models")[cam_model], json_model
-    return calibrate(recordings_folder, name, cam_model), json_model
-
-
-@pytest.fixture(scope="session")
-def double_sphere(other_models) -> oracle.CalibrationRun:
-    """``sai-cli calibrate --cam_model ds`` of the kb4 recording."""
-    return other_models["ds"]
+@pytest.fixture(scope="session", params=READ, ids=lambda m: m.cam_model)
+def written(request, model_runs) -> tuple[oracle.CalibrationRun, Model]:
+    """A calibration.json sai-cli calibrate wrote, and what it should hold."""
+    return model_runs[request.param.cam_model], request.param

@@ -110,6 +110,79 @@ def replay(folder: Path) -> ReplayRun:
 
 
 # --------------------------------------------------------------------------------------------
+# short copies of a recording
+
+
+def _video_name(camera: int) -> str:
+    return "data.mkv" if camera == 0 else f"data{camera + 1}.mkv"
+
+
+def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
+    """A copy of recording ``folder`` cut to its first ``seconds``, in ``folder/first-<s>s/``:
+    the ``data.jsonl`` lines up to that time and as many frames of each video (``sai-cli
+    calibrate`` and ``Replay`` pair the n-th ``frames`` line with the n-th video frame). The
+    videos are FFV1, every frame a key frame: ffmpeg copies them (``-c copy``), not re-encoded.
+
+    ``pinhole``: ``folder/first-<s>s-pinhole/``, every frame remapped through the truth's lens to
+    an undistorted pinhole of the same fx, fy, cx, cy (bilinear), its ``calibration.json`` that
+    pinhole: a recording of a pinhole rig, for ``--cam_model pinhole``. Made once; kept while
+    the source files and these options are the same."""
+    import cv2
+
+    from addon.lenses.camera_models import pinhole as pinhole_model
+    from addon.lenses.maps import remap_table
+
+    out = folder / (f"first-{seconds:g}s" + ("-pinhole" if pinhole else ""))
+    truth = truth_calibration(folder)
+    videos = [_video_name(i) for i in range(len(truth["cameras"]))]
+    sources = ["data.jsonl", "calibration.json", *videos]
+    made = {"seconds": seconds, "pinhole": pinhole,
+            "sources": {name: [(folder / name).stat().st_size, (folder / name).stat().st_mtime_ns] for name in sources}}
+    stamp = out / "shortened.json"
+    if stamp.exists() and json.loads(stamp.read_text()) == made:
+        return out
+    out.mkdir(exist_ok=True)
+    stamp.unlink(missing_ok=True)
+    frames = 0
+    with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
+        for line in source:
+            entry = json.loads(line)
+            if entry["time"] > seconds:
+                break
+            frames += "frames" in entry
+            cut.write(line)
+    if pinhole:
+        for entry in truth["cameras"]:
+            entry["model"] = "pinhole"
+            entry.pop("distortionCoefficients", None)
+    (out / "calibration.json").write_text(json.dumps(truth, indent=4) + "\n")
+    if (folder / "vio_config.yaml").exists():
+        (out / "vio_config.yaml").write_bytes((folder / "vio_config.yaml").read_bytes())
+    for camera, name in enumerate(videos):
+        if not pinhole:
+            subprocess.run(["ffmpeg", "-v", "error", "-y", "-i", str(folder / name), "-frames:v", str(frames),
+                            "-c", "copy", str(out / name)], check=True)
+            continue
+        lens = camera_model_from_json(truth_calibration(folder)["cameras"][camera])
+        table = remap_table(lens, pinhole_model(lens.width, lens.height, lens.fx, lens.fy, lens.cx, lens.cy))
+        inside = (table[..., 0] >= 0) & (table[..., 0] <= lens.width - 1) & (table[..., 1] >= 0) & (table[..., 1] <= lens.height - 1)
+        assert inside.all(), f"{folder.name} cameras[{camera}]: the pinhole sees beyond the lens's image"
+        reader = cv2.VideoCapture(str(folder / name))
+        writer = cv2.VideoWriter(str(out / name), cv2.VideoWriter_fourcc(*"FFV1"), reader.get(cv2.CAP_PROP_FPS),
+                                 (lens.width, lens.height), True)
+        try:
+            for _ in range(frames):
+                ok, image = reader.read()
+                assert ok, f"{folder / name}: fewer than {frames} frames"
+                writer.write(cv2.remap(image, table, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+        finally:
+            reader.release()
+            writer.release()
+    stamp.write_text(json.dumps(made))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
 # the calibration
 
 
@@ -138,16 +211,19 @@ class CalibrationRun:
         return np.concatenate(pixels).reshape(-1, 2) if pixels else np.zeros((0, 2))
 
 
-def calibrate(folder: Path, recording: Recording, cam_model: str | None = None) -> CalibrationRun:
+def calibrate(folder: Path, recording: Recording, cam_model: str | None = None, visual_only: bool = False) -> CalibrationRun:
     """``sai-cli calibrate`` of ``folder`` with ``cam_model`` (default: the recording's own) into
-    ``folder/sdk-calibration/`` (another model: ``folder/sdk-calibration-<model>/``); a run already
-    there for the same command is kept: the checks of one recording share it."""
+    ``folder/sdk-calibration/`` (another model: ``folder/sdk-calibration-<model>/``; with
+    ``visual_only``, ``--visual_only``: the cameras only, ``...-visual/``); a run already there
+    for the same command is kept: the checks of one recording share it."""
     cam_model = cam_model or recording.cam_model
-    out = folder / ("sdk-calibration" if cam_model == recording.cam_model else f"sdk-calibration-{cam_model}")
+    name = "sdk-calibration" if cam_model == recording.cam_model else f"sdk-calibration-{cam_model}"
+    out = folder / (name + ("-visual" if visual_only else ""))
     out.mkdir(exist_ok=True)
     command = [str(Path(sys.executable).parent / "sai-cli"), "calibrate", str(folder),
                "--cam_model", cam_model, "--pattern_type", PATTERN, "--tag_size", f"{tag_size():g}",
-               "--opt_cam_time_offset", "--report_path", str(out / "report-data.json"),
+               *(["--visual_only"] if visual_only else ["--opt_cam_time_offset"]),
+               "--report_path", str(out / "report-data.json"),
                "--output_json", str(out / "report.json"), "--output", str(out / "calibration.json")]
     stamp = out / "command.json"
     done = out / "seconds.txt"
@@ -162,6 +238,45 @@ def calibrate(folder: Path, recording: Recording, cam_model: str | None = None) 
         done.write_text(f"{time.perf_counter() - started:.1f}\n")
     return CalibrationRun(folder, cam_model, out, json.loads((out / "calibration.json").read_text()),
                           json.loads((out / "report.json").read_text()), float(done.read_text()))
+
+
+def sdk_camera_mapping(folder: Path, calibration: Path, rays: list[np.ndarray], pixels: list[np.ndarray],
+                       seconds: float = 1.0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """How the SDK itself reads ``calibration``: its VIO (``Replay``) over the first ``seconds``
+    of recording ``folder`` with that file as the folder's calibration.json; at its first output,
+    camera i's ``rayToPixel`` of ``rays[i]`` (N x 2, float32 precision; NaN where it gives none)
+    and ``pixelToRay`` of ``pixels[i]`` (unit rays, N x 3; NaN where it gives none). The SDK's
+    refusal of the file is its RuntimeError."""
+    import os
+    import tempfile
+
+    import spectacularAI
+
+    found: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def on_output(output):
+        if found:
+            return
+        for i, (camera_rays, camera_pixels) in enumerate(zip(rays, pixels)):
+            camera = output.getCameraPose(i).camera
+            projected = [camera.rayToPixel(spectacularAI.Vector3d(*map(float, r))) for r in camera_rays]
+            back = [camera.pixelToRay(spectacularAI.PixelCoordinates(*map(float, p))) for p in camera_pixels]
+            found.append((np.array([(p.x, p.y) if p is not None else (np.nan, np.nan) for p in projected]).reshape(-1, 2),
+                          np.array([(r.x, r.y, r.z) if r is not None else (np.nan,) * 3 for r in back]).reshape(-1, 3)))
+
+    with tempfile.TemporaryDirectory() as temporary:
+        replay_folder = Path(temporary)
+        names = ["data.jsonl", "vio_config.yaml"] + [_video_name(i) for i in range(len(rays))]
+        for name in names:
+            if (folder / name).exists():
+                os.symlink(folder / name, replay_folder / name)
+        (replay_folder / "calibration.json").write_bytes(calibration.read_bytes())
+        session = spectacularAI.Replay(str(replay_folder), stopTime=seconds)
+        session.setOutputCallback(on_output)
+        session.runReplay()
+        session.close()
+    assert found, f"the SDK's Replay gave no output in the first {seconds:g} s of {folder}"
+    return [(projected, back / np.linalg.norm(back, axis=1, keepdims=True)) for projected, back in found]
 
 
 # --------------------------------------------------------------------------------------------
