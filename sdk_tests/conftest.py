@@ -82,8 +82,9 @@ MODELS = (
     Model("kb2", "kb4", "kannala-brandt4", 4, (2, 3), 2.0, kalibr="pinhole/equidistant"),
     Model("kb3", "kb4", "kannala-brandt4", 4, (3,), 2.0, kalibr="pinhole/equidistant"),
     Model("kb18", "kb4", "kannala-brandt18", 18, (), 3.0, kalibr="refused [4]"),
-    # the Brown-Conrady lens is no pinhole (sai-cli's pinhole fit of it is 100-500 px off, its
-    # cameras 134 degrees apart): its frames undistorted to the pinhole of the same intrinsics
+    # the Brown-Conrady lens is no pinhole (sai-cli's pinhole fit of the whole recording: 496 px
+    # reprojection error, its cameras 134 degrees apart): its frames undistorted to the pinhole
+    # of the same intrinsics
     Model("pinhole", "brown-conrady", "pinhole", None, (), 2.0, pinhole=True, kalibr="pinhole/none"),
     Model("pinhole-radtan4", "brown-conrady", "brown-conrady", 8, (4, 5, 6, 7), 2.0, kalibr="pinhole/radtan"),
     Model("pinhole-radtan8", "brown-conrady", "brown-conrady", 8, (), 2.0, kalibr="refused [4]"),
