@@ -66,3 +66,43 @@ def test_the_report_names_the_packages_version(wheel_file):
     from addon.review.report import numbers
 
     assert numbers.extension_version() == manifest_version()
+
+
+def test_the_guides_examples_that_need_no_scene_run_with_the_installed_command(wheel_file, tmp_path):
+    """Every command line of the README's and the guide's sh blocks (``bin/calibration ...``,
+    ``blender -b -c calibration ...``) whose subcommand needs no scene runs as written with the
+    installed ``camera-imu-calibration`` instead, page by page in the pages' order, from a clean
+    copy of the tracked files: what a user with only ``pip install`` does with the guide."""
+    from addon import cli
+    from test_readme import blocks, tracked_files
+
+    copy = tmp_path / "copy"
+    for name in tracked_files():
+        if (ROOT / name).is_file():
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            (copy / name).write_bytes((ROOT / name).read_bytes())
+    private = tmp_path / "tmp"
+    private.mkdir()
+    script = str(Path(sys.executable).parent / "camera-imu-calibration")
+    needs_scene = {name for name, work in cli.WORK.items() if isinstance(work, str)}
+    prefixes = ("bin/calibration ", "blender -b -c calibration ", "camera-imu-calibration ")
+    ran, failed = [], []
+    for page, line, language, code in blocks():
+        if language != "sh":
+            continue
+        for command in code.replace("\\\n", " ").splitlines():
+            command = command.strip()
+            prefix = next((p for p in prefixes if command.startswith(p)), None)
+            if prefix is None:
+                continue
+            rest = command[len(prefix):]
+            if rest.split()[0] in needs_scene or rest.startswith("-"):
+                continue
+            command = script + " " + rest.replace("/tmp/", f"{private}/")
+            done = subprocess.run(["bash", "-euo", "pipefail", "-c", command], cwd=copy, capture_output=True,
+                                  text=True, timeout=300)
+            ran.append(command)
+            if done.returncode != 0:
+                failed.append(f"{page}:{line}: {command}\nexit {done.returncode}\n{done.stderr[-2000:]}")
+    assert len(ran) >= 20, ran  # the guide has that many such lines: none was lost to the parsing
+    assert not failed, "\n\n".join(failed)
