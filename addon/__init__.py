@@ -3,10 +3,12 @@
 The public API for scripts is :mod:`.api` (docs/reference/python-api.md). Its names are also
 the package's, imported on first use: ``import camera_imu_calibration as cic`` imports nothing
 but this file, and ``cic.load`` imports the API then (the command line's quick start is kept).
-``__all__`` is ``api.__all__`` (tests/test_api.py checks it).
+``__all__`` here is the API's one list of names (``api.__all__`` is it; tests/test_api.py checks
+both against docs/reference/python-api.md).
 """
 
 __all__ = [
+    # errors and types
     "CalibrationError",
     "Calibration",
     "Camera",
@@ -18,6 +20,7 @@ __all__ = [
     "StereoRectification",
     "FORMATS",
     "MODELS",
+    # files and formats
     "load",
     "loads",
     "validate",
@@ -25,12 +28,14 @@ __all__ = [
     "dumps",
     "convert",
     "detect_format",
+    # camera models
     "camera_model",
     "pinhole",
     "field_of_view",
     "remap_table",
     "undistort_table",
     "undistort_image",
+    # the manual's identities
     "invert_rigid",
     "camera_to_camera",
     "imu_to_camera_via",
@@ -39,6 +44,7 @@ __all__ = [
     "extrinsic_error",
     "imu_to_output",
     "enu_to_ned",
+    # stereo rectification
     "stereo_rectify",
     "rectify_images",
 ]

@@ -44,48 +44,11 @@ from .lenses import camera_models, field_of_view as _field_of_view, maps
 from .lenses.camera_models import CameraModel, ValidRegion
 from .review import rectification, stereo_check
 from .review.rectification import StereoRectification
+from . import __all__ as _PACKAGE_NAMES
 
-__all__ = [
-    # errors and types
-    "CalibrationError",
-    "Calibration",
-    "Camera",
-    "CameraModel",
-    "ValidRegion",
-    "FieldOfView",
-    "CameraToCamera",
-    "ExtrinsicError",
-    "StereoRectification",
-    "FORMATS",
-    "MODELS",
-    # files and formats
-    "load",
-    "loads",
-    "validate",
-    "dump",
-    "dumps",
-    "convert",
-    "detect_format",
-    # camera models
-    "camera_model",
-    "pinhole",
-    "field_of_view",
-    "remap_table",
-    "undistort_table",
-    "undistort_image",
-    # the manual's identities
-    "invert_rigid",
-    "camera_to_camera",
-    "imu_to_camera_via",
-    "describe_camera_to_camera",
-    "compose",
-    "extrinsic_error",
-    "imu_to_output",
-    "enu_to_ned",
-    # stereo rectification
-    "stereo_rectify",
-    "rectify_images",
-]
+#: the contract's names: the package's ``__all__`` (``addon/__init__.py`` keeps the one list, so
+#: that importing the package, which re-exports them lazily, needs nothing of this module)
+__all__ = list(_PACKAGE_NAMES)
 
 #: The formats ``load``, ``dump`` and ``convert`` know: ``json`` (the SDK's calibration.json),
 #: ``kalibr`` (Kalibr camchain / camchain-imucam YAML), ``ros`` (ROS camera_info YAML, one
