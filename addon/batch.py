@@ -690,13 +690,13 @@ class GravityFrd:
     pixel: tuple[float, float]
 
     def figures(self) -> dict[str, Any]:
-        from .geometry import output_frame
+        from .geometry import output_frame, transforms
 
         rows = self.imu_to_output[:3, :3]
         return {"camera": self.camera, "pixel": list(self.pixel),
                 "imu_to_output": self.imu_to_output.tolist(),
                 "imu_forward": rows[0].tolist(), "down_imu": rows[2].tolist(), "ray_imu": self.ray_imu.tolist(),
-                "ray_to_forward_deg": output_frame.angle_between(self.ray_imu, rows[0]),
+                "ray_to_forward_deg": transforms.angle_between(self.ray_imu, rows[0]),
                 **output_frame.frd_to_camera_axes(self.imu_to_output,
                                                   self.calibration.cameras[self.camera].imu_to_camera_matrix),
                 "rest": self.rest.to_json()}

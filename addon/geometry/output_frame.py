@@ -18,7 +18,7 @@ import numpy as np
 from ..calibration import document
 from ..errors import CalibrationError
 from ..calibration.files import check_output, read_input, write_text_atomic
-from .transforms import angle_between  # noqa: F401  (batch and the report call it from here too)
+from .transforms import angle_between
 
 PRESETS = ("FRD", "FLU", "CAMERA", "IMU")
 
