@@ -65,15 +65,20 @@ def tracked_files() -> list[str]:
     return [name for name in listed.decode().split("\0") if name]
 
 
-@pytest.fixture(scope="module")
-def clone(tmp_path_factory) -> Path:
-    """A clean copy of the repository's tracked files, with this venv as its ``.venv`` and the
-    ``blender`` and ``camera-imu-calibration`` commands on the PATH."""
-    folder = tmp_path_factory.mktemp("clone")
+def copy_of_the_repository(folder: Path) -> Path:
+    """``folder`` (returned) with a copy of every tracked file of the repository: a clean clone."""
     for name in tracked_files():
         if (ROOT / name).is_file():
             (folder / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / name, folder / name)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory) -> Path:
+    """A clean copy of the repository's tracked files, with this venv as its ``.venv`` and the
+    ``blender`` and ``camera-imu-calibration`` commands on the PATH."""
+    folder = copy_of_the_repository(tmp_path_factory.mktemp("clone"))
     (folder / ".venv").symlink_to(Path(sys.prefix), target_is_directory=True)
     shims = folder.parent / f"{folder.name}-bin"
     shims.mkdir()

@@ -5,16 +5,16 @@ module with ``<<<<<<<`` in it still parses or renders, so nothing else would say
 from __future__ import annotations
 
 import re
-import subprocess
 from pathlib import Path
+
+from test_readme import tracked_files
 
 ROOT = Path(__file__).resolve().parents[1]
 MARKER = re.compile(rb"^(<{7} |={7}$|>{7} )", re.M)
 
 
 def test_no_tracked_file_holds_a_merge_conflict_marker():
-    listed = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True).stdout
-    names = [n for n in listed.decode().split("\0") if n]
+    names = tracked_files()
     assert len(names) > 100, "git ls-files listed almost nothing"
     found = []
     for name in names:

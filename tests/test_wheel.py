@@ -74,13 +74,9 @@ def test_the_guides_examples_that_need_no_scene_run_with_the_installed_command(w
     installed ``camera-imu-calibration`` instead, page by page in the pages' order, from a clean
     copy of the tracked files: what a user with only ``pip install`` does with the guide."""
     from addon import cli
-    from test_readme import blocks, tracked_files
+    from test_readme import blocks, copy_of_the_repository
 
-    copy = tmp_path / "copy"
-    for name in tracked_files():
-        if (ROOT / name).is_file():
-            (copy / name).parent.mkdir(parents=True, exist_ok=True)
-            (copy / name).write_bytes((ROOT / name).read_bytes())
+    copy = copy_of_the_repository(tmp_path / "copy")
     private = tmp_path / "tmp"
     private.mkdir()
     script = str(Path(sys.executable).parent / "camera-imu-calibration")
