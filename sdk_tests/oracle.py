@@ -143,6 +143,7 @@ def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
         return out
     out.mkdir(exist_ok=True)
     stamp.unlink(missing_ok=True)
+    lenses = [camera_model_from_json(entry) for entry in truth["cameras"]]  # the truth's, before a pinhole replaces them
     frames = 0
     with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
         for line in source:
@@ -163,7 +164,7 @@ def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
             subprocess.run(["ffmpeg", "-v", "error", "-y", "-i", str(folder / name), "-frames:v", str(frames),
                             "-c", "copy", str(out / name)], check=True)
             continue
-        lens = camera_model_from_json(truth_calibration(folder)["cameras"][camera])
+        lens = lenses[camera]
         table = remap_table(lens, pinhole_model(lens.width, lens.height, lens.fx, lens.fy, lens.cx, lens.cy))
         inside = (table[..., 0] >= 0) & (table[..., 0] <= lens.width - 1) & (table[..., 1] >= 0) & (table[..., 1] <= lens.height - 1)
         assert inside.all(), f"{folder.name} cameras[{camera}]: the pinhole sees beyond the lens's image"
