@@ -190,28 +190,24 @@ def rig_png(page: str) -> np.ndarray:
 
 
 REPORT_WITHOUT_BPY = """
-import argparse, json, sys
+import sys
 sys.path.insert(0, sys.argv[1])
-from addon.review.report import command
-args = argparse.Namespace(
-    input=sys.argv[2], output=sys.argv[3], command_line="calibration report", base=sys.argv[4], images=[],
-    target=None, left=[], right=[], indoor=True, max_rotation_deg=None, max_translation_mm=None,
-    max_pair_rotation_deg=None, max_pair_translation_mm=None, require_sdk_report=False, picture_size=(320, 200))
-result = command.report_command(args)
+from addon import cli
+code = cli.run(["report", sys.argv[2], "-o", sys.argv[3], "--base", sys.argv[4], "--indoor", "--picture-size", "320x200",
+                "--json"], "calibration")
 assert "bpy" not in sys.modules and "mathutils" not in sys.modules, "Blender was imported"
-print(json.dumps(result.to_json()))
-sys.exit(0 if result.ok else 1)
+sys.exit(code)
 """
 
 
 def test_the_report_command_runs_without_blender(tmp_path):
-    """The core's report command in plain Python (the repo root on sys.path, no bpy): the page
+    """The core's command line's report in plain Python (the repo root on sys.path, no bpy): the page
     holds the picture the core draws, byte for byte, and no Blender version."""
     output = tmp_path / "report.html"
     job = subprocess.run([sys.executable, "-c", REPORT_WITHOUT_BPY, str(ROOT), str(EXAMPLE), str(output),
                           str(ROOT / "examples" / "as-designed.json")], capture_output=True, text=True, timeout=300)
     assert job.returncode == 0, job.stdout + job.stderr
-    result = json.loads(job.stdout)
+    result, = json.loads(job.stdout)["files"]
     assert result["passed"] is True and result["outputs"] == [str(output)]
     page = output.read_text()
     picture = rig_png(page)
