@@ -4,7 +4,7 @@
 # built for one Python: 4.2 and 4.5 on Python 3.11, 5.2 and 5.3 on Python 3.13.
 #   make test                  the suite on the current LTS (BLENDER=5.2, venv .venv)
 #   make test BLENDER=4.2      the suite on another release (venv .venv-4.2)
-#   make test-all              the suite on every supported release, one after the other
+#   make test-all              the suite on every supported release, two at a time (TEST_JOBS=1: one by one)
 #   make test-sdk              the Spectacular AI SDK's checks of synthetic recordings (sdk_tests/)
 #   make test-wheel            the pip package: its wheel built, installed alone, the core's tests run on it
 BLENDERS := 4.2 4.5 5.2 5.3
@@ -116,12 +116,27 @@ test: venv browser
 	@echo "== tests on Blender $(BLENDER) ($$($(PY) -c 'import bpy; print(bpy.app.version_string)'), Python $(PYTHON_VERSION))"
 	$(PY) -m pytest -q tests
 
-# Every release, each in its own venv; a failure on one does not stop the others.
+# Every release, each in its own venv, TEST_JOBS suites at a time (a suite keeps about one core
+# busy: 3:10 of CPU in 2:47 on 2 cores, so two side by side finish the four in about half the time).
+# The venvs and the browser are installed first, one at a time; each suite's output is printed
+# whole when it ends (make's --output-sync); a failure on one does not stop the others.
+TEST_JOBS ?= 2
+SUITES := $(addprefix suite-,$(BLENDERS))
+.PHONY: $(SUITES)
+
 test-all:
-	@failed=""; for blender in $(BLENDERS); do \
-		$(MAKE) --no-print-directory test BLENDER=$$blender || failed="$$failed $$blender"; done; \
-	if [ -n "$$failed" ]; then echo "tests failed on Blender$$failed"; exit 1; fi; \
-	echo "tests passed on Blender $(BLENDERS)"
+	@for blender in $(BLENDERS); do $(MAKE) --no-print-directory venv BLENDER=$$blender || exit 1; done
+	@$(MAKE) --no-print-directory browser
+	@rm -f out/suites-failed; started=$$(date +%s); \
+	if $(MAKE) --no-print-directory -k -j$(TEST_JOBS) --output-sync=recurse $(SUITES); then \
+		echo "tests passed on Blender $(BLENDERS) in $$(($$(date +%s) - started)) s ($(TEST_JOBS) at a time)"; \
+	else echo "tests failed on Blender$$(cat out/suites-failed 2>/dev/null | tr -d '\n')"; rm -f out/suites-failed; exit 1; fi
+
+$(SUITES): suite-%:
+	@mkdir -p out; started=$$(date +%s); \
+	$(MAKE) --no-print-directory test BLENDER=$* || { echo " $*" >> out/suites-failed; \
+		echo "== tests failed on Blender $*"; exit 1; }; \
+	echo "== Blender $*: $$(($$(date +%s) - started)) s"
 
 build: venv
 	$(PY) tools/build_extension.py
