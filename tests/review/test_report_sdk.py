@@ -234,6 +234,8 @@ def test_the_page_shows_both_sets_of_checks():
     assert numbers["passed"] is True and numbers["sdk_report"]["passed"] is False
     verdict = re.search(r'<div class="verdict [^"]+" data-key="passed" data-value="true">(.*?)</div>', page).group(1)
     assert verdict.startswith("PASS against base.json; SDK report checks FAIL (shown beside, not the verdict)")
+    # amber, not green: the verdict passes, a check beside it did not
+    assert '<div class="verdict pass warn" data-key="passed"' in page and ".verdict.pass.warn { background:" in page
     assert "cam1ToCam0 (camera 1 in camera 0 coordinates) moved 7.000 mm, not &lt; 6.000 mm" in verdict
     assert 'id="changes"' in page and 'id="sdk-report"' in page
     entry = numbers["sdk_report"]["extrinsics"]["pairs"][4]
@@ -242,6 +244,11 @@ def test_the_page_shows_both_sets_of_checks():
     assert 'data-key="sdk_report.extrinsics.pairs[4].passed" data-value="false">FAIL<' in page
     assert 'data-key="sdk_report.passed" data-value="false"' in page
     assert "SDK report checks FAIL: cam1ToCam0" in report_page.verdict_text(numbers)
+    # both pass: green
+    numbers, page = report_page.make(_load(_rig(BASE_CENTRES)), source="rig.json", command="calibration report rig.json",
+                                     base=_load(_rig(BASE_CENTRES)), base_name="base.json")
+    assert numbers["passed"] is True and numbers["sdk_report"]["passed"] is True
+    assert '<div class="verdict pass" data-key="passed"' in page
     # no base, no images: no SDK checks either
     numbers, page = report_page.make(_load(example()), source="c.json", command="calibration report c.json")
     assert numbers["sdk_report"]["passed"] is None and 'id="sdk-report"' not in page

@@ -26,7 +26,7 @@ class Figure:
 
 
 STYLE = """
-:root { --ink: #1d1f21; --muted: #5b6168; --line: #d5d8dc; --pass: #1e7b34; --fail: #b3261e; --none: #6b6f76; }
+:root { --ink: #1d1f21; --muted: #5b6168; --line: #d5d8dc; --pass: #1e7b34; --fail: #b3261e; --warn: #8a5300; --none: #6b6f76; }
 * { box-sizing: border-box; }
 body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif; color: var(--ink);
        margin: 0 auto; max-width: 1100px; padding: 16px 24px 48px; background: #fff; }
@@ -37,6 +37,7 @@ h3 { font-size: 15px; margin: 18px 0 6px; }
 code, .num, pre { font-family: "DejaVu Sans Mono", Menlo, Consolas, monospace; font-size: 12.5px; }
 .verdict { margin: 12px 0; padding: 10px 14px; border-radius: 6px; color: #fff; font-weight: 600; font-size: 16px; }
 .verdict.pass { background: var(--pass); } .verdict.fail { background: var(--fail); } .verdict.none { background: var(--none); }
+.verdict.pass.warn { background: var(--warn); }
 .verdict small { display: block; font-weight: 400; font-size: 13px; opacity: 0.95; }
 table { border-collapse: collapse; margin: 6px 0 10px; }
 th, td { border: 1px solid var(--line); padding: 3px 8px; text-align: left; vertical-align: top; }
@@ -158,7 +159,10 @@ def _verdict(report: dict) -> str:
         if failed:
             details.append("SDK report: " + _e("; ".join(failed)))
     passed = bool(report["passed"])
-    return (f'<div class="verdict {"pass" if passed else "fail"}" data-key="passed" '
+    # a verdict that passes beside SDK checks that failed is amber, not green: a reviewer sees at
+    # a glance that something on the page did not pass, though the verdict does
+    warn = " warn" if passed and sdk_passed is False else ""
+    return (f'<div class="verdict {"pass" if passed else "fail"}{warn}" data-key="passed" '
             f'data-value="{"true" if passed else "false"}">{"; ".join(heads)}'
             f"<small>{'; '.join(details)}</small></div>")
 
