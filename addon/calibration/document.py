@@ -21,7 +21,8 @@ from ..errors import CalibrationError, did_you_mean, join_path
 from .files import read_input
 
 
-#: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
+#: coefficient counts each model accepts: the manual's, and OpenCV's 4, 5 and 12 for brown-conrady
+#: (read and written as they are; the manual writes them as 8 and 14: MANUAL_COEFFICIENT_COUNTS)
 MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "pinhole": (0, 3),
     "brown-conrady": (4, 5, 8, 12, 14),
@@ -31,6 +32,27 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "doublesphere": (2,),
     "eucm": (2,),
 }
+
+#: the counts the manual writes where the project reads more (OpenCV's): the Spectacular AI
+#: SDK's VIO refuses ``brown-conrady`` with 4, 5 or 12 coefficients ("must be 8 or 14"), so a
+#: calibration.json made from another format gets the manual's form (:func:`manual_coefficients`)
+MANUAL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
+    "brown-conrady": (8, 14),
+}
+
+
+def manual_coefficients(model: str, coefficients: Sequence) -> tuple:
+    """``coefficients`` of ``model`` in the manual's form: ``brown-conrady``'s OpenCV counts 4
+    (k1, k2, p1, p2) and 5 (+ k3) as 8 (+ k4, k5, k6), 12 (+ s1..s4) as 14 (+ tauX, tauY), the
+    added terms 0.0: OpenCV's model (and the project's) with them zero is the same lens, every
+    projected pixel the same bits. Any other count or model: ``coefficients`` as they are."""
+    counts = MANUAL_COEFFICIENT_COUNTS.get(model)
+    coefficients = tuple(coefficients)
+    if counts is None or len(coefficients) in counts:
+        return coefficients
+    count = min(n for n in counts if n > len(coefficients))
+    return coefficients + (0.0,) * (count - len(coefficients))
+
 
 #: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the
 #: model has no meaning (Mei's xi < 0; the unified papers' alpha outside [0, 1], beta <= 0, and a

@@ -447,7 +447,8 @@ def test_ros_camera_info_gives_published_euroc_numbers():
     assert [cam["focalLengthX"], cam["focalLengthY"], cam["principalPointX"], cam["principalPointY"]] \
         == EUROC_INTRINSICS[0]
     assert cam["model"] == "brown-conrady"
-    assert cam["distortionCoefficients"] == EUROC_DISTORTION[0] + [0.0]
+    # plumb_bob's k1 k2 p1 p2 k3 (k3 = 0.) as the manual's 8, k4 k5 k6 = 0: the counts the SDK reads
+    assert cam["distortionCoefficients"] == EUROC_DISTORTION[0] + [0.0] * 4
     assert cam["imuToCamera"] == np.eye(4).tolist()  # ROS has no IMU extrinsics
 
 
@@ -457,15 +458,18 @@ def test_ros_camera_info_gives_published_euroc_numbers():
 ])
 def test_json_ros_json_is_bit_exact(model, count, ros_model, tmp_path):
     rng = np.random.default_rng(count)
-    cams = [camera(rng, "pinhole", []), camera(rng, model, awkward(rng, count), np.eye(4).tolist())]
+    in_file = awkward(rng, count)
+    cams = [camera(rng, "pinhole", []), camera(rng, model, in_file, np.eye(4).tolist())]
     text = ros_camera_info.write_ros_camera_info({"cameras": cams}, 1)
     assert formats.parse_yaml(text)["distortion_model"] == ros_model
-    assert_same_bits(ros_camera_info.read_ros_camera_info(text), {"cameras": [cams[1]]})
+    # plumb_bob's 5 are read as the manual's 8, k4 k5 k6 = 0
+    padded = in_file + [0.0] * 3 if count == 5 else in_file
+    assert_same_bits(ros_camera_info.read_ros_camera_info(text), {"cameras": [dict(cams[1], distortionCoefficients=padded)]})
     # OpenCV's FileStorage (it wants its %YAML:1.0 header) reads the same doubles.
     path = write(tmp_path, "info.yaml", "%YAML:1.0\n" + text)
     storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     data = storage.getNode("distortion_coefficients").getNode("data")
-    assert [bits(data.at(i).real()) for i in range(data.size())] == [bits(x) for x in cams[1]["distortionCoefficients"]]
+    assert [bits(data.at(i).real()) for i in range(data.size())] == [bits(x) for x in in_file]
     k = storage.getNode("camera_matrix").getNode("data")
     assert bits(k.at(0).real()) == bits(cams[1]["focalLengthX"])
     assert bits(k.at(5).real()) == bits(cams[1]["principalPointY"])
@@ -561,18 +565,24 @@ def test_opencv_stereo_file_gives_published_euroc_numbers():
         assert (cam["imageWidth"], cam["imageHeight"]) == (752, 480)
         assert [cam["focalLengthX"], cam["focalLengthY"], cam["principalPointX"], cam["principalPointY"]] \
             == EUROC_INTRINSICS[n]
-        assert cam["model"] == "brown-conrady" and cam["distortionCoefficients"] == EUROC_DISTORTION[n]
+        # D's k1 k2 p1 p2 as the manual's 8 (k3..k6 = 0): the counts the SDK reads
+        assert cam["model"] == "brown-conrady" and cam["distortionCoefficients"] == EUROC_DISTORTION[n] + [0.0] * 4
     assert cam0["imuToCamera"] == np.eye(4).tolist()
     assert cam1["imuToCamera"] == EUROC_T_C1_C0
 
 
 @pytest.mark.parametrize("model, counts", [("brown-conrady", (5, 8)), ("brown-conrady", (4, 14)),
-                                           ("kannala-brandt4", (4, 4))])
+                                           ("brown-conrady", (12, 8)), ("kannala-brandt4", (4, 4))])
 def test_json_opencv_json_is_bit_exact_and_opencv_reads_it(model, counts, tmp_path):
     rng = np.random.default_rng(sum(counts))
     document = stereo_document(rng, model, counts)
     text = opencv_stereo.write_opencv_stereo(document)
-    assert_same_bits(opencv_stereo.read_opencv_stereo(text), document)
+    back = opencv_stereo.read_opencv_stereo(text)
+    if model == "brown-conrady":  # 4, 5 and 12 come back in the manual's form, 8 and 14; and so go out again
+        for cam in document["cameras"]:
+            cam["distortionCoefficients"] += [0.0] * {4: 4, 5: 3, 12: 2}.get(len(cam["distortionCoefficients"]), 0)
+        assert opencv_stereo.write_opencv_stereo(back) == opencv_stereo.write_opencv_stereo(document)
+    assert_same_bits(back, document)
     path = write(tmp_path, "stereo.yaml", text)
     storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     cam0, cam1 = document["cameras"]
@@ -609,7 +619,7 @@ def test_opencv_filestorage_output_reads_bit_exact(tmp_path):
         assert (cam["imageWidth"], cam["imageHeight"]) == (1280, 800)
         assert_same_bits([cam["focalLengthX"], cam["focalLengthY"], cam["principalPointX"], cam["principalPointY"]],
                          [kk[0, 0], kk[1, 1], kk[0, 2], kk[1, 2]])
-        assert_same_bits(cam["distortionCoefficients"], dd.ravel().tolist())
+        assert_same_bits(cam["distortionCoefficients"], (dd.ravel().tolist() + [0.0] * 3)[:8])  # 5 as the manual's 8
     assert_same_bits(cam1["imuToCamera"], relative.tolist())
     # ... and back out: the same R, T, K and D as OpenCV wrote.
     again = formats.parse_yaml(opencv_stereo.write_opencv_stereo({"cameras": [cam0, cam1]}))
@@ -670,6 +680,65 @@ def test_opencv_rejections_name_file_and_field(tmp_path, old, new, path, words):
     assert words in err.message
     if path == "K1":
         assert error_of(opencv_stereo.read_opencv_stereo, text.replace("M1:", "K1: [1]\nM1:")).path == "M1"
+
+
+# ---- the manual's form of brown-conrady ----------------------------------------------------
+
+#: OpenCV's brown-conrady counts and the manual's form each is written in (k1 k2 p1 p2; + k3;
+#: + k4 k5 k6; + s1..s4; + tauX tauY)
+MANUAL_FORM = {4: 8, 5: 8, 8: 8, 12: 14, 14: 14}
+
+
+@pytest.mark.parametrize("count", sorted(MANUAL_FORM))
+def test_brown_conrady_in_the_manuals_form_is_the_same_lens_bit_for_bit(count):
+    """4 and 5 coefficients become 8, 12 become 14, zeros added (8 and 14 stay as they are): the
+    core's model and cv2.projectPoints put every ray on the same pixel, to the bit, before and after."""
+    from addon.calibration import document
+    from addon.lenses.camera_models import camera_model_from_json
+
+    rng = np.random.default_rng(count)
+    coefficients = [-0.28, 0.07, 2e-4, -1.8e-4, 0.01, 0.002, -0.001, 0.003, 1e-4, -2e-4, 3e-4, -1e-4, 0.01, -0.02][:count]
+    coefficients = [c * (1 + 1e-3 * rng.normal()) for c in coefficients]  # doubles that need 17 digits
+    padded = document.manual_coefficients("brown-conrady", coefficients)
+    assert len(padded) == MANUAL_FORM[count]
+    assert_same_bits(list(padded), coefficients + [0.0] * (MANUAL_FORM[count] - count))
+    rays = np.c_[rng.uniform(-0.5, 0.5, (500, 2)), np.ones(500)]
+    entry = camera(rng, "brown-conrady", coefficients, np.eye(4).tolist(), (752, 480))
+    before, after = (camera_model_from_json(dict(entry, distortionCoefficients=list(c))).project(rays)
+                     for c in (coefficients, padded))
+    assert before.tobytes() == after.tobytes()
+    k = np.array([[entry["focalLengthX"], 0.0, entry["principalPointX"]],
+                  [0.0, entry["focalLengthY"], entry["principalPointY"]], [0.0, 0.0, 1.0]])
+    opencv = [cv2.projectPoints(rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k, np.array(c))[0].reshape(-1, 2)
+              for c in (coefficients, padded)]
+    assert opencv[0].tobytes() == opencv[1].tobytes()
+    assert np.abs(before - opencv[0]).max() < 1e-9  # the core is OpenCV's model (tests/lenses: 1e-9 px)
+
+
+def test_other_models_keep_their_coefficients_and_the_readers_write_the_manuals_form():
+    from addon.calibration import document
+
+    for model, coefficients in (("pinhole", ()), ("pinhole", (0.1, 0.01, 0.001)), ("kannala-brandt4", (0.1,) * 4),
+                                ("omnidir", (0.0, 0.0, 0.0, 0.8, 0.0, 0.0)), ("eucm", (0.6, 1.1))):
+        assert document.manual_coefficients(model, coefficients) == coefficients
+    info = ROS_EUROC.read_text()
+    for ros_model, data in (("plumb_bob", "[-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]"),
+                            ("rational_polynomial", "[-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.01, "
+                                                    "0.002, -0.001, 0.003, 1.0e-4, -2.0e-4, 3.0e-4, -1.0e-4]")):
+        text = info.replace("distortion_model: plumb_bob", f"distortion_model: {ros_model}").replace(
+            "  cols: 5\n  data: [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.]",
+            f"  cols: {data.count(',') + 1}\n  data: {data}")
+        assert data in text
+        (cam,) = ros_camera_info.read_ros_camera_info(text)["cameras"]
+        read = formats.parse_yaml(text)["distortion_coefficients"]["data"]
+        assert_same_bits(cam["distortionCoefficients"], read + [0.0] * (MANUAL_FORM[len(read)] - len(read)))
+    stereo = OPENCV_EUROC.read_text().replace(
+        "   cols: 4\n   dt: d\n   data: [ -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05 ]",
+        "   cols: 12\n   dt: d\n   data: [ -0.28340811, 0.07395907, 0.00019359, 1.76187114e-05, 0.01, 0.002, -0.001, "
+        "0.003, 1.0e-4, -2.0e-4, 3.0e-4, -1.0e-4 ]")
+    cam0, cam1 = opencv_stereo.read_opencv_stereo(stereo)["cameras"]
+    assert len(cam0["distortionCoefficients"]) == 14 and cam0["distortionCoefficients"][12:] == [0.0, 0.0]
+    assert len(cam1["distortionCoefficients"]) == 8  # D2's 4
 
 
 # ---- Kalibr target --------------------------------------------------------------------------

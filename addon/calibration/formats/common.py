@@ -512,7 +512,9 @@ class Camera:
 
 def make_camera(width: int, height: int, fx: float, fy: float, cx: float, cy: float,
                 model: str, coefficients: Sequence[float], imu_to_camera) -> dict:
-    """A calibration.json camera dict, keys in the manual's order."""
+    """A calibration.json camera dict, keys in the manual's order, the coefficients in its form:
+    OpenCV's ``brown-conrady`` 4 or 5 (a ROS ``plumb_bob``, an OpenCV ``D``) as 8 and 12 as 14,
+    zeros added (``document.manual_coefficients``: the same lens), the counts the SDK reads."""
     return {
         "imageWidth": int(width),
         "imageHeight": int(height),
@@ -521,7 +523,7 @@ def make_camera(width: int, height: int, fx: float, fy: float, cx: float, cy: fl
         "principalPointX": float(cx),
         "principalPointY": float(cy),
         "model": model,
-        "distortionCoefficients": [float(c) for c in coefficients],
+        "distortionCoefficients": [float(c) for c in document.manual_coefficients(model, coefficients)],
         "imuToCamera": [[float(x) for x in row] for row in imu_to_camera],
     }
 

@@ -24,9 +24,11 @@ IMU frame) and cam1 ``imuToCamera`` = [R T; 0 0 0 1]. Writing uses
 ``[R T; 0 1] = imuToCamera1 @ inv(imuToCamera0)`` (manual: T_0->1).
 
 Distortion: ``D`` is OpenCV's (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[, tx, ty]]]]) ->
-``brown-conrady``. ``cv::fisheye::stereoCalibrate`` files have 4 coefficients that mean
-k1..k4 of the fisheye model: pass ``model="kannala-brandt4"``. Files we write carry a
-``model`` key so they read back with the right model.
+``brown-conrady`` in the manual's form, the counts the SDK reads: 4 or 5 as 8, 12 as 14, the
+terms the file leaves out written as OpenCV's zeros (the same lens); written back, ``D`` holds
+the document's coefficients as they are. ``cv::fisheye::stereoCalibrate`` files have 4
+coefficients that mean k1..k4 of the fisheye model: pass ``model="kannala-brandt4"``. Files we
+write carry a ``model`` key so they read back with the right model.
 
 Nothing is dropped silently: given a ``warnings`` list, the reader appends a line for each key
 it does not read (E, F, the rectification), the writer one for each value of the document the

@@ -14,10 +14,13 @@ One camera per file::
 =========================================  ==========================================
 ROS distortion_model                       calibration.json
 =========================================  ==========================================
-plumb_bob (4 or 5: k1 k2 p1 p2 [k3])       brown-conrady, same coefficients
-rational_polynomial (8, 12 or 14)          brown-conrady, same coefficients
+plumb_bob (4 or 5: k1 k2 p1 p2 [k3])       brown-conrady, the same and zeros: 8
+rational_polynomial (8, 12 or 14)          brown-conrady, the same (12: and tauX = tauY = 0)
 equidistant (4: k1..k4)                    kannala-brandt4
 =========================================  ==========================================
+
+calibration.json gets the manual's ``brown-conrady`` (8 or 14 coefficients, the counts the SDK
+reads): the terms ROS leaves out are OpenCV's zeros, so the lens is the same.
 
 ROS has no IMU extrinsics: reading gives ``imuToCamera`` = identity, writing ignores it.
 ``rectification_matrix`` and ``projection_matrix`` describe stereo rectification, which a
