@@ -459,12 +459,15 @@ def test_ros_camera_info_gives_published_euroc_numbers():
 def test_json_ros_json_is_bit_exact(model, count, ros_model, tmp_path):
     rng = np.random.default_rng(count)
     in_file = awkward(rng, count)
-    cams = [camera(rng, "pinhole", []), camera(rng, model, in_file, np.eye(4).tolist())]
+    # plumb_bob's 5 are the manual's 8 with k4 k5 k6 = 0: that is what reading gives, and what
+    # writes the same file as the 5 do
+    coefficients = in_file + [0.0] * 3 if count == 5 else in_file
+    cams = [camera(rng, "pinhole", []), camera(rng, model, coefficients, np.eye(4).tolist())]
     text = ros_camera_info.write_ros_camera_info({"cameras": cams}, 1)
     assert formats.parse_yaml(text)["distortion_model"] == ros_model
-    # plumb_bob's 5 are read as the manual's 8, k4 k5 k6 = 0
-    padded = in_file + [0.0] * 3 if count == 5 else in_file
-    assert_same_bits(ros_camera_info.read_ros_camera_info(text), {"cameras": [dict(cams[1], distortionCoefficients=padded)]})
+    assert_same_bits(ros_camera_info.read_ros_camera_info(text), {"cameras": [cams[1]]})
+    assert ros_camera_info.write_ros_camera_info({"cameras": [dict(cams[1], distortionCoefficients=in_file)]},
+                                                 camera_name="cam1") == text
     # OpenCV's FileStorage (it wants its %YAML:1.0 header) reads the same doubles.
     path = write(tmp_path, "info.yaml", "%YAML:1.0\n" + text)
     storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
@@ -479,6 +482,10 @@ def test_json_ros_json_is_bit_exact(model, count, ros_model, tmp_path):
 
 def test_ros_json_ros_is_identical_text():
     text = ros_camera_info.write_ros_camera_info(ros_camera_info.load(ROS_EUROC), camera_name="euroc_cam0")
+    written = formats.parse_yaml(text)  # the file's own model and numbers, not the manual's 8 as rational_polynomial
+    assert written["distortion_model"] == "plumb_bob"
+    assert_same_bits(written["distortion_coefficients"]["data"], formats.parse_yaml(ROS_EUROC.read_text())[
+        "distortion_coefficients"]["data"])
     assert ros_camera_info.write_ros_camera_info(ros_camera_info.read_ros_camera_info(text),
                                                  camera_name="euroc_cam0") == text
     assert_same_bits(ros_camera_info.read_ros_camera_info(text), ros_camera_info.load(ROS_EUROC))
@@ -519,6 +526,9 @@ def test_ros_writer_mappings_and_refusals():
             (camera(rng, "pinhole", []), "plumb_bob", [0.0] * 5),
             (camera(rng, "pinhole", k[:3]), "plumb_bob", [k[0], k[1], 0.0, 0.0, k[2]]),
             (camera(rng, "brown-conrady", k), "plumb_bob", k + [0.0]),
+            (camera(rng, "brown-conrady", k + [1e-3, 0.0, 0.0, 0.0]), "plumb_bob", k + [1e-3]),
+            (camera(rng, "brown-conrady", k + [1e-3, 0.0, -0.0, 0.0]), "rational_polynomial", k + [1e-3, 0.0, -0.0, 0.0]),
+            (camera(rng, "brown-conrady", k + [0.0, 0.0, 0.0, 2e-4]), "rational_polynomial", k + [0.0, 0.0, 0.0, 2e-4]),
             (camera(rng, "kannala-brandt18", k + [0.0] * 14), "equidistant", k)):
         written = formats.parse_yaml(ros_camera_info.write_ros_camera_info({"cameras": [cam]}))
         assert written["distortion_model"] == ros_model

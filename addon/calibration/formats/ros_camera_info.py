@@ -20,7 +20,9 @@ equidistant (4: k1..k4)                    kannala-brandt4
 =========================================  ==========================================
 
 calibration.json gets the manual's ``brown-conrady`` (8 or 14 coefficients, the counts the SDK
-reads): the terms ROS leaves out are OpenCV's zeros, so the lens is the same.
+reads): the terms ROS leaves out are OpenCV's zeros, so the lens is the same. Writing, 8 whose
+k4, k5, k6 are 0.0 go back to ``plumb_bob`` (k1 k2 p1 p2 k3), so ROS -> calibration.json -> ROS
+keeps a ``plumb_bob`` file's model.
 
 ROS has no IMU extrinsics: reading gives ``imuToCamera`` = identity, writing ignores it.
 ``rectification_matrix`` and ``projection_matrix`` describe stereo rectification, which a
@@ -35,6 +37,8 @@ value of the document the file cannot hold (``imuToCamera`` unless the identity,
 """
 
 from __future__ import annotations
+
+import math
 
 from ...errors import CalibrationError, join_path
 from .common import (Fields, document_cameras, dropped, equidistant_coefficients, identity, is_identity, load_mapping,
@@ -171,11 +175,17 @@ def _ros_distortion(cam):
             return "plumb_bob", c + [0.0]
         if len(c) == 5:
             return "plumb_bob", c
+        if len(c) == 8 and all(_positive_zero(x) for x in c[5:]):  # -0.0 keeps its sign in rational_polynomial
+            return "plumb_bob", c[:5]
         return "rational_polynomial", c
     if cam.model in ("kannala-brandt4", "kannala-brandt18"):
         return "equidistant", equidistant_coefficients(cam, "ROS equidistant")
     raise CalibrationError(f"model {cam.model!r} has no ROS camera_info distortion model "
                            "(plumb_bob, rational_polynomial, equidistant)", f"{cam.path}.model")
+
+
+def _positive_zero(value: float) -> bool:
+    return value == 0.0 and math.copysign(1.0, value) > 0.0
 
 
 def load(path) -> dict:
