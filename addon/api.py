@@ -70,7 +70,9 @@ def load(path: str | os.PathLike, format: str | None = None, *, warnings: list[s
     ``path``: a calibration.json, Kalibr camchain, ROS camera_info or OpenCV stereo YAML file.
     ``format``: one of :data:`FORMATS`; default: told from the content (:func:`detect_format`).
     ``warnings``: a list to append one line to for each value of another format's file that
-    calibration.json cannot hold (nothing is dropped silently).
+    calibration.json cannot hold (nothing is dropped silently), and for each camera of a
+    calibration.json the Spectacular AI SDK does not read: ``brown-conrady`` with OpenCV's 4, 5
+    or 12 coefficients (read as they are; another format's file gives the manual's 8 or 14).
 
     Returns the :class:`Calibration`, every number exactly as the file spells it (for
     calibration.json the Python ``int`` or ``float`` ``json`` reads). Raises
@@ -162,7 +164,10 @@ def convert(source: str | os.PathLike, target: str | os.PathLike, format: str | 
     ``format``: the target's (default: from its name, as :func:`dump`); ``source_format``: the
     source's (default: from its content). A ROS target holds one camera: a calibration with
     several is written one file per camera (``left.yaml`` -> ``left_cam0.yaml``,
-    ``left_cam1.yaml``). ``warnings``: a list to append what the target format cannot hold to.
+    ``left_cam1.yaml``). ``warnings``: a list to append what the target format cannot hold to. A
+    calibration.json target gets every ``brown-conrady`` camera in the manual's form, the 8 or 14
+    coefficients the SDK reads (4 or 5 with zeros added, 12 with tauX = tauY = 0: the same lens), a
+    warning line each.
 
     Returns the paths written. Raises :class:`CalibrationError` naming the file and field.
     """

@@ -194,6 +194,8 @@ def parse_any(data: bytes, name: str | None = None, fmt: str | None = None,
         raise CalibrationError(f"unknown input format {fmt!r} (known: {', '.join(FORMATS)})", file=name)
     if fmt == "json":
         calibration = document.loads(data, file=name)
+        if warnings is not None:
+            warnings += document.manual_form_warnings(calibration, name)
         return calibration, fmt, data.decode("utf-8-sig")
     if fmt == "kalibr-target":
         raise CalibrationError("a Kalibr calibration target, not a camera calibration", file=name)
@@ -457,7 +459,8 @@ def validate(paths: Sequence[str], fmt: str | None = None) -> list[FileResult]:
             return FileResult(path, True, found, details={"summary": "IMU noise: " + ", ".join(
                 f"{key} {getattr(noise, key):g}" for key in ("gyroscope_noise_density", "accelerometer_noise_density"))})
         calibration, found = load_any(path, found)
-        return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)})
+        return FileResult(path, True, found, details={"summary": summary(calibration), "cameras": len(calibration.cameras)},
+                          warnings=document.manual_form_warnings(calibration, path))
 
     return run_each(paths, work)
 
@@ -557,9 +560,14 @@ def convert(inputs: Sequence[str], output: str, to: str | None = None, fmt: str 
     root = common_folder(inputs)
 
     def plan(path):
-        warnings: list[str] = []  # what the input has that calibration.json cannot hold
+        warnings: list[str] = []  # what the input has that calibration.json cannot hold (or the SDK cannot read)
         calibration, found = load_any(path, fmt, warnings)
         target_format = to if into_folder else output_format(output, to)
+        if target_format == "json":
+            # a calibration.json is made for the SDK: in the manual's form, said instead of the advice to make it
+            advice = set(document.manual_form_warnings(calibration, os.path.basename(path)))
+            warnings = [w for w in warnings if w not in advice] + document.manual_form_warnings(calibration, written=True)
+            calibration = document.in_manual_form(calibration)
         base = output_path_for(path, output, target_format, root=root) if into_folder else output
         if target_format == "ros" and camera is None and len(calibration.cameras) > 1:
             # ROS holds one camera per file: one file per camera

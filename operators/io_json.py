@@ -74,7 +74,9 @@ as an IMU, its cameras and the output frame"""
             return {"CANCELLED"}
         # parse everything and find the rigs to update first: a bad file leaves the scene as it was
         work = []
-        dropped = []  # what a Kalibr, ROS or OpenCV file has that calibration.json cannot hold
+        # what a Kalibr, ROS or OpenCV file has that calibration.json cannot hold, and a calibration.json's
+        # coefficients the SDK does not read (brown-conrady 4, 5 or 12: imported and exported as they are)
+        dropped = []
         for path in paths:
             name = os.path.splitext(os.path.basename(path))[0]
             try:

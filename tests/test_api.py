@@ -132,7 +132,9 @@ def numbers(camera) -> tuple:
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: Path(p).relative_to(ROOT).as_posix())
 def test_to_kalibr_and_back(path, tmp_path):
-    calibration = api.load(path)
+    read: list[str] = []  # the stereo example's brown-conrady 4, which the SDK does not read
+    calibration = api.load(path, warnings=read)
+    assert len(read) == sum(c.model == "brown-conrady" and len(c.distortion_coefficients) == 4 for c in calibration.cameras)
     warnings: list[str] = []
     text = api.dumps(calibration, "kalibr", warnings=warnings)
     back = api.loads(text, "kalibr")
@@ -143,7 +145,7 @@ def test_to_kalibr_and_back(path, tmp_path):
     kalibr_file = tmp_path / "rig-camchain.yaml"
     file_warnings: list[str] = []
     assert api.convert(path, kalibr_file, warnings=file_warnings) == [str(kalibr_file)]
-    assert kalibr_file.read_text() == text and file_warnings == warnings
+    assert kalibr_file.read_text() == text and file_warnings == read + warnings
     assert api.detect_format(kalibr_file) == "kalibr"
     assert api.convert(kalibr_file, tmp_path / "back.json") == [str(tmp_path / "back.json")]
     assert api.load(tmp_path / "back.json") == back

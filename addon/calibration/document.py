@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import shlex
 import struct
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
@@ -41,17 +42,65 @@ MANUAL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
 }
 
 
+def manual_count(model: str, count: int) -> int:
+    """How many coefficients the manual writes for ``count`` of ``model``: ``brown-conrady``'s
+    4 and 5 as 8, 12 as 14; any other count as it is."""
+    counts = MANUAL_COEFFICIENT_COUNTS.get(model)
+    if counts is None or count in counts:
+        return count
+    return min(n for n in counts if n > count)
+
+
 def manual_coefficients(model: str, coefficients: Sequence) -> tuple:
     """``coefficients`` of ``model`` in the manual's form: ``brown-conrady``'s OpenCV counts 4
     (k1, k2, p1, p2) and 5 (+ k3) as 8 (+ k4, k5, k6), 12 (+ s1..s4) as 14 (+ tauX, tauY), the
     added terms 0.0: OpenCV's model (and the project's) with them zero is the same lens, every
     projected pixel the same bits. Any other count or model: ``coefficients`` as they are."""
-    counts = MANUAL_COEFFICIENT_COUNTS.get(model)
     coefficients = tuple(coefficients)
-    if counts is None or len(coefficients) in counts:
-        return coefficients
-    count = min(n for n in counts if n > len(coefficients))
-    return coefficients + (0.0,) * (count - len(coefficients))
+    return coefficients + (0.0,) * (manual_count(model, len(coefficients)) - len(coefficients))
+
+
+def not_in_manual_form(calibration: "Calibration") -> list[tuple[int, int]]:
+    """``(camera index, coefficient count)`` of each camera whose coefficients are not in the
+    manual's form (``brown-conrady`` with 4, 5 or 12), which the SDK's VIO refuses."""
+    return [(index, len(camera.distortion_coefficients)) for index, camera in enumerate(calibration.cameras)
+            if manual_count(camera.model, len(camera.distortion_coefficients)) != len(camera.distortion_coefficients)]
+
+
+#: the coefficients the manual's form adds to brown-conrady's 4, 5 and 12
+_ADDED_TERMS = {4: "k3..k6", 5: "k4, k5, k6", 12: "tauX, tauY"}
+
+
+def manual_form_warnings(calibration: "Calibration", name: str | None = None, written: bool = False) -> list[str]:
+    """A warning for each camera whose coefficients the Spectacular AI SDK does not read
+    (``brown-conrady`` with OpenCV's 4, 5 or 12: its VIO refuses them, "must be 8 or 14"), with
+    the command that writes the file in the manual's form (``name``: the file's). The file itself
+    is read, kept and exported as it is. ``written``: the line for a copy made in that form
+    (:func:`in_manual_form`, what ``convert`` writes) instead."""
+    lines = []
+    for index, count in not_in_manual_form(calibration):
+        path = f"cameras[{index}].distortionCoefficients"
+        form = f"{manual_count('brown-conrady', count)} ({_ADDED_TERMS[count]} = 0"
+        if written:
+            lines.append(f"{path}: brown-conrady with {count} coefficients written with {form}: the same lens), the "
+                         "manual's form, which the Spectacular AI SDK reads")
+        else:
+            command = f"convert {shlex.quote(name) if name else 'FILE'} OUT.json"
+            lines.append(f"{path}: brown-conrady with {count} coefficients: the Spectacular AI SDK reads 8 or 14 (the "
+                         f"manual's forms) and refuses this file; {command} writes the same lens with {form})")
+    return lines
+
+
+def in_manual_form(calibration: "Calibration") -> "Calibration":
+    """``calibration`` with every camera's coefficients in the manual's form
+    (:func:`manual_coefficients`): the same lenses, every other value and field as it is."""
+    short = {index for index, _count in not_in_manual_form(calibration)}
+    if not short:
+        return calibration
+    cameras = [camera.with_changes(distortion_coefficients=manual_coefficients(camera.model,
+                                                                               camera.distortion_coefficients))
+               if index in short else camera for index, camera in enumerate(calibration.cameras)]
+    return calibration.with_changes(cameras=cameras)
 
 
 #: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the

@@ -741,6 +741,28 @@ def test_import_reads_kalibr_ros_and_opencv_yaml(bpy_scene, tmp_path, name, fmt)
     assert same_bits(export_file(bpy, tmp_path / "out.json"), calibration.to_json())
 
 
+@pytest.mark.parametrize("count", [4, 5, 12])
+def test_brown_conrady_outside_the_manuals_form_imports_with_a_warning_and_exports_as_it_is(bpy_scene, tmp_path,
+                                                                                          capfd, count):
+    """A calibration.json of OpenCV's 4, 5 or 12 brown-conrady coefficients: the import reports a
+    WARNING per camera (the SDK reads 8 or 14), the export writes the file's bytes again."""
+    bpy = bpy_scene
+    path = tmp_path / "rig.json"
+    text = json.dumps(model_document("brown-conrady", count), indent=2) + "\n"
+    path.write_text(text)
+    capfd.readouterr()
+    import_file(bpy, path)
+    warnings = [line for line in capfd.readouterr().out.splitlines() if line.startswith("Warning: ")]
+    assert [line.split(": ")[2] for line in warnings] == [f"cameras[{i}].distortionCoefficients" for i in (0, 1)]
+    assert all(f"rig.json: cameras[{i}].distortionCoefficients: brown-conrady with {count} coefficients: the Spectacular "
+               "AI SDK reads 8 or 14" in line for i, line in enumerate(warnings))
+    export_file(bpy, tmp_path / "out.json")
+    assert (tmp_path / "out.json").read_text() == text
+    imported = FORMATS_DATA / "euroc_stereo_opencv.yaml"  # another format's file: the manual's 8, no such warning
+    import_file(bpy, imported)
+    assert "Spectacular AI SDK" not in capfd.readouterr().out
+
+
 def test_bad_yaml_is_refused_naming_the_file_and_field(bpy_scene, tmp_path):
     bpy = bpy_scene
     import_file(bpy, EXAMPLE)

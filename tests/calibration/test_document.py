@@ -219,3 +219,38 @@ def test_an_unknown_field_near_a_known_one_still_round_trips_when_nothing_is_mis
     del doc["cameras"][0]["imageHeight"]
     with pytest.raises(CalibrationError, match=r"imageHeight: missing field$"):
         document.loads(json.dumps(doc))
+
+
+@pytest.mark.parametrize("count, manual, added", [(4, 8, "k3..k6"), (5, 8, "k4, k5, k6"), (12, 14, "tauX, tauY")])
+def test_brown_conrady_outside_the_manuals_form_is_kept_and_warned_of(count, manual, added):
+    """OpenCV's 4, 5 and 12 coefficients are read and written as they are (numbers are the
+    user's), with a warning per camera: the SDK reads 8 or 14. ``in_manual_form`` is the copy
+    ``convert`` writes: the same numbers, zeros added, every other field as it was."""
+    source = model_document("brown-conrady", count)
+    text = json.dumps(source, indent=2)
+    calibration = document.loads(text, file="rig.json")
+    assert json_text.validated_text(calibration, keep_text=text) == text  # import, export: the same bytes
+    assert same_bits(json.loads(json_text.dumps(calibration)), source)
+    assert document.not_in_manual_form(calibration) == [(0, count), (1, count)]
+    assert document.manual_form_warnings(calibration, "my rig.json") == [
+        f"cameras[{i}].distortionCoefficients: brown-conrady with {count} coefficients: the Spectacular AI SDK reads "
+        f"8 or 14 (the manual's forms) and refuses this file; convert 'my rig.json' OUT.json writes the same lens "
+        f"with {manual} ({added} = 0)" for i in (0, 1)]
+    assert document.manual_form_warnings(calibration, written=True)[1] == (
+        f"cameras[1].distortionCoefficients: brown-conrady with {count} coefficients written with {manual} ({added} = 0: "
+        "the same lens), the manual's form, which the Spectacular AI SDK reads")
+    padded = document.in_manual_form(calibration)
+    expected = json.loads(json.dumps(source))
+    for camera in expected["cameras"]:
+        camera["distortionCoefficients"] += [0.0] * (manual - count)
+    assert same_bits(padded.to_json(), expected)  # unknown fields and their places too
+    assert document.not_in_manual_form(padded) == [] and document.manual_form_warnings(padded) == []
+    assert document.in_manual_form(padded) is padded
+
+
+@pytest.mark.parametrize("model,count", [m for m in MODELS if m not in (("brown-conrady", 4), ("brown-conrady", 5),
+                                                                         ("brown-conrady", 12))])
+def test_every_other_model_and_count_is_the_manuals_form(model, count):
+    calibration = document.parse_calibration(model_document(model, count))
+    assert document.manual_form_warnings(calibration) == []
+    assert document.in_manual_form(calibration) is calibration

@@ -601,3 +601,41 @@ def test_convert_warns_of_every_value_the_target_cannot_hold(extension, tmp_path
     # calibration.json to calibration.json holds everything
     code, report, _err = _json_run(handler, capfd, "convert", tmp_path / "in.json", tmp_path / "copy.json")
     assert code == 0 and report["files"][0]["warnings"] == []
+
+
+FORMATS_DATA = ROOT / "tests" / "data" / "formats"
+
+
+def test_brown_conrady_for_the_sdk_in_the_manuals_form(tmp_path):
+    """A calibration.json of OpenCV's 4, 5 or 12 brown-conrady coefficients: validate passes with
+    a warning per camera (exit 0; ``warnings`` with --json), ``convert`` to a .json writes the
+    manual's 8 or 14 (zeros added) and says so; another format's file converts to the manual's
+    form with no such warning (EuRoC's OpenCV stereo YAML, 4, and camera_info, plumb_bob 5)."""
+    for count, manual in ((4, 8), (5, 8), (12, 14)):
+        source = tmp_path / f"rig{count}.json"
+        source.write_text(json.dumps(model_document("brown-conrady", count), indent=2))
+        job = run_launcher("validate", "--json", source)
+        assert job.returncode == 0, job.stdout + job.stderr
+        (result,) = json.loads(job.stdout)["files"]
+        assert result["ok"] and len(result["warnings"]) == 2
+        assert result["warnings"][1].startswith(f"cameras[1].distortionCoefficients: brown-conrady with {count} "
+                                                "coefficients: the Spectacular AI SDK reads 8 or 14")
+        assert f"convert {source} OUT.json writes the same lens with {manual}" in result["warnings"][1]
+        job = run_launcher("convert", "--json", source, tmp_path / f"sdk{count}.json")
+        assert job.returncode == 0, job.stdout + job.stderr
+        (result,) = json.loads(job.stdout)["files"]
+        assert [w.split(":")[0] for w in result["warnings"]] == [f"cameras[{i}].distortionCoefficients" for i in (0, 1)]
+        assert f"written with {manual}" in result["warnings"][0]
+        padded = model_document("brown-conrady", count)
+        for camera in padded["cameras"]:
+            camera["distortionCoefficients"] += [0.0] * (manual - count)
+        assert same_bits(json.loads((tmp_path / f"sdk{count}.json").read_text()), padded)
+        assert source.read_text() == json.dumps(model_document("brown-conrady", count), indent=2)  # the input untouched
+    job = run_launcher("validate", "--json", *(tmp_path / f"sdk{count}.json" for count in (4, 5, 12)))
+    assert job.returncode == 0 and [f["warnings"] for f in json.loads(job.stdout)["files"]] == [[], [], []]
+    for name, warnings in (("euroc_stereo_opencv.yaml", []),
+                           ("euroc_cam0_camera_info.yaml", ["camera_name: calibration.json cannot hold it; dropped"])):
+        job = run_launcher("convert", "--json", FORMATS_DATA / name, tmp_path / "euroc.json", "--to", "json")
+        assert job.returncode == 0 and json.loads(job.stdout)["files"][0]["warnings"] == warnings, job.stdout
+        written = json.loads((tmp_path / "euroc.json").read_text())
+        assert [c["distortionCoefficients"][4:] for c in written["cameras"]] == [[0.0] * 4] * len(written["cameras"])
