@@ -183,6 +183,40 @@ def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
     return out
 
 
+def resized(folder: Path, seconds: float, size: tuple[int, int], out: Path, cameras: int = 2) -> Path:
+    """A copy of recording ``folder`` in ``out``, cut to its first ``seconds`` (as
+    :func:`shortened`) and every frame of its first ``cameras`` videos resized to ``size`` (w, h),
+    bilinear: frames of a calibration's image size, for asking the SDK's own camera about a file
+    made for another rig (``sdk_camera_mapping``; the SDK scales a calibration of another size
+    to the frames it is given, 640 / 752 for a 752 x 480 file on 640 x 400 frames, measured).
+    What the frames show does not matter there: only the camera of the first output is read."""
+    import cv2
+
+    out.mkdir(parents=True, exist_ok=True)
+    frames = 0
+    with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
+        for line in source:
+            entry = json.loads(line)
+            if entry["time"] > seconds:
+                break
+            frames += "frames" in entry
+            cut.write(line)
+    if (folder / "vio_config.yaml").exists():
+        (out / "vio_config.yaml").write_bytes((folder / "vio_config.yaml").read_bytes())
+    for name in (_video_name(i) for i in range(cameras)):
+        reader = cv2.VideoCapture(str(folder / name))
+        writer = cv2.VideoWriter(str(out / name), cv2.VideoWriter_fourcc(*"FFV1"), reader.get(cv2.CAP_PROP_FPS), size, True)
+        try:
+            for _ in range(frames):
+                ok, image = reader.read()
+                assert ok, f"{folder / name}: fewer than {frames} frames"
+                writer.write(cv2.resize(image, size, interpolation=cv2.INTER_LINEAR))
+        finally:
+            reader.release()
+            writer.release()
+    return out
+
+
 # --------------------------------------------------------------------------------------------
 # the calibration
 
