@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import shlex
 import struct
 from dataclasses import dataclass, field, replace
 from typing import Any, Sequence
@@ -21,7 +22,8 @@ from ..errors import CalibrationError, did_you_mean, join_path
 from .files import read_input
 
 
-#: coefficient counts each model accepts (the manual, plus OpenCV's 4 and 12 for brown-conrady)
+#: coefficient counts each model accepts: the manual's, and OpenCV's 4, 5 and 12 for brown-conrady
+#: (read and written as they are; the manual writes them as 8 and 14: MANUAL_COEFFICIENT_COUNTS)
 MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "pinhole": (0, 3),
     "brown-conrady": (4, 5, 8, 12, 14),
@@ -31,6 +33,75 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "doublesphere": (2,),
     "eucm": (2,),
 }
+
+#: the counts the manual writes where the project reads more (OpenCV's): the Spectacular AI
+#: SDK's VIO refuses ``brown-conrady`` with 4, 5 or 12 coefficients ("must be 8 or 14"), so a
+#: calibration.json made from another format gets the manual's form (:func:`manual_coefficients`)
+MANUAL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
+    "brown-conrady": (8, 14),
+}
+
+
+def manual_count(model: str, count: int) -> int:
+    """How many coefficients the manual writes for ``count`` of ``model``: ``brown-conrady``'s
+    4 and 5 as 8, 12 as 14; any other count as it is."""
+    counts = MANUAL_COEFFICIENT_COUNTS.get(model)
+    if counts is None or count in counts:
+        return count
+    return min(n for n in counts if n > count)
+
+
+def manual_coefficients(model: str, coefficients: Sequence) -> tuple:
+    """``coefficients`` of ``model`` in the manual's form: ``brown-conrady``'s OpenCV counts 4
+    (k1, k2, p1, p2) and 5 (+ k3) as 8 (+ k4, k5, k6), 12 (+ s1..s4) as 14 (+ tauX, tauY), the
+    added terms 0.0: OpenCV's model (and the project's) with them zero is the same lens, every
+    projected pixel the same bits. Any other count or model: ``coefficients`` as they are."""
+    coefficients = tuple(coefficients)
+    return coefficients + (0.0,) * (manual_count(model, len(coefficients)) - len(coefficients))
+
+
+def not_in_manual_form(calibration: "Calibration") -> list[tuple[int, int]]:
+    """``(camera index, coefficient count)`` of each camera whose coefficients are not in the
+    manual's form (``brown-conrady`` with 4, 5 or 12), which the SDK's VIO refuses."""
+    return [(index, len(camera.distortion_coefficients)) for index, camera in enumerate(calibration.cameras)
+            if manual_count(camera.model, len(camera.distortion_coefficients)) != len(camera.distortion_coefficients)]
+
+
+#: the coefficients the manual's form adds to brown-conrady's 4, 5 and 12
+_ADDED_TERMS = {4: "k3..k6", 5: "k4, k5, k6", 12: "tauX, tauY"}
+
+
+def manual_form_warnings(calibration: "Calibration", name: str | None = None, written: bool = False) -> list[str]:
+    """A warning for each camera whose coefficients the Spectacular AI SDK does not read
+    (``brown-conrady`` with OpenCV's 4, 5 or 12: its VIO refuses them, "must be 8 or 14"), with
+    the command that writes the file in the manual's form (``name``: the file's). The file itself
+    is read, kept and exported as it is. ``written``: the line for a copy made in that form
+    (:func:`in_manual_form`, what ``convert`` writes) instead."""
+    lines = []
+    for index, count in not_in_manual_form(calibration):
+        path = f"cameras[{index}].distortionCoefficients"
+        form = f"{manual_count('brown-conrady', count)} ({_ADDED_TERMS[count]} = 0"
+        if written:
+            lines.append(f"{path}: brown-conrady with {count} coefficients written with {form}: the same lens), the "
+                         "manual's form, which the Spectacular AI SDK reads")
+        else:
+            command = f"convert {shlex.quote(name) if name else 'FILE'} OUT.json"
+            lines.append(f"{path}: brown-conrady with {count} coefficients: the Spectacular AI SDK reads 8 or 14 (the "
+                         f"manual's forms) and refuses this file; {command} writes the same lens with {form})")
+    return lines
+
+
+def in_manual_form(calibration: "Calibration") -> "Calibration":
+    """``calibration`` with every camera's coefficients in the manual's form
+    (:func:`manual_coefficients`): the same lenses, every other value and field as it is."""
+    short = {index for index, _count in not_in_manual_form(calibration)}
+    if not short:
+        return calibration
+    cameras = [camera.with_changes(distortion_coefficients=manual_coefficients(camera.model,
+                                                                               camera.distortion_coefficients))
+               if index in short else camera for index, camera in enumerate(calibration.cameras)]
+    return calibration.with_changes(cameras=cameras)
+
 
 #: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the
 #: model has no meaning (Mei's xi < 0; the unified papers' alpha outside [0, 1], beta <= 0, and a
