@@ -34,7 +34,7 @@ def pair_calibration(model: str = "brown-conrady", relative=(0.004, -0.006, 0.00
                      translation=(-0.08, 0.001, -0.0005)) -> document.Calibration:
     """A 320 x 200 stereo pair: ``imuToCamera_1 = [rotation(relative) | translation] . imuToCamera_0``."""
     if model == "brown-conrady":
-        intrinsics, coefficients = dict(SIZE, focalLengthX=380.0, focalLengthY=380.0), [-0.25, 0.07, 0.0004, -0.0003]
+        intrinsics, coefficients = dict(SIZE, focalLengthX=380.0, focalLengthY=380.0), [-0.25, 0.07, 0.0004, -0.0003, 0.0, 0.0, 0.0, 0.0]
     elif model == "kannala-brandt4":
         intrinsics, coefficients = dict(SIZE, focalLengthX=360.0, focalLengthY=360.0), list(KANNALA_BRANDT4)
     else:
