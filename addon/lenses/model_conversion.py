@@ -28,14 +28,16 @@ is Brown-Conrady ``[k1, k2, p1, p2]``, and Kannala-Brandt-18 with its extra term
 Kannala-Brandt-4.
 
 The new model gets the smallest coefficient count that holds every carried non-neutral value
-(a missing coefficient is zero, EUCM's beta one, so a neutral value needs no slot).
+(a missing coefficient is zero, EUCM's beta one, so a neutral value needs no slot) among the
+counts the manual writes: Brown-Conrady as 8 or 14 (``document.manual_count``), the forms the
+Spectacular AI SDK reads, never OpenCV's 4, 5 or 12.
 """
 
 from __future__ import annotations
 
 from typing import Sequence
 
-from ..calibration.document import MODEL_COEFFICIENT_COUNTS
+from ..calibration.document import MODEL_COEFFICIENT_COUNTS, manual_count
 from ..errors import CalibrationError
 
 _BROWN_CONRADY = ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tx", "ty")
@@ -83,7 +85,8 @@ def convert_coefficients(from_model: str, coefficients: Sequence[float], to_mode
     carried = {name: value for name, value in zip(names, coefficients) if name in target}
     needed = max((target.index(name) + 1 for name, value in carried.items()
                   if value != NEUTRAL_VALUES.get(name, 0.0)), default=0)
-    count = min(n for n in MODEL_COEFFICIENT_COUNTS[to_model] if n >= needed)
+    # the fewest the manual writes: brown-conrady as 8 or 14, the forms the SDK reads
+    count = manual_count(to_model, min(n for n in MODEL_COEFFICIENT_COUNTS[to_model] if n >= needed))
     return tuple(carried.get(name, NEUTRAL_VALUES.get(name, 0.0)) for name in target[:count])
 
 

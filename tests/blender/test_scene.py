@@ -209,18 +209,18 @@ def test_edit_intrinsics_in_the_panel_fields(bpy_scene, tmp_path):
     props.model = "brown-conrady"  # fisheye terms are not Brown-Conrady's: zeroed
     out = export_file(bpy, tmp_path / "out.json")
     source["cameras"][0]["model"] = "brown-conrady"
-    source["cameras"][0]["distortionCoefficients"] = [0.0, 0.0, 0.0, 0.0]
+    source["cameras"][0]["distortionCoefficients"] = [0.0] * 8  # the manual's form, which the SDK reads
     assert same_bits(out, source)
 
 
 @pytest.mark.parametrize("start,count,steps", [
     ("kannala-brandt4", 4, [("omnidir", lambda c: [0.0] * 6)]),
     ("brown-conrady", 5, [("omnidir", lambda c: [c[0], c[1], 0.0, 0.0, c[2], c[3]]),
-                          ("brown-conrady", lambda c: c[:4])]),
-    ("omnidir", 6, [("brown-conrady", lambda c: [c[0], c[1], c[4], c[5]])]),
+                          ("brown-conrady", lambda c: c[:4] + [0.0] * 4)]),
+    ("omnidir", 6, [("brown-conrady", lambda c: [c[0], c[1], c[4], c[5]] + [0.0] * 4)]),
     ("kannala-brandt4", 4, [("kannala-brandt18", lambda c: c + [0.0] * 14), ("kannala-brandt4", lambda c: c)]),
     ("kannala-brandt18", 18, [("kannala-brandt4", lambda c: c[:4])]),
-    ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2]])]),
+    ("pinhole", 3, [("brown-conrady", lambda c: [c[0], c[1], 0.0, 0.0, c[2], 0.0, 0.0, 0.0])]),
     ("doublesphere", 2, [("eucm", lambda c: [c[1], 1.0]), ("omnidir", lambda c: [0.0] * 6),
                          ("doublesphere", lambda c: [0.0, 0.0])]),
 ])

@@ -46,14 +46,15 @@ def test_brown_conrady_to_omnidir_keeps_k1_k2_p1_p2_in_their_slots():
 def test_omnidir_to_brown_conrady_keeps_k1_k2_p1_p2():
     k1, k2, _s, _xi, p1, p2 = OMNIDIR
     out = convert_coefficients("omnidir", OMNIDIR, "brown-conrady")
-    assert _bits(out) == _bits((k1, k2, p1, p2))  # the smallest count that holds them: 4
+    # the smallest count the manual writes that holds them: 8 (the SDK reads 8 or 14, not OpenCV's 4)
+    assert _bits(out) == _bits((k1, k2, p1, p2, 0.0, 0.0, 0.0, 0.0))
 
 
 @pytest.mark.parametrize("count", [4, 5, 8, 12, 14])
 def test_brown_conrady_to_omnidir_and_back(count):
     source = tuple(COEFFICIENTS[("brown-conrady", count)])
     back = convert_coefficients("omnidir", convert_coefficients("brown-conrady", source, "omnidir"), "brown-conrady")
-    assert _bits(back) == _bits(source[:4])
+    assert _bits(back) == _bits(source[:4] + (0.0,) * 4)
 
 
 def test_kannala_brandt4_and_18_share_their_first_four():
@@ -63,7 +64,7 @@ def test_kannala_brandt4_and_18_share_their_first_four():
 
 
 def test_fisheye_and_brown_conrady_terms_do_not_mix():
-    assert convert_coefficients("kannala-brandt4", KB4, "brown-conrady") == (0.0,) * 4
+    assert convert_coefficients("kannala-brandt4", KB4, "brown-conrady") == (0.0,) * 8
     assert convert_coefficients("kannala-brandt18", KB18, "pinhole") == ()
     assert convert_coefficients("brown-conrady", BC5, "kannala-brandt4") == (0.0,) * 4
     assert convert_coefficients("omnidir", OMNIDIR, "kannala-brandt18") == (0.0,) * 18
@@ -71,25 +72,27 @@ def test_fisheye_and_brown_conrady_terms_do_not_mix():
 
 def test_pinhole_radial_terms_are_brown_conrady_k1_k2_k3():
     k1, k2, k3 = COEFFICIENTS[("pinhole", 3)]
-    # k3 is Brown-Conrady's fifth coefficient: 5 are needed to hold it
-    assert _bits(convert_coefficients("pinhole", (k1, k2, k3), "brown-conrady")) == _bits((k1, k2, 0.0, 0.0, k3))
-    assert _bits(convert_coefficients("pinhole", (k1, k2, 0.0), "brown-conrady")) == _bits((k1, k2, 0.0, 0.0))
+    # k3 is Brown-Conrady's fifth coefficient; the manual writes 5 as 8
+    assert _bits(convert_coefficients("pinhole", (k1, k2, k3), "brown-conrady")) == _bits((k1, k2, 0.0, 0.0, k3, 0.0, 0.0, 0.0))
+    assert _bits(convert_coefficients("pinhole", (k1, k2, 0.0), "brown-conrady")) == _bits((k1, k2) + (0.0,) * 6)
     assert _bits(convert_coefficients("brown-conrady", BC5, "pinhole")) == _bits((BC5[0], BC5[1], BC5[4]))
     assert convert_coefficients("brown-conrady", (0.0, 0.0, 0.001, 0.0), "pinhole") == ()  # p1 cannot go
-    assert convert_coefficients("pinhole", (), "brown-conrady") == (0.0,) * 4
+    assert convert_coefficients("pinhole", (), "brown-conrady") == (0.0,) * 8
     assert _bits(convert_coefficients("pinhole", (k1, k2, k3), "omnidir")) == _bits((k1, k2, 0.0, 0.0, 0.0, 0.0))
 
 
 def test_smallest_count_that_holds_every_carried_value():
+    """Among the counts the manual writes: Brown-Conrady as 8 or 14 (the SDK refuses OpenCV's 4,
+    5 and 12); the models without such a rule take their smallest count that holds the values."""
     k8 = COEFFICIENTS[("brown-conrady", 8)]
-    assert len(convert_coefficients("omnidir", OMNIDIR, "brown-conrady")) == 4
-    assert len(convert_coefficients("pinhole", (0.1, 0.0, 0.0), "brown-conrady")) == 4
-    assert len(convert_coefficients("pinhole", (0.1, 0.0, 0.2), "brown-conrady")) == 5
-    assert len(convert_coefficients("pinhole", (0.0, 0.0, 0.0), "brown-conrady")) == 4
+    assert len(convert_coefficients("omnidir", OMNIDIR, "brown-conrady")) == 8
+    assert len(convert_coefficients("pinhole", (0.1, 0.0, 0.0), "brown-conrady")) == 8
+    assert len(convert_coefficients("pinhole", (0.1, 0.0, 0.2), "brown-conrady")) == 8
+    assert len(convert_coefficients("pinhole", (0.0, 0.0, 0.0), "brown-conrady")) == 8
     assert len(convert_coefficients("brown-conrady", (0.0,) * 4, "pinhole")) == 0
     assert len(convert_coefficients("brown-conrady", (0.1, 0.0, 0.0, 0.0), "pinhole")) == 3
     assert len(convert_coefficients("brown-conrady", k8, "pinhole")) == 3
-    assert len(convert_coefficients("kannala-brandt4", KB4, "brown-conrady")) == 4
+    assert len(convert_coefficients("kannala-brandt4", KB4, "brown-conrady")) == 8
 
 
 def test_the_same_model_is_left_alone():
