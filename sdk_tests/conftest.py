@@ -65,23 +65,26 @@ class Model:
     # radtan8's to 4.4 m); None: all of it, the IMU too
     pinhole: bool = False  # that cut undistorted to a pinhole (oracle.shortened(pinhole=True))
     kalibr: str = ""  # what Kalibr's camchain gets: "camera_model/distortion_model", or "refused [i]"
+    cameras_only: bool = False  # the whole recording with --visual_only (a cut always is)
 
     @property
     def visual_only(self) -> bool:
-        return self.seconds is not None
+        return self.seconds is not None or self.cameras_only
 
 
 #: every --cam_model sai-cli calibrate offers, what 1.54.0 writes for it, and the input it runs on:
 #: the recordings' own models (the ``calibration`` fixture's runs), ds and eucm on the whole
-#: recordings, the others on their first 2 s (60 frames), kb18 on 3 s (fitted to 2 s it is 15-33 px
-#: from the truth at the corners; each of these 5-15 s instead of 60-120 s)
+#: recordings, the others on their first 2 s (60 frames; each 5-15 s instead of 60-120 s), kb18 on
+#: the whole recording with the cameras only: its 18 terms are degenerate with the focal lengths on
+#: a cut (fitted to 2 s 15-33 px from the truth at the corners; to 3 s, medians of 0.6-1.5 px in four
+#: runs and 50-73 px in a fifth, fx 249 and 223 for 345), on 15 s fx 345.0-345.1 in each of 3 runs
 MODELS = (
     Model("kb4", "kb4", "kannala-brandt4", 4, kalibr="pinhole/equidistant"),
     Model("pinhole-radtan6", "brown-conrady", "brown-conrady", 8, (6, 7), kalibr="refused [4]"),
     Model("ds", "kb4", "doublesphere", 2, kalibr="ds/none"),
     Model("kb2", "kb4", "kannala-brandt4", 4, (2, 3), 2.0, kalibr="pinhole/equidistant"),
     Model("kb3", "kb4", "kannala-brandt4", 4, (3,), 2.0, kalibr="pinhole/equidistant"),
-    Model("kb18", "kb4", "kannala-brandt18", 18, (), 3.0, kalibr="refused [4]"),
+    Model("kb18", "kb4", "kannala-brandt18", 18, (), kalibr="refused [4]", cameras_only=True),
     # the Brown-Conrady lens is no pinhole (sai-cli's pinhole fit of the whole recording: 496 px
     # reprojection error, its cameras 134 degrees apart): its frames undistorted to the pinhole
     # of the same intrinsics

@@ -32,11 +32,12 @@ MAIN_PYTHON = ROOT / ".venv" / "bin" / "python"  # Blender 5.2's bpy: the previe
 PREVIEW_TOLERANCE_PX = 0.2
 SDK_CAMERA_TOLERANCE_PX = 1e-3  # the SDK's pixels are float32: 1.2e-5 px apart from the core's measured
 LENS_MEDIAN_PX = 1.0  # the lens against the truth at the detected corners, median
-#: kb18's 18 terms are degenerate with the focal lengths on the 3 s cut: the SDK's fit differs
-#: from run to run (medians of 0.7 and 1.49 px at the corners measured, each within a pixel or so
-#: of the true lens): a looser sane bound for it. What its coefficients mean is witnessed by
-#: test_the_sdks_own_camera_is_the_cores_model (1.2e-5 px), not by this fit.
-LENS_MEDIAN_PX_OF = {"kb18": 2.0}
+#: kb18's 18 terms are degenerate with one another: its fit of the whole recording differs from
+#: run to run in the l, m, i, j terms (fx the same to 0.01 px), medians of 0.07-0.72 px (cameras[0])
+#: and 0.86-0.91 px (cameras[1]) in 4 runs: a looser sane bound for it, well below a failed fit's
+#: 50-73 px. What its coefficients mean is witnessed by test_the_sdks_own_camera_is_the_cores_model
+#: (1.2e-5 px), not by this fit.
+LENS_MEDIAN_PX_OF = {"kb18": 1.5}
 
 
 def _name(run, model) -> str:
