@@ -117,6 +117,39 @@ def _video_name(camera: int) -> str:
     return "data.mkv" if camera == 0 else f"data{camera + 1}.mkv"
 
 
+def _cut_data(folder: Path, seconds: float, out: Path) -> int:
+    """``folder``'s ``data.jsonl`` lines up to ``seconds`` into ``out`` (and its vio_config.yaml);
+    how many ``frames`` lines it kept."""
+    frames = 0
+    with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
+        for line in source:
+            entry = json.loads(line)
+            if entry["time"] > seconds:
+                break
+            frames += "frames" in entry
+            cut.write(line)
+    if (folder / "vio_config.yaml").exists():
+        (out / "vio_config.yaml").write_bytes((folder / "vio_config.yaml").read_bytes())
+    return frames
+
+
+def _rewrite_video(source: Path, target: Path, frames: int, size: tuple[int, int], change) -> None:
+    """The first ``frames`` frames of the video ``source``, each through ``change``, as an FFV1
+    video ``target`` of ``size`` (w, h)."""
+    import cv2
+
+    reader = cv2.VideoCapture(str(source))
+    writer = cv2.VideoWriter(str(target), cv2.VideoWriter_fourcc(*"FFV1"), reader.get(cv2.CAP_PROP_FPS), size, True)
+    try:
+        for _ in range(frames):
+            ok, image = reader.read()
+            assert ok, f"{source}: fewer than {frames} frames"
+            writer.write(change(image))
+    finally:
+        reader.release()
+        writer.release()
+
+
 def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
     """A copy of recording ``folder`` cut to its first ``seconds``, in ``folder/first-<s>s/``:
     the ``data.jsonl`` lines up to that time and as many frames of each video (``sai-cli
@@ -144,21 +177,12 @@ def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
     out.mkdir(exist_ok=True)
     stamp.unlink(missing_ok=True)
     lenses = [camera_model_from_json(entry) for entry in truth["cameras"]]  # the truth's, before a pinhole replaces them
-    frames = 0
-    with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
-        for line in source:
-            entry = json.loads(line)
-            if entry["time"] > seconds:
-                break
-            frames += "frames" in entry
-            cut.write(line)
+    frames = _cut_data(folder, seconds, out)
     if pinhole:
         for entry in truth["cameras"]:
             entry["model"] = "pinhole"
             entry.pop("distortionCoefficients", None)
     (out / "calibration.json").write_text(json.dumps(truth, indent=4) + "\n")
-    if (folder / "vio_config.yaml").exists():
-        (out / "vio_config.yaml").write_bytes((folder / "vio_config.yaml").read_bytes())
     for camera, name in enumerate(videos):
         if not pinhole:
             subprocess.run(["ffmpeg", "-v", "error", "-y", "-i", str(folder / name), "-frames:v", str(frames),
@@ -168,17 +192,9 @@ def shortened(folder: Path, seconds: float, pinhole: bool = False) -> Path:
         table = remap_table(lens, pinhole_model(lens.width, lens.height, lens.fx, lens.fy, lens.cx, lens.cy))
         inside = (table[..., 0] >= 0) & (table[..., 0] <= lens.width - 1) & (table[..., 1] >= 0) & (table[..., 1] <= lens.height - 1)
         assert inside.all(), f"{folder.name} cameras[{camera}]: the pinhole sees beyond the lens's image"
-        reader = cv2.VideoCapture(str(folder / name))
-        writer = cv2.VideoWriter(str(out / name), cv2.VideoWriter_fourcc(*"FFV1"), reader.get(cv2.CAP_PROP_FPS),
-                                 (lens.width, lens.height), True)
-        try:
-            for _ in range(frames):
-                ok, image = reader.read()
-                assert ok, f"{folder / name}: fewer than {frames} frames"
-                writer.write(cv2.remap(image, table, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
-        finally:
-            reader.release()
-            writer.release()
+        _rewrite_video(folder / name, out / name, frames, (lens.width, lens.height),
+                       lambda image, table=table: cv2.remap(image, table, None, cv2.INTER_LINEAR,
+                                                            borderMode=cv2.BORDER_REPLICATE))
     stamp.write_text(json.dumps(made))
     return out
 
@@ -193,27 +209,10 @@ def resized(folder: Path, seconds: float, size: tuple[int, int], out: Path, came
     import cv2
 
     out.mkdir(parents=True, exist_ok=True)
-    frames = 0
-    with open(folder / "data.jsonl", encoding="utf-8") as source, open(out / "data.jsonl", "w", encoding="utf-8") as cut:
-        for line in source:
-            entry = json.loads(line)
-            if entry["time"] > seconds:
-                break
-            frames += "frames" in entry
-            cut.write(line)
-    if (folder / "vio_config.yaml").exists():
-        (out / "vio_config.yaml").write_bytes((folder / "vio_config.yaml").read_bytes())
+    frames = _cut_data(folder, seconds, out)
     for name in (_video_name(i) for i in range(cameras)):
-        reader = cv2.VideoCapture(str(folder / name))
-        writer = cv2.VideoWriter(str(out / name), cv2.VideoWriter_fourcc(*"FFV1"), reader.get(cv2.CAP_PROP_FPS), size, True)
-        try:
-            for _ in range(frames):
-                ok, image = reader.read()
-                assert ok, f"{folder / name}: fewer than {frames} frames"
-                writer.write(cv2.resize(image, size, interpolation=cv2.INTER_LINEAR))
-        finally:
-            reader.release()
-            writer.release()
+        _rewrite_video(folder / name, out / name, frames, size,
+                       lambda image: cv2.resize(image, size, interpolation=cv2.INTER_LINEAR))
     return out
 
 
