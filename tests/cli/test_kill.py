@@ -105,6 +105,17 @@ def _same_file(name: str, got: bytes, want: bytes, scratch: Path) -> bool:
     return False
 
 
+def _where_they_differ(names, got: dict, want: dict) -> str:
+    """For a failure's message: each file's size and the bytes about its first difference."""
+    lines = []
+    for name in names:
+        a, b = got[name], want[name]
+        at = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+        lines.append(f"{name}: {len(a)} bytes against {len(b)}, first difference at {at}: "
+                     f"{a[max(0, at - 60):at + 60]!r} against {b[max(0, at - 60):at + 60]!r}")
+    return "the run after the kills wrote other files than the first: " + "; ".join(lines)
+
+
 def _temp_files(folder: Path) -> list[str]:
     return sorted(str(p) for p in folder.rglob("*") if files._TEMP_NAME.fullmatch(p.name))
 
@@ -174,7 +185,8 @@ def test_kill_leaves_the_old_or_the_new_output_and_the_next_run_no_temp_file(com
     runs.run(args)
     final = _snapshot(out_folder)
     assert set(final) == set(new)
-    assert all(_same_file(name, final[name], new[name], runs.temp) for name in new)
+    differ = [name for name in new if not _same_file(name, final[name], new[name], runs.temp)]
+    assert not differ, _where_they_differ(differ, final, new)
     assert _temp_files(tmp_path) == []
     assert list(runs.temp.iterdir()) == []  # no user folder, no Blender temp folder, no rig picture
 
