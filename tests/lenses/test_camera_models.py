@@ -273,6 +273,42 @@ def test_folding_rational_model_gives_nan_not_a_wrong_ray():
     np.testing.assert_allclose(m.project(back), p_cv, atol=1e-6)
 
 
+@pytest.mark.parametrize("model, coefficients, index", [
+    ("kannala-brandt4", KB4_MANUAL[:3] + [0.0], 3),
+    ("kannala-brandt4", [4.0, 0.5656, -0.7105, 0.0], 3),
+    ("brown-conrady", [0.2, -0.35, 0.0, 0.0, 0.0, 0.1, 0.05, 0.0], 7),
+    ("brown-conrady", [-0.4, 0.1, 0.0, 0.0, 0.0], 4),
+])
+def test_a_negligible_coefficient_leaves_the_valid_region_where_it_was(model, coefficients, index):
+    """1e-300 or 5e-324 for a zero is the same lens. As the leading coefficient of the fold-back
+    polynomial it puts numpy's companion-matrix roots far off or beyond float64: the manual's
+    kannala-brandt4 lens with a k3 of 1e-300 was valid to 180 deg with a negative distorted
+    radius (no pixel had a ray), with 5e-324 it raised LinAlgError."""
+    plain = camera(model, coefficients).valid_region
+    for tiny in (1e-300, 5e-324):
+        changed = list(coefficients)
+        changed[index] = tiny
+        region = camera(model, changed).valid_region
+        assert region.limit == plain.limit
+        assert region.max_ray_angle == pytest.approx(plain.max_ray_angle, rel=1e-12)
+        assert region.max_distorted_radius == pytest.approx(plain.max_distorted_radius, rel=1e-12)
+
+
+def test_the_fold_back_of_a_badly_scaled_polynomial_is_its_first_root():
+    """A coefficient of 1e20 beside ones: numpy's eigenvalues of the companion matrix are off
+    (2e-4 relative at 1e10, spurious or missed at 1e15); the fold-back is where the derivative
+    of the radial function first reaches 0, bisected."""
+    from numpy.polynomial import Polynomial
+
+    from addon.lenses.camera_models.base import _smallest_positive_root
+
+    for coefficients, root in [((1.0, -3e10, -3.04, 1.27, 0.009), 3.3333333333333335e-11),
+                               ((1.0, -1.41, 5e15, 0.026, 9.0), math.pi ** 2),
+                               ((1.0, 3e20, 0.005, -7e20, 3.09), 0.6546536707079772),
+                               ((1.0, -3e30, -5.0, 5.73, -4.5), 3.333333333333333e-31)]:
+        assert _smallest_positive_root(Polynomial(coefficients), math.pi ** 2) == pytest.approx(root, rel=1e-9)
+
+
 # ---------------------------------------------------------------------------------------------
 # domain edges
 

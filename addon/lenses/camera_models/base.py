@@ -100,16 +100,113 @@ def _trim(coeffs):
     return tuple(float(v) for v in c)
 
 
+#: an eigenvalue of the companion matrix is a root when the polynomial there is below this
+#: fraction of the sum of its terms' magnitudes (the tests' lenses: at most 8e-16)
+_ROOT_RESIDUAL = 1e-10
+
+#: points per decade of the sign scan that checks the smallest root
+_SCAN_PER_DECADE = 32
+
+
 def _smallest_positive_root(poly: Polynomial, upper: float = math.inf) -> float:
-    """The smallest real root in (0, upper) of a polynomial, or ``upper``."""
+    """The smallest real root in (0, upper) of a polynomial, or ``upper``.
+
+    The roots are the eigenvalues of numpy's companion matrix. Those of a badly scaled
+    polynomial (a coefficient of 1e20 beside ones, a leading 1e-300) can be far off, spurious or
+    missed, so the smallest is checked: it is kept when the polynomial nearly vanishes there and
+    keeps its sign from 0 up to it (a scan on a geometric grid from Cauchy's lower bound of the
+    roots); else the root is the scan's first change of sign, bisected. An ordinary lens's
+    polynomial passes both checks: its root is the eigenvalue, as it always was. A leading
+    coefficient so small that the companion matrix overflows (5e-324) puts the roots it holds
+    beyond float64; then the eigenvalues are the reciprocals of the reversed polynomial's."""
     p = poly.trim()
     if p.degree() < 1:
         return upper
-    best = upper
-    for z in p.roots():
-        if abs(z.imag) <= 1e-7 * max(1.0, abs(z)) and 0.0 < z.real < best:
-            best = float(z.real)
-    return best
+    coef = p.coef
+    low = coef[np.flatnonzero(coef)[0]:]  # p / t^k: the roots at 0 are not positive
+    roots = np.zeros(0, complex)  # when no companion matrix holds it: the scan alone
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        try:
+            if np.isfinite(coef[:-1] / coef[-1]).all():
+                roots = p.roots()
+            elif np.isfinite(low[1:] / low[0]).all():  # a reversed root of 0 is a root at infinity
+                roots = 1.0 / Polynomial(low[::-1]).roots()
+        except np.linalg.LinAlgError:  # the eigenvalues did not converge: the scan alone
+            pass
+    candidates = sorted(float(z.real) for z in roots
+                        if abs(z.imag) <= 1e-7 * max(1.0, abs(z)) and 0.0 < z.real < upper)
+    best = next((t for t in candidates if _vanishes_at(low, t)), upper)
+    changed = _first_sign_change(low, best)
+    return best if changed is None else changed
+
+
+def _scaled_values(coef: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The polynomial at ``t > 0`` and the sum of its terms' magnitudes, both divided by
+    ``max(1, t)^degree`` (through the reversed polynomial at 1/t), so finite for any t."""
+    t = np.asarray(t, dtype=np.float64)
+    small = t <= 1.0
+    x = np.where(small, t, 1.0 / t)
+    value = np.zeros_like(x)
+    size = np.zeros_like(x)
+    for low_first, high_first in zip(coef[::-1], coef):  # Horner, highest power first
+        c = np.where(small, low_first, high_first)
+        value = value * x + c
+        size = size * x + np.abs(c)
+    return value, size
+
+
+def _vanishes_at(coef: np.ndarray, t: float) -> bool:
+    value, size = _scaled_values(coef, np.array([t]))
+    return bool(abs(value[0]) <= _ROOT_RESIDUAL * size[0])
+
+
+def _first_sign_change(coef: np.ndarray, below: float) -> float | None:
+    """The first t > 0 (bisected to float64) where the polynomial (``coef[0] != 0``) reaches 0,
+    scanning a geometric grid up to just below ``below``: a change of sign between grid points,
+    or a local minimum of its magnitude (a change of sign of its derivative) where it vanishes
+    within float64 (a double root, or two roots between grid points); None when it keeps its
+    sign at 0."""
+    if len(coef) < 2:
+        return None
+    q = coef * np.sign(coef[0])  # q(0) > 0
+    with np.errstate(over="ignore", divide="ignore"):
+        lowest = abs(q[0]) / (abs(q[0]) + float(np.max(np.abs(q[1:]))))  # Cauchy: no root nearer 0
+        highest = 1.0 + float(np.max(np.abs(q[:-1] / q[-1])))  # nor beyond this (a root may be close to it)
+    top = min(below * (1.0 - 1e-6), 2.0 * highest, 1e308)
+    if not top > lowest:
+        return None
+    count = int(math.ceil(_SCAN_PER_DECADE * (math.log10(top) - math.log10(lowest)))) + 2
+    grid = np.exp(np.linspace(math.log(lowest), math.log(top), count))
+    value, size = _scaled_values(q, grid)
+    slope = q[1:] * np.arange(1, len(q))
+    rising = _scaled_values(slope, grid)[0] >= 0
+    crossed = np.flatnonzero(value <= 0)
+    first = int(crossed[0]) if crossed.size else len(grid)
+    if first == 0:
+        return float(grid[0])
+    for k in np.flatnonzero(~rising[:first - 1] & rising[1:first]) + 1:  # local minima before it
+        bottom = _bisect(lambda t: _scaled_values(slope, t)[0] < 0, float(grid[k - 1]), float(grid[k]))
+        low_value, low_size = _scaled_values(q, np.array([bottom]))
+        if low_value[0] <= _ROOT_RESIDUAL * low_size[0]:
+            if low_value[0] > 0:  # touches 0 within float64: the root is the minimum
+                return bottom
+            return _bisect(lambda t: _scaled_values(q, t)[0] > 0, float(grid[k - 1]), bottom)
+    if first < len(grid):
+        return _bisect(lambda t: _scaled_values(q, t)[0] > 0, float(grid[first - 1]), float(grid[first]))
+    return None
+
+
+def _bisect(before, a: float, b: float) -> float:
+    """The first t of (a, b] where ``before`` (true at a, false at b, of a 1-array) turns false,
+    to float64."""
+    while True:
+        mid = 0.5 * (a + b)
+        if not a < mid < b:
+            return b
+        if before(np.array([mid]))[0]:
+            a = mid
+        else:
+            b = mid
 
 
 class _RadialInverse:
