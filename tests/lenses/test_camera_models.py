@@ -273,6 +273,24 @@ def test_folding_rational_model_gives_nan_not_a_wrong_ray():
     np.testing.assert_allclose(m.project(back), p_cv, atol=1e-6)
 
 
+def test_a_rational_model_limited_by_its_pole_sees_the_image_up_to_it():
+    """The first root of the rational denominator bounds the valid region, and the radial
+    function rises to +inf there: every distorted radius has a ray. At the root itself the
+    denominator rounds to either sign; a huge negative value once made every pixel invalid
+    (about half of such lenses)."""
+    coeffs = [0.34, 0.26, 0.0, 0.0, 0.01, -0.1, 0.28, -0.2]
+    m = camera("brown-conrady", coeffs, f=700.0)
+    region = m.valid_region
+    assert "pole" in region.limit and region.max_distorted_radius == math.inf
+    pixels = m.pixel_grid()[::37]
+    rays = m.unproject(pixels)
+    assert np.isfinite(rays).all()
+    assert np.linalg.norm(m.project(rays) - pixels, axis=1).max() <= 1e-6
+    np.testing.assert_allclose(m.project(rays), opencv_project(m, rays), rtol=0, atol=1e-6)
+    beyond = np.array([[math.tan(region.max_ray_angle) * 1.01, 0.0, 1.0]])
+    assert np.isnan(m.project(beyond)).all()
+
+
 @pytest.mark.parametrize("model, coefficients, index", [
     ("kannala-brandt4", KB4_MANUAL[:3] + [0.0], 3),
     ("kannala-brandt4", [4.0, 0.5656, -0.7105, 0.0], 3),

@@ -228,8 +228,10 @@ class _RadialInverse:
         rd_nodes = np.linspace(0.0, rd_span, nodes + 1)
         rho = np.interp(rd_nodes, fd, dense)
         rho = self.solve(rd_nodes, rho, lo=np.zeros_like(rho), hi=np.full_like(rho, rho_hi))
-        if math.isfinite(rho_max) and rd_span >= f(np.array([rho_max]))[0]:
-            rho[-1] = rho_max  # the fold-back node itself, where Newton converges only linearly
+        # the fold-back node itself, where Newton converges only linearly (not a pole's, where f
+        # rounds to a huge value of either sign)
+        if math.isfinite(rho_max) and 0.0 < f(np.array([rho_max]))[0] <= rd_span:
+            rho[-1] = rho_max
         slope = 1.0 / np.maximum(df(rho), 1e-12)
         self.h = rd_span / nodes
         self.inv_h = 1.0 / self.h

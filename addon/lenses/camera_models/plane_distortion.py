@@ -53,7 +53,9 @@ class _PlaneDistortion:
             self.limit = "fold-back of the radial polynomial"
         if math.isfinite(self.r_max):
             self.rd_max = float(self.radial_f(np.array([self.r_max]))[0])
-            if not math.isfinite(self.rd_max):
+            # f rises to +inf at a pole; at the pole's root itself the denominator may round below
+            # 0 (a huge negative f), or be 0
+            if not (math.isfinite(self.rd_max) and self.rd_max > 0):
                 self.rd_max = math.inf
         else:
             self.rd_max = math.inf
