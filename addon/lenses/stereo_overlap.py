@@ -182,6 +182,9 @@ def overlap(first_model, second_model, first_to_second: np.ndarray, distance_m: 
     baseline = float(np.linalg.norm(second_to_first[:3, 3]))
     size = max(distance_m, baseline)
     tolerance = _TOLERANCE * size
+    empty = Overlap(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), 0.0, None, float(distance_m), origin, forward, count)
+    if not len(first) or not len(second):  # an outline without wedges (a lens that sees a point)
+        return empty
     limits = [np.append(forward, forward @ origin + distance_m), np.append(-forward, -(forward @ origin))]
     if min((first_directions @ forward).min(), (second_directions @ forward).min()) <= 1e-9:
         side = np.cross(forward, [1.0, 0.0, 0.0] if abs(forward[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -189,9 +192,6 @@ def overlap(first_model, second_model, first_to_second: np.ndarray, distance_m: 
         for direction in (side, -side, np.cross(forward, side), -np.cross(forward, side)):
             limits.append(np.append(direction, direction @ origin + LATERAL_LIMIT * size))
     limits = np.array(limits)
-    empty = Overlap(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), 0.0, None, float(distance_m), origin, forward, count)
-    if not len(first) or not len(second):
-        return empty
     # each wedge within the depth limits, and which pairs of them may meet
     pieces = []
     for wedges in (first, second):

@@ -327,6 +327,38 @@ def test_the_fold_back_of_a_badly_scaled_polynomial_is_its_first_root():
         assert _smallest_positive_root(Polynomial(coefficients), math.pi ** 2) == pytest.approx(root, rel=1e-9)
 
 
+HUGE = {  # coefficients up to 1e150, the document's limit, that gave overflow warnings
+    "omnidir": ("omnidir", [1e150, -0.5, 1e100, 0.0996, 65536.0, 0.0]),
+    "brown-conrady-tangential": ("brown-conrady", [-1e150, 3.0, 0.35, -0.166]),
+    "brown-conrady-rational": ("brown-conrady", [-1e150, 65536.0, -0.439, 4e-4, -0.06, 0.027, 0.0, -1e20]),
+    "brown-conrady-k1": ("brown-conrady", [1e150, 1e-300, 0.0, 0.7, -1e75, 65536.0, 5e-324, -5e-4]),
+    "kannala-brandt18": ("kannala-brandt18", [8e-4, -0.48, 0.08, 1e150, -0.049, -1e150, -0.064, -5e-4, 0.5, 1e-8,
+                                              1e20, 65536.0, -1e-4, -4.7e-5, 0.0, 3.6e-4, 1.0, 0.46]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HUGE))
+def test_huge_coefficients_make_a_lens_without_a_float64_warning(name):
+    """Building the lens bounds derivatives and tests the Jacobian's sign on grids: products
+    beyond float64 there are infinite bounds (no point is proven by the fast path: each takes
+    the careful one) or, for kannala-brandt18's Jacobian, the columns scaled to 1; never an
+    overflow warning, and every ray is a unit ray or NaN."""
+    import warnings
+
+    from addon.lenses import field_of_view
+
+    model, coefficients = HUGE[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = camera(model, coefficients, f=34.5, cx=31.3, cy=20.3, width=64, height=40)
+        np.testing.assert_allclose(m.unproject([[m.cx, m.cy]]), [[0.0, 0.0, 1.0]], rtol=0, atol=1e-12)
+        rays = m.unproject(m.pixel_grid())
+        ok = np.isfinite(rays[:, 0])
+        np.testing.assert_allclose(np.linalg.norm(rays[ok], axis=1), 1.0, rtol=0, atol=1e-12)
+        _pixels, outline = field_of_view.outline(m, 64)
+        assert np.isfinite(outline).all()
+
+
 # ---------------------------------------------------------------------------------------------
 # domain edges
 

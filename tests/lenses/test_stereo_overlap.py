@@ -60,6 +60,18 @@ def test_nothing_in_common_up_to_the_distance():
         stereo_overlap.overlap(model, model, cam0_to_cam1, float("nan"))
 
 
+def test_a_lens_that_sees_a_point_has_nothing_in_common_with_the_other():
+    """An omnidir xi of 1e15 leaves a valid disc 1e-15 wide: its outline's rays are one ray, no
+    wedge (it was a ValueError: the smallest of no directions)."""
+    from addon.lenses.camera_models import Omnidir, pinhole
+
+    point = Omnidir(64, 40, 34.5, 34.5, 31.3, 20.3, [0.0, 0.0, 0.0, 1e15, 0.0, 0.0])
+    cam0_to_cam1 = np.eye(4)
+    cam0_to_cam1[0, 3] = -0.1
+    found = stereo_overlap.overlap(point, pinhole(64, 40, 34.5, 34.5, 31.3, 20.3), cam0_to_cam1, 1.0, count=16)
+    assert found.volume_m3 == 0.0 and found.near_m is None and len(found.faces) == 0
+
+
 def _seen_by_opencv(camera: dict, points_in_camera: np.ndarray) -> np.ndarray:
     """Which points (camera frame) OpenCV's fisheye model projects into the image, the pixel
     centres' span, in front of the camera."""

@@ -237,6 +237,20 @@ def test_alpha_at_most_half_unprojects_the_whole_plane():
     assert np.isfinite(far).all() and math.degrees(math.acos(far[0, 2])) < math.degrees(m.max_ray_angle)
 
 
+@pytest.mark.parametrize("model, coefficients", [
+    ("doublesphere", [-0.9999999999999999, 0.5]),  # 2 w1 xi + xi^2 + 1 = (xi + 1)^2 cancels to 0
+    ("eucm", [0.5, 5e-324]),  # w^2 beta + 1 - w^2 with w = 1: beta is lost beside 1
+    ("eucm", [0.7, 5e-324]),  # beta (2 alpha - 1) underflows to 0: the r^2 bound is beyond float64
+])
+def test_the_cone_of_a_lens_at_the_edge_of_its_coefficients_ranges_is_not_a_division_by_zero(model, coefficients):
+    """Each was a ZeroDivisionError (an internal error of every command that reads the lens)."""
+    m = camera(model, coefficients)
+    assert 0.0 < m.max_ray_angle <= math.pi
+    np.testing.assert_allclose(m.unproject([[m.cx, m.cy]]), [[0.0, 0.0, 1.0]], rtol=0, atol=1e-15)
+    pixels, rays = field_of_view.outline(m, 64, "cameras[0]")
+    assert np.isfinite(rays).all()
+
+
 def test_field_of_view_remap_and_a_rectified_view_need_nothing_model_specific():
     m = camera(*CASES["ds-calibrator"][:2], f=CASES["ds-calibrator"][2])
     pixels, rays = field_of_view.outline(m, 64, "cameras[0]")

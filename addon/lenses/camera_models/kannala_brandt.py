@@ -217,8 +217,15 @@ class KannalaBrandt18(KannalaBrandt4):
         c, s = np.cos(P).ravel(), np.sin(P).ravel()
         f = self._fields(T.ravel(), c, s, jacobian=True)
         ax, ay, bx, by = self._jacobian_polar(c, s, f)
-        det = (ax * by - ay * bx).reshape(T.shape)
-        first_bad = np.where((det <= 0).any(axis=1), (det <= 0).argmax(axis=1), th.size)
+        with np.errstate(over="ignore", invalid="ignore"):
+            det = ax * by - ay * bx
+        huge = ~np.isfinite(det)
+        if huge.any():  # products beyond float64 (coefficients near 1e150): the sign from the columns scaled to 1
+            col_a = np.maximum(np.abs(ax[huge]), np.abs(ay[huge]))
+            col_b = np.maximum(np.abs(bx[huge]), np.abs(by[huge]))
+            det[huge] = (ax[huge] / col_a) * (by[huge] / col_b) - (ay[huge] / col_a) * (bx[huge] / col_b)
+        folded = ~(det > 0).reshape(T.shape)
+        first_bad = np.where(folded.any(axis=1), folded.argmax(axis=1), th.size)
         k = int(first_bad.min())
         theta_lim = math.pi if k >= th.size else float(th[max(k - 1, 0)])
         if theta_lim < self.theta_max:

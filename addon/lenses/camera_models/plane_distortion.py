@@ -388,15 +388,19 @@ class _PlaneDistortion:
         x, y = (R * np.cos(P)).ravel(), (R * np.sin(P)).ravel()
         z = np.zeros_like(x)
         h = 1e-5 * max(1.0, r_dom)
-        jx1 = self._eval(x + h, y, z, z, jac=True)[2:]
-        jx0 = self._eval(x - h, y, z, z, jac=True)[2:]
-        jy1 = self._eval(x, y + h, z, z, jac=True)[2:]
-        jy0 = self._eval(x, y - h, z, z, jac=True)[2:]
-        tot = np.zeros_like(x)
-        for p_, m_ in ((jx1, jx0), (jy1, jy0)):
-            for u_, v_ in zip(p_, m_):
-                tot += ((u_ - v_) / (2 * h)) ** 2
-        return 1.5 * float(np.sqrt(np.nanmax(tot))) + 1e-6
+        with np.errstate(all="ignore"):  # beyond float64 (huge coefficients) the bound is infinite
+            jx1 = self._eval(x + h, y, z, z, jac=True)[2:]
+            jx0 = self._eval(x - h, y, z, z, jac=True)[2:]
+            jy1 = self._eval(x, y + h, z, z, jac=True)[2:]
+            jy0 = self._eval(x, y - h, z, z, jac=True)[2:]
+            tot = np.zeros_like(x)
+            for p_, m_ in ((jx1, jx0), (jy1, jy0)):
+                for u_, v_ in zip(p_, m_):
+                    tot += ((u_ - v_) / (2 * h)) ** 2
+        # an infinite bound (or none) proves no fast-path point: each takes the Newton steps and
+        # the explicit residual check
+        peak = float(np.nanmax(tot)) if not np.isnan(tot).all() else math.inf
+        return 1.5 * float(np.sqrt(peak)) + 1e-6
 
     def _polish(self, x, y, xd, yd, tol):
         """Damped Newton kept inside the invertible disc, on a small set of points."""

@@ -88,8 +88,12 @@ class ExtendedUnified(_ClosedFormModel):
         alpha, beta = self.alpha, self.beta
         self.w = w = _w1(alpha)
         # z = -w d on the ray (rho, 0, z): z^2 (1 - w^2) = w^2 beta rho^2
-        cos_max = -w * math.sqrt(beta) / math.sqrt(w * w * beta + 1.0 - w * w)
-        r2_bound = 1.0 / (beta * (2.0 * alpha - 1.0)) if alpha > 0.5 else math.inf
+        den = w * w * beta + 1.0 - w * w
+        if not den > 0.0:  # alpha 0.5 (w = 1) and a beta lost beside 1: summed without the 1
+            den = w * w * beta + (1.0 - w * w)
+        cos_max = -w * math.sqrt(beta) / math.sqrt(den)
+        bound = beta * (2.0 * alpha - 1.0)
+        r2_bound = 1.0 / bound if alpha > 0.5 and bound > 0.0 else math.inf  # (underflow: beyond float64)
         limit = "the unified model's cone (z > -w d)"
         self._set_region(cos_max, limit, r2_bound, edge_at_infinity=alpha <= 0.5)
 
@@ -145,7 +149,10 @@ class DoubleSphere(_ClosedFormModel):
         self.xi, self.alpha = self.coefficients
         xi, alpha = self.xi, self.alpha
         w1 = _w1(alpha)
-        w2 = (w1 + xi) / math.sqrt(2.0 * w1 * xi + xi * xi + 1.0)
+        den = 2.0 * w1 * xi + xi * xi + 1.0
+        if not den > 0.0:  # (xi + w1)^2 + 1 - w1^2 cancelled to 0 near xi = -1, alpha 0.5: summed as that
+            den = (xi + w1) ** 2 + (1.0 - w1 * w1)
+        w2 = (w1 + xi) / math.sqrt(den)
         paper = (-w2, "the double sphere cone (z > -w2 d1)")
         bounds = [paper]
         # exact: the second step's cone z' > -w1 d2 with z' = xi + z on the unit sphere, solved
