@@ -32,25 +32,46 @@ MODEL_COEFFICIENT_COUNTS: dict[str, tuple[int, ...]] = {
     "eucm": (2,),
 }
 
+#: from 2^53 on float64 has xi + 1 == xi: the lift of a pixel to the unit sphere of omnidir and
+#: doublesphere, a difference of numbers near xi (lambda - xi), loses the ray (the axis's is 0)
+_XI_MAX = 2.0 ** 53
+_XI_FLOAT64 = "cannot be evaluated in float64 from 2^53 (9.007e+15) on (xi + 1 == xi there: the ray of a pixel is lost)"
+
 #: the coefficients whose values a model restricts: (index, name, rule, test). Outside them the
 #: model has no meaning (Mei's xi < 0; the unified papers' alpha outside [0, 1], beta <= 0, and a
-#: Double Sphere xi <= -1, where the paraxial focal length fx / (1 + xi) is infinite).
+#: Double Sphere xi <= -1, where the paraxial focal length fx / (1 + xi) is infinite) or cannot
+#: be evaluated in float64 (xi from 2^53 on).
 MODEL_COEFFICIENT_RANGES: dict[str, tuple[tuple[int, str, str, Any], ...]] = {
-    "omnidir": ((3, "xi", "must be >= 0", lambda v: v >= 0.0),),
+    "omnidir": ((3, "xi", "must be >= 0", lambda v: v >= 0.0),
+                (3, "xi", _XI_FLOAT64, lambda v: v < _XI_MAX)),
     "doublesphere": ((0, "xi", "must be above -1", lambda v: v > -1.0),
+                     (0, "xi", _XI_FLOAT64, lambda v: v < _XI_MAX),
                      (1, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0)),
     "eucm": ((0, "alpha", "must be in [0, 1]", lambda v: 0.0 <= v <= 1.0),
              (1, "beta", "must be positive", lambda v: v > 0.0)),
 }
 
 
+#: the largest distortion coefficient (in magnitude) the camera models evaluate in float64: they
+#: multiply coefficients in pairs (the fold-back polynomial of a rational Brown-Conrady lens,
+#: kannala-brandt18's l i and m j terms, xi^2 of omnidir and doublesphere), and 1e150^2 leaves
+#: float64 (up to 1.8e308) room for the factors and powers of the radius beside them
+MAX_DISTORTION_COEFFICIENT = 1e150
+
+
 def check_coefficient_ranges(model: str, coefficients, path: str) -> None:
-    """CalibrationError at ``path[i]`` for a coefficient outside the range its model allows."""
+    """CalibrationError at ``path[i]`` for a coefficient outside the range its model allows, or
+    beyond what its model evaluates in float64 (``MAX_DISTORTION_COEFFICIENT``)."""
     for index, name, rule, test in MODEL_COEFFICIENT_RANGES.get(model, ()):
         value = coefficients[index]
         if not test(value):
             raise CalibrationError(f"{model} {name} (coefficient {index}) {rule}, got {value!r}",
                                    path=join_path(path, index))
+    for index, value in enumerate(coefficients):
+        if not abs(value) <= MAX_DISTORTION_COEFFICIENT:
+            raise CalibrationError(f"{model} coefficient {index} cannot be evaluated in float64 beyond "
+                                   f"{MAX_DISTORTION_COEFFICIENT:g} in magnitude (the camera models multiply "
+                                   f"coefficients in pairs), got {value!r}", path=join_path(path, index))
 
 
 #: the camera fields of the manual, in the order a new file writes them

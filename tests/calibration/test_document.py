@@ -119,6 +119,13 @@ def _rejections():
         (mutated(mutated(doc, cam + ["model"], "pinhole"), cam + ["distortionCoefficients"], [0.0] * 4), "cameras[1].distortionCoefficients", "takes 0 or 3"),
         (mutated(mutated(doc, cam + ["model"], "omnidir"), cam + ["distortionCoefficients"], [0.0] * 5), "cameras[1].distortionCoefficients", "takes 6"),
         (mutated(mutated(doc, cam + ["model"], "kannala-brandt18"), cam + ["distortionCoefficients"], [0.0] * 4), "cameras[1].distortionCoefficients", "takes 18"),
+        (mutated(doc, cam + ["distortionCoefficients"], [0.1, 0.0, 0.0, 1e308]), "cameras[1].distortionCoefficients[3]",
+         "kannala-brandt4 coefficient 3 cannot be evaluated in float64 beyond 1e+150 in magnitude (the camera models "
+         "multiply coefficients in pairs), got 1e+308"),
+        (mutated(mutated(doc, cam + ["model"], "brown-conrady"), cam + ["distortionCoefficients"], [0.0] * 7 + [-2**600]),
+         "cameras[1].distortionCoefficients[7]", "brown-conrady coefficient 7 cannot be evaluated in float64 beyond 1e+150"),
+        (mutated(mutated(doc, cam + ["model"], "omnidir"), cam + ["distortionCoefficients"], [0.0, 0.0, 0.0, 2**53, 0.0, 0.0]),
+         "cameras[1].distortionCoefficients[3]", "omnidir xi (coefficient 3) cannot be evaluated in float64 from 2^53"),
         (mutated(doc, m, delete=True), "cameras[1].imuToCamera", "missing field"),
         (mutated(doc, m, doc["cameras"][1]["imuToCamera"][:3]), "cameras[1].imuToCamera", "has 3 rows"),
         (mutated(doc, m + [2], [0.0, 1.0, 0.0]), "cameras[1].imuToCamera", "row 3 must be a list of 4 numbers"),

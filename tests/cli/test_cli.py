@@ -194,6 +194,16 @@ def test_rectify_subcommand(tmp_path):
     (tmp_path / "mono.json").write_text(json.dumps({**example(), "cameras": example()["cameras"][:1]}))
     bad = run_launcher("rectify", tmp_path / "mono.json", tmp_path / "x.json")
     assert bad.returncode == 1 and "mono.json: cameras:" in bad.stdout and not (tmp_path / "x.json").exists()
+    # coefficients the models cannot evaluate in float64: refused naming the coefficient, not an
+    # internal error (LinAlgError), and no numpy warning on stderr
+    extreme = tmp_path / "extreme.json"
+    extreme.write_text(json.dumps(mutated(example(), ["cameras", 0, "distortionCoefficients"], [1e308] * 4)))
+    bad = run_launcher("rectify", extreme, tmp_path / "x.json")
+    assert bad.returncode == 1 and not (tmp_path / "x.json").exists()
+    assert bad.stdout == (f"FAIL {extreme}: cameras[0].distortionCoefficients[0]: kannala-brandt4 coefficient 0 cannot be "
+                          "evaluated in float64 beyond 1e+150 in magnitude (the camera models multiply coefficients in "
+                          "pairs), got 1e+308\n")
+    assert bad.stderr == "0 ok, 1 failed\n"
 
 
 def test_preview_subcommand(tmp_path):

@@ -273,6 +273,9 @@ def test_field_of_view_remap_and_a_rectified_view_need_nothing_model_specific():
     ("eucm", [1.0000001, 1.0], 0, "eucm alpha (coefficient 0) must be in [0, 1]"),
     ("eucm", [0.5, 0.0], 1, "eucm beta (coefficient 1) must be positive, got 0.0"),
     ("eucm", [0.5, -2.0], 1, "must be positive"),
+    ("doublesphere", [2.0 ** 53, 0.5], 0, "doublesphere xi (coefficient 0) cannot be evaluated in float64 from 2^53 "
+                                          "(9.007e+15) on (xi + 1 == xi there: the ray of a pixel is lost), got 9007199254740992.0"),
+    ("eucm", [0.5, 1e151], 1, "eucm coefficient 1 cannot be evaluated in float64 beyond 1e+150 in magnitude"),
 ])
 def test_bad_coefficients_are_refused_naming_the_coefficient(model, coefficients, index, message):
     with pytest.raises(CalibrationError) as caught:
@@ -285,6 +288,12 @@ def test_bad_coefficients_are_refused_naming_the_coefficient(model, coefficients
     ("doublesphere", [0.1, 1.5], 1, "doublesphere alpha (coefficient 1) must be in [0, 1], got 1.5"),
     ("eucm", [0.5, 0.0], 1, "eucm beta (coefficient 1) must be positive, got 0.0"),
     ("omnidir", [0.0, 0.0, 0.0, -0.5, 0.0, 0.0], 3, "omnidir xi (coefficient 3) must be >= 0, got -0.5"),
+    ("omnidir", [0.0, 0.0, 0.0, 1e16, 0.0, 0.0], 3, "omnidir xi (coefficient 3) cannot be evaluated in float64 from 2^53"),
+    ("doublesphere", [2 ** 60, 0.5], 0, "doublesphere xi (coefficient 0) cannot be evaluated in float64 from 2^53"),
+    ("kannala-brandt4", [0.0, -1e300, 0.0, 0.0], 1, "kannala-brandt4 coefficient 1 cannot be evaluated in float64"),
+    ("kannala-brandt18", [0.0] * 17 + [1e200], 17, "kannala-brandt18 coefficient 17 cannot be evaluated in float64"),
+    ("brown-conrady", [0.0] * 13 + [1e151], 13, "brown-conrady coefficient 13 cannot be evaluated in float64"),
+    ("pinhole", [0.0, 0.0, -1e308], 2, "pinhole coefficient 2 cannot be evaluated in float64"),
 ])
 def test_the_document_refuses_what_the_model_refuses(model, coefficients, index, message):
     """``validate`` and import read only the document: a file it accepts must make a lens."""
@@ -295,6 +304,9 @@ def test_the_document_refuses_what_the_model_refuses(model, coefficients, index,
         document.loads(json.dumps(doc))
     assert caught.value.path == f"cameras[0].distortionCoefficients[{index}]"
     assert message in caught.value.message
+    with pytest.raises(CalibrationError) as by_the_model:  # and every command that reads the lens, the same
+        camera(model, coefficients)
+    assert (by_the_model.value.path, by_the_model.value.message) == (caught.value.path, caught.value.message)
 
 
 @pytest.mark.parametrize("model, coefficients", [("doublesphere", [0.1]), ("eucm", [0.5, 1.0, 0.0])])
