@@ -9,7 +9,9 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import Counter
 
+import numpy as np
 import pytest
 
 import fuzzing
@@ -205,6 +207,96 @@ def test_extreme_values_import_and_export_exactly_or_are_refused_unchanged(bpy_s
         assert document.same_values(json.loads(out.read_text()), doc)
         imported += 1
     assert imported > 20 and refused > 20, (imported, refused)
+
+
+#: EXTREME, the float64 limits of the document (a coefficient of 1e150, an xi below 2^53) and
+#: moderate values a lens could have; each coefficient is one of these or moderate at random
+COEFFICIENT_VALUES = EXTREME + [1e150, -1e150, 2**53 - 1, -1, -0.5, 1e-8, 100]
+SMALL = 64, 40  # each camera of the extreme documents at this size, so the seconds go to the lenses
+SEED, COUNT, REPORTS = 20261224, 45, 2
+
+
+def _extreme_lenses(rng) -> dict:
+    """The manual's example at 64x40 with a random model and extreme coefficients per camera."""
+    doc = example()
+    for camera in doc["cameras"]:
+        scale = SMALL[0] / camera["imageWidth"]
+        camera.update(imageWidth=SMALL[0], imageHeight=SMALL[1])
+        for key in ("focalLengthX", "focalLengthY", "principalPointX", "principalPointY"):
+            camera[key] *= scale
+        model = rng.choice(sorted(document.MODEL_COEFFICIENT_COUNTS))
+        count = rng.choice(document.MODEL_COEFFICIENT_COUNTS[model])
+        camera["model"] = model
+        camera["distortionCoefficients"] = [rng.choice(COEFFICIENT_VALUES) if rng.random() < 0.5
+                                            else rng.uniform(-1.0, 1.0) * rng.choice([1e-3, 0.1, 1.0])
+                                            for _ in range(count)]
+    return doc
+
+
+def _works_or_names_the_field(work, done: Counter, what: str) -> None:
+    """``work()``, or a ``CalibrationError`` naming the field it cannot do (a principal point
+    with no ray, a pair with nothing to rectify): nothing else."""
+    try:
+        work()
+    except CalibrationError as err:
+        assert err.path, str(err)
+        done[what + " refused"] += 1
+    else:
+        done[what] += 1
+
+
+def test_extreme_coefficients_make_working_lenses_or_are_refused_naming_the_coefficient():
+    """Distortion coefficients of every model that are finite but far from any lens (1e308,
+    5e-324, 2^53, 1e20, the limits 1e150 and 2^53 - 1): the document refuses each at the
+    coefficient, and the camera model refuses it the same (validate and the Blender import read
+    only the document: a file it accepts makes a lens), or every lens works: the field-of-view
+    outline, unit rays or NaN, the undistortion table, the pair's rectification, the report's
+    numbers and page (of the first few pairs: a strange lens's report takes up to 3 s). No
+    warning (numpy's overflow warnings are errors here), no exception but a CalibrationError
+    naming the field. Seeded; 4 to 6 s on this project's 2-core machine at load 4."""
+    import random
+    import re
+    import warnings
+
+    from addon.lenses import field_of_view
+    from addon.lenses.camera_models import camera_model_from_json
+    from addon.review import rectification, stereo_check
+    from addon.review.report import page
+
+    rng = random.Random(SEED)
+    built, refused, done = Counter(), Counter(), Counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for _ in range(COUNT):
+            doc = _extreme_lenses(rng)
+            try:
+                calibration = document.loads(json.dumps(doc))
+            except CalibrationError as err:
+                found = re.fullmatch(r"cameras\[(\d)\]\.distortionCoefficients\[\d+\]", err.path or "")
+                assert found and "got " in err.message, str(err)
+                camera = doc["cameras"][int(found[1])]
+                with pytest.raises(CalibrationError) as by_the_model:
+                    camera_model_from_json(camera, f"cameras[{found[1]}]")
+                assert (by_the_model.value.path, by_the_model.value.message) == (err.path, err.message)
+                refused[camera["model"]] += 1
+                continue
+            for index, camera in enumerate(calibration.cameras):
+                path = f"cameras[{index}]"
+                model = camera_model_from_json(camera.to_json(), path)
+                built[camera.model] += 1
+                rays = model.unproject(model.pixel_grid()[::7])
+                seen = np.isfinite(rays[:, 0])
+                assert np.isnan(rays[~seen]).all() and np.abs(np.linalg.norm(rays[seen], axis=1) - 1.0).max(initial=0) < 1e-9
+                _works_or_names_the_field(lambda: field_of_view.outline(model, 16, path), done, "outline")
+                _works_or_names_the_field(lambda: stereo_check.undistort_map(camera, path), done, "undistort")
+            _works_or_names_the_field(lambda: rectification.stereo_rectify(calibration, size=(32, 20)), done, "rectify")
+            if done["report"] + done["report refused"] < REPORTS:
+                _works_or_names_the_field(lambda: page.make(calibration, source="extreme.json", command="report"),
+                                          done, "report")
+    # both outcomes: every model built, most refused too (seeded: 22 lenses built, 34 documents refused)
+    models = set(document.MODEL_COEFFICIENT_COUNTS)
+    assert set(built) == models and len(refused) >= 5 and sum(refused.values()) > 20, (built, refused)
+    assert done["outline"] > 15 and done["undistort"] > 15 and done["rectify"] >= 3 and done["report"] >= 1, done
 
 
 def _sixteen_mib(prefix: str, unit: str, suffix: str) -> str:
