@@ -299,6 +299,49 @@ def test_extreme_coefficients_make_working_lenses_or_are_refused_naming_the_coef
     assert done["outline"] > 15 and done["undistort"] > 15 and done["rectify"] >= 3 and done["report"] >= 1, done
 
 
+def test_extreme_coefficients_import_into_blender_or_are_refused_naming_the_field(bpy_scene, tmp_path):
+    """The Blender import of the same documents: one the document refuses is refused by the
+    import naming the coefficient (or, for a lens a Blender camera cannot show, the field), the
+    scene unchanged; the others import, the locked pair's stereo overlap (the handler after the
+    import) and each camera's field of view are made, and numpy prints no warning on the
+    console (recorded here)."""
+    import random
+    import re
+    import warnings
+
+    from blender_helpers import data_snapshot
+
+    rng = random.Random(SEED)
+    outcomes = Counter()
+    for i in range(40):
+        source = tmp_path / f"lens{i}.json"
+        source.write_text(json.dumps(_extreme_lenses(rng)))
+        bpy_scene.ops.wm.read_homefile(use_empty=True)
+        before = data_snapshot(bpy_scene)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                bpy_scene.ops.import_scene.calibration_json(filepath=str(source))
+            except RuntimeError as err:  # the operator reported an error
+                assert re.search(rf"lens{i}\.json: cameras\[\d\]\.(distortionCoefficients\[\d+\]|focalLength|principalPoint)"
+                                 r".* \(nothing imported\)", str(err)), str(err)
+                assert "Traceback" not in str(err) and data_snapshot(bpy_scene) == before
+                outcomes["refused"] += 1
+            else:
+                bpy_scene.context.view_layer.update()
+                imu = bpy_scene.context.view_layer.objects.active
+                overlap = json.loads(imu.get("calibration_overlap", "{}"))
+                assert not overlap.get("error", "").startswith("cannot compute it"), overlap
+                try:
+                    bpy_scene.ops.calibration.show_field_of_view(count=16)
+                    outcomes["imported"] += 1
+                except RuntimeError as err:  # a CalibrationError: a camera with no outline
+                    assert re.match(r"Error: cam\d: ", str(err)) and "internal error" not in str(err), str(err)
+                    outcomes["imported, no outline"] += 1
+        assert not [w for w in caught if issubclass(w.category, RuntimeWarning)], [str(w.message) for w in caught]
+    assert outcomes["refused"] > 20 and outcomes["imported"] > 5, outcomes  # seeded: 30 refused, 10 imported
+
+
 def _sixteen_mib(prefix: str, unit: str, suffix: str) -> str:
     return prefix + unit * ((files.MAX_INPUT_BYTES - len(prefix) - len(suffix)) // len(unit)) + suffix
 
