@@ -273,6 +273,92 @@ def test_folding_rational_model_gives_nan_not_a_wrong_ray():
     np.testing.assert_allclose(m.project(back), p_cv, atol=1e-6)
 
 
+def test_a_rational_model_limited_by_its_pole_sees_the_image_up_to_it():
+    """The first root of the rational denominator bounds the valid region, and the radial
+    function rises to +inf there: every distorted radius has a ray. At the root itself the
+    denominator rounds to either sign; a huge negative value once made every pixel invalid
+    (about half of such lenses)."""
+    coeffs = [0.34, 0.26, 0.0, 0.0, 0.01, -0.1, 0.28, -0.2]
+    m = camera("brown-conrady", coeffs, f=700.0)
+    region = m.valid_region
+    assert "pole" in region.limit and region.max_distorted_radius == math.inf
+    pixels = m.pixel_grid()[::37]
+    rays = m.unproject(pixels)
+    assert np.isfinite(rays).all()
+    assert np.linalg.norm(m.project(rays) - pixels, axis=1).max() <= 1e-6
+    np.testing.assert_allclose(m.project(rays), opencv_project(m, rays), rtol=0, atol=1e-6)
+    beyond = np.array([[math.tan(region.max_ray_angle) * 1.01, 0.0, 1.0]])
+    assert np.isnan(m.project(beyond)).all()
+
+
+@pytest.mark.parametrize("model, coefficients, index", [
+    ("kannala-brandt4", KB4_MANUAL[:3] + [0.0], 3),
+    ("kannala-brandt4", [4.0, 0.5656, -0.7105, 0.0], 3),
+    ("brown-conrady", [0.2, -0.35, 0.0, 0.0, 0.0, 0.1, 0.05, 0.0], 7),
+    ("brown-conrady", [-0.4, 0.1, 0.0, 0.0, 0.0], 4),
+])
+def test_a_negligible_coefficient_leaves_the_valid_region_where_it_was(model, coefficients, index):
+    """1e-300 or 5e-324 for a zero is the same lens. As the leading coefficient of the fold-back
+    polynomial it puts numpy's companion-matrix roots far off or beyond float64: the manual's
+    kannala-brandt4 lens with a k3 of 1e-300 was valid to 180 deg with a negative distorted
+    radius (no pixel had a ray), with 5e-324 it raised LinAlgError."""
+    plain = camera(model, coefficients).valid_region
+    for tiny in (1e-300, 5e-324):
+        changed = list(coefficients)
+        changed[index] = tiny
+        region = camera(model, changed).valid_region
+        assert region.limit == plain.limit
+        assert region.max_ray_angle == pytest.approx(plain.max_ray_angle, rel=1e-12)
+        assert region.max_distorted_radius == pytest.approx(plain.max_distorted_radius, rel=1e-12)
+
+
+def test_the_fold_back_of_a_badly_scaled_polynomial_is_its_first_root():
+    """A coefficient of 1e20 beside ones: numpy's eigenvalues of the companion matrix are off
+    (2e-4 relative at 1e10, spurious or missed at 1e15); the fold-back is where the derivative
+    of the radial function first reaches 0, bisected."""
+    from numpy.polynomial import Polynomial
+
+    from addon.lenses.camera_models.base import _smallest_positive_root
+
+    for coefficients, root in [((1.0, -3e10, -3.04, 1.27, 0.009), 3.3333333333333335e-11),
+                               ((1.0, -1.41, 5e15, 0.026, 9.0), math.pi ** 2),
+                               ((1.0, 3e20, 0.005, -7e20, 3.09), 0.6546536707079772),
+                               ((1.0, -3e30, -5.0, 5.73, -4.5), 3.333333333333333e-31)]:
+        assert _smallest_positive_root(Polynomial(coefficients), math.pi ** 2) == pytest.approx(root, rel=1e-9)
+
+
+HUGE = {  # coefficients up to 1e150, the document's limit, that gave overflow warnings
+    "omnidir": ("omnidir", [1e150, -0.5, 1e100, 0.0996, 65536.0, 0.0]),
+    "brown-conrady-tangential": ("brown-conrady", [-1e150, 3.0, 0.35, -0.166]),
+    "brown-conrady-rational": ("brown-conrady", [-1e150, 65536.0, -0.439, 4e-4, -0.06, 0.027, 0.0, -1e20]),
+    "brown-conrady-k1": ("brown-conrady", [1e150, 1e-300, 0.0, 0.7, -1e75, 65536.0, 5e-324, -5e-4]),
+    "kannala-brandt18": ("kannala-brandt18", [8e-4, -0.48, 0.08, 1e150, -0.049, -1e150, -0.064, -5e-4, 0.5, 1e-8,
+                                              1e20, 65536.0, -1e-4, -4.7e-5, 0.0, 3.6e-4, 1.0, 0.46]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HUGE))
+def test_huge_coefficients_make_a_lens_without_a_float64_warning(name):
+    """Building the lens bounds derivatives and tests the Jacobian's sign on grids: products
+    beyond float64 there are infinite bounds (no point is proven by the fast path: each takes
+    the careful one) or, for kannala-brandt18's Jacobian, the columns scaled to 1; never an
+    overflow warning, and every ray is a unit ray or NaN."""
+    import warnings
+
+    from addon.lenses import field_of_view
+
+    model, coefficients = HUGE[name]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = camera(model, coefficients, f=34.5, cx=31.3, cy=20.3, width=64, height=40)
+        np.testing.assert_allclose(m.unproject([[m.cx, m.cy]]), [[0.0, 0.0, 1.0]], rtol=0, atol=1e-12)
+        rays = m.unproject(m.pixel_grid())
+        ok = np.isfinite(rays[:, 0])
+        np.testing.assert_allclose(np.linalg.norm(rays[ok], axis=1), 1.0, rtol=0, atol=1e-12)
+        _pixels, outline = field_of_view.outline(m, 64)
+        assert np.isfinite(outline).all()
+
+
 # ---------------------------------------------------------------------------------------------
 # domain edges
 
