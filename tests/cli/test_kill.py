@@ -92,13 +92,23 @@ def _frames_of(video: bytes, where: Path) -> list[np.ndarray]:
 
 
 _MADE_AT = re.compile(rb"\d{4}-\d\d-\d\d \d\d:\d\d UTC")
+#: a page's numbers, to 12 digits: two runs' pages differed in the last bit of one
+#: (widest_field_degrees 135.35220491626882 against 135.3522049162688, Blender 4.5's numpy 1.26 at
+#: load 3; numpy's SIMD and scalar loops of a transcendental function can round apart by an ulp,
+#: and which elements take which loop follows the array's alignment). This test is about whole
+#: files after a kill, not about the last bit of a figure.
+_PAGE_NUMBER = re.compile(rb'data-value="(-?\d[\d.eE+-]*)"')
+
+
+def _page_numbers_to_12_digits(page: bytes) -> bytes:
+    return _PAGE_NUMBER.sub(lambda m: b'data-value="%s"' % format(float(m.group(1)), ".12g").encode(), page)
 
 
 def _same_file(name: str, got: bytes, want: bytes, scratch: Path) -> bool:
     if got == want:
         return True
     if name.endswith(".html"):  # a page says when it was made: runs a minute apart differ there alone
-        return _MADE_AT.sub(b"", got) == _MADE_AT.sub(b"", want)
+        return _page_numbers_to_12_digits(_MADE_AT.sub(b"", got)) == _page_numbers_to_12_digits(_MADE_AT.sub(b"", want))
     if name.endswith(".mkv"):
         a, b = _frames_of(got, scratch / "a.mkv"), _frames_of(want, scratch / "b.mkv")
         return bool(a) and len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
